@@ -1,0 +1,129 @@
+"""Loading the one Go1 model file, and the documented simplifications training applies at load time.
+
+`load_model("full")` is the model as written (elliptic cones, condim-6 feet, all collisions, torque motors);
+the sim bridge runs it by default. `load_model("training")` applies, to the compiled model, the changes that
+make batch simulation on two CPU cores affordable (Playground-style):
+
+* pyramidal friction cones, Newton solver with 1 iteration and 5 line-search iterations;
+* no self-collision: robot geoms only collide with the floor (contype 0, conaffinity 1); feet condim 3;
+* the torque motors become position servos implementing the same PD law as the motor board,
+  tau = kp (q* - q) - kd dq (dq* = 0, tau_ff = 0, which is what the policy sends), clamped to the
+  torque limit. The control input is then the joint target q*, which lets MuJoCo run the 5 physics
+  substeps of one policy step in C.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from impaired_loco import robot_spec as spec
+
+ASSET_DIR: Path = Path(__file__).resolve().parent / "assets"
+ROBOT_XML: Path = ASSET_DIR / "go1.xml"
+SCENE_XML: Path = ASSET_DIR / "scene.xml"
+VARIANTS: tuple[str, ...] = ("full", "training")
+
+
+@dataclass(frozen=True)
+class ModelIds:
+    """Indices into a compiled model, looked up once by name."""
+
+    trunk_body: int
+    floor_geom: int
+    foot_geoms: np.ndarray
+    qpos_joints: np.ndarray  # qpos address of each hinge joint, robot order
+    qvel_joints: np.ndarray  # dof address of each hinge joint, robot order
+    sensor: dict[str, slice]  # sensor name -> slice into sensordata
+
+    @classmethod
+    def of(cls, model: mujoco.MjModel) -> "ModelIds":
+        qpos = np.array([model.joint(n).qposadr[0] for n in spec.JOINT_NAMES])
+        qvel = np.array([model.joint(n).dofadr[0] for n in spec.JOINT_NAMES])
+        sensors = {}
+        for i in range(model.nsensor):
+            adr, dim = int(model.sensor_adr[i]), int(model.sensor_dim[i])
+            sensors[model.sensor(i).name] = slice(adr, adr + dim)
+        return cls(
+            trunk_body=model.body(spec.TRUNK_BODY).id,
+            floor_geom=model.geom(spec.FLOOR_GEOM).id,
+            foot_geoms=np.array([model.geom(n).id for n in spec.FOOT_NAMES]),
+            qpos_joints=qpos,
+            qvel_joints=qvel,
+            sensor=sensors,
+        )
+
+
+def load_model(variant: str = "full", scene: bool = True) -> mujoco.MjModel:
+    """Compile the Go1 (on its floor when `scene`) in one of `VARIANTS`.
+
+    Raises:
+        ValueError: for an unknown variant.
+    """
+    if variant not in VARIANTS:
+        raise ValueError(f"unknown model variant '{variant}'; valid: {', '.join(VARIANTS)}")
+    model = mujoco.MjModel.from_xml_path(str(SCENE_XML if scene else ROBOT_XML))
+    if variant == "training":
+        apply_training_simplifications(model)
+    return model
+
+
+def apply_training_simplifications(model: mujoco.MjModel) -> None:
+    """Apply, in place, the load-time simplifications described in the module docstring."""
+    model.opt.cone = mujoco.mjtCone.mjCONE_PYRAMIDAL
+    model.opt.iterations = 1
+    model.opt.ls_iterations = 5
+    floor = model.geom(spec.FLOOR_GEOM).id
+    robot_geoms = np.arange(model.ngeom) != floor
+    model.geom_contype[robot_geoms] = 0
+    model.geom_conaffinity[robot_geoms] = 1
+    for name in spec.FOOT_NAMES:
+        model.geom(name).condim = 3
+    set_pd_servos(model, np.full(spec.NUM_JOINTS, spec.POLICY_KP), np.full(spec.NUM_JOINTS, spec.POLICY_KD))
+
+
+def set_pd_servos(
+    model: mujoco.MjModel,
+    kp: np.ndarray,
+    kd: np.ndarray,
+    torque_limit: np.ndarray = spec.TORQUE_LIMIT,
+) -> None:
+    """Turn the 12 actuators into PD position servos: force = kp ctrl - kp q - kd dq, clamped to the limit.
+
+    A zero kp and kd gives an actuator that produces no torque at all (the zero-torque fault).
+    """
+    model.actuator_gaintype[:] = mujoco.mjtGain.mjGAIN_FIXED
+    model.actuator_biastype[:] = mujoco.mjtBias.mjBIAS_AFFINE
+    model.actuator_gainprm[:, :] = 0.0
+    model.actuator_biasprm[:, :] = 0.0
+    model.actuator_gainprm[:, 0] = kp
+    model.actuator_biasprm[:, 1] = -kp
+    model.actuator_biasprm[:, 2] = -kd
+    model.actuator_ctrllimited[:] = 0
+    model.actuator_forcelimited[:] = 1
+    model.actuator_forcerange[:, 0] = -torque_limit
+    model.actuator_forcerange[:, 1] = torque_limit
+
+
+def pd_torque(
+    q_target: np.ndarray,
+    dq_target: np.ndarray,
+    kp: np.ndarray,
+    kd: np.ndarray,
+    tau_ff: np.ndarray,
+    q: np.ndarray,
+    dq: np.ndarray,
+    torque_limit: np.ndarray = spec.TORQUE_LIMIT,
+) -> np.ndarray:
+    """The Go1 motor board's law, tau = kp (q* - q) + kd (dq* - dq) + tau_ff, clamped to the torque limit."""
+    tau = kp * (q_target - q) + kd * (dq_target - dq) + tau_ff
+    return np.clip(tau, -torque_limit, torque_limit)
+
+
+def reset_to_home(model: mujoco.MjModel, data: mujoco.MjData) -> None:
+    """Put the robot in the home keyframe (standing pose, at rest)."""
+    mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
+    mujoco.mj_forward(model, data)
