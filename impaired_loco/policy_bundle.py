@@ -1,0 +1,125 @@
+"""Loading and running a self-describing policy bundle (`policies/<name>/`).
+
+A bundle is a directory with
+  * `actor.pt`: TorchScript, forward(obs (B, OBS_DIM), history (B, H, OBS_DIM)) ->
+    (action (B, 12), latent (B, k), status_logits (B, 13)); the student estimator and the policy in one
+    module, so they cannot be paired wrongly;
+  * `metadata.json`: observation layout, scales, clips, history length, default pose, action scale, PD gains,
+    control rate, joint order, command ranges, training configuration and the commit it came from.
+
+The loader refuses a bundle whose contract differs from this code's robot spec and observation builder,
+so a joint-order or observation mismatch is an error at start-up, not a robot that kicks.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from impaired_loco import observation as obs_mod
+from impaired_loco import robot_spec as spec
+
+REPO_ROOT: Path = Path(__file__).resolve().parent.parent
+POLICIES_DIR: Path = REPO_ROOT / "policies"
+ACTOR_FILE: str = "actor.pt"
+METADATA_FILE: str = "metadata.json"
+FORMAT_VERSION: int = 1
+
+
+class BundleError(RuntimeError):
+    """A bundle is missing, unreadable, or does not match this code's robot spec or observation."""
+
+
+@dataclass(frozen=True)
+class PolicyOutput:
+    action: np.ndarray  # (12,) or (B, 12), as sent (before masking by any fault)
+    latent: np.ndarray  # (k,) or (B, k): the estimator's z_hat
+    status_prob: np.ndarray  # (13,) or (B, 13): class 0 normal, class j+1 joint j impaired
+
+
+def resolve_bundle_path(name_or_path: str | Path) -> Path:
+    """A bundle name under `policies/` or a directory path."""
+    path = Path(name_or_path).expanduser()
+    if not path.is_dir():
+        path = POLICIES_DIR / str(name_or_path)
+    if not (path / METADATA_FILE).is_file() or not (path / ACTOR_FILE).is_file():
+        available = sorted(p.name for p in POLICIES_DIR.glob("*") if (p / METADATA_FILE).is_file())
+        raise BundleError(
+            f"no policy bundle at '{name_or_path}' (need {METADATA_FILE} and {ACTOR_FILE}); "
+            f"bundles in {POLICIES_DIR}: {', '.join(available) or 'none'}"
+        )
+    return path
+
+
+def contract() -> dict:
+    """What a bundle must agree with: written at export, checked at load."""
+    return {
+        "format_version": FORMAT_VERSION,
+        "joint_names": list(spec.JOINT_NAMES),
+        "default_joint_pos": spec.DEFAULT_JOINT_POS.tolist(),
+        "action_scale": spec.ACTION_SCALE,
+        "action_clip": obs_mod.ACTION_CLIP,
+        "kp": [spec.POLICY_KP] * spec.NUM_JOINTS,
+        "kd": [spec.POLICY_KD] * spec.NUM_JOINTS,
+        "control_dt": spec.CONTROL_DT,
+        "physics_dt": spec.PHYSICS_DT,
+        "obs_dim": obs_mod.OBS_DIM,
+        "obs_layout": obs_mod.layout(),
+        "obs_clip": obs_mod.OBS_CLIP,
+        "history_length": obs_mod.HISTORY_LENGTH,
+    }
+
+
+class PolicyBundle:
+    """A loaded bundle, ready to act at batch size 1 (the robot) or B (evaluation)."""
+
+    def __init__(self, path: Path, metadata: dict, actor: torch.jit.ScriptModule) -> None:
+        self.path = path
+        self.metadata = metadata
+        self.actor = actor
+        self.name = metadata.get("name", path.name)
+        self.has_estimator: bool = bool(metadata.get("estimator", False))
+        self.command_ranges = np.array(metadata["command_ranges"], dtype=np.float64)  # (3, 2): vx, vy, yaw
+        self.kp = np.array(metadata["kp"], dtype=np.float64)
+        self.kd = np.array(metadata["kd"], dtype=np.float64)
+        self.history_length = int(metadata["history_length"])
+
+    @classmethod
+    def load(cls, name_or_path: str | Path) -> "PolicyBundle":
+        """Load and check a bundle.
+
+        Raises:
+            BundleError: when files are missing or the contract differs from this code.
+        """
+        path = resolve_bundle_path(name_or_path)
+        try:
+            metadata = json.loads((path / METADATA_FILE).read_text())
+            actor = torch.jit.load(str(path / ACTOR_FILE), map_location="cpu")
+        except (OSError, ValueError, RuntimeError) as exc:
+            raise BundleError(f"cannot read bundle {path}: {exc}") from exc
+        expected = contract()
+        mismatched = [k for k, v in expected.items() if metadata.get(k) != v]
+        if mismatched:
+            raise BundleError(
+                f"bundle {path} was exported for a different robot spec or observation "
+                f"(mismatched: {', '.join(mismatched)}); re-export it with this code"
+            )
+        actor.eval()
+        return cls(path, metadata, actor)
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray, history: np.ndarray) -> PolicyOutput:
+        """Run estimator + policy. obs (OBS_DIM,) or (B, OBS_DIM); history (H, OBS_DIM) or (B, H, OBS_DIM)."""
+        single = obs.ndim == 1
+        o = torch.as_tensor(np.atleast_2d(obs), dtype=torch.float32)
+        h = torch.as_tensor(history[None] if single else history, dtype=torch.float32)
+        action, latent, logits = self.actor(o, h)
+        prob = torch.softmax(logits, dim=-1)
+        out = [t.numpy().astype(np.float64) for t in (action, latent, prob)]
+        if single:
+            out = [t[0] for t in out]
+        return PolicyOutput(*out)
