@@ -1,0 +1,45 @@
+# Thin wrappers; the work is done by scripts/setup.sh and Python modules. `make help` lists the targets.
+SHELL := /bin/bash
+.SHELLFLAGS := -eo pipefail -c
+.DEFAULT_GOAL := help
+
+# Extra arguments for demo/train/eval/bench, e.g. make train ARGS="--config configs/x.yaml".
+ARGS ?=
+# Extra arguments for pytest, e.g. make test PYTEST_ARGS="-m 'not slow' -x".
+PYTEST_ARGS ?=
+ENV := source scripts/env.sh &&
+
+.PHONY: help setup test demo train eval bench lock clean distclean
+
+help: ## List the targets
+	@awk 'BEGIN {FS = ":.*## "} /^[a-z][a-z-]*:.*## / {printf "  make %-10s %s\n", $$1, $$2}' $(MAKEFILE_LIST)
+
+setup: ## Create .venv, install the pinned packages, build ros2_ws (skips what has not changed)
+	@scripts/setup.sh
+
+test: setup ## Run the test suite (tests/ and ros2_ws/src/*/test) in the environment
+	@$(ENV) python -m pytest $(PYTEST_ARGS)
+
+demo: setup ## Run the demo: python -m impaired_loco_controller.demo
+	@$(ENV) python -m impaired_loco_controller.demo $(ARGS)
+
+train: setup ## Train a policy: python -m impaired_loco.train.cli train $(ARGS)
+	@$(ENV) python -m impaired_loco.train.cli train $(ARGS)
+
+eval: setup ## Evaluate a policy: python -m impaired_loco.train.evaluate $(ARGS)
+	@$(ENV) python -m impaired_loco.train.evaluate $(ARGS)
+
+bench: setup ## Benchmarks: python -m impaired_loco.bench $(ARGS)
+	@$(ENV) python -m impaired_loco.bench $(ARGS)
+
+lock: setup ## Rewrite requirements.lock from the current .venv (after changing requirements.txt)
+	@{ sed -n '/^#/p' requirements.lock; .venv/bin/python -m pip freeze --all --exclude-editable | grep -vi '^impaired[-_]loco=='; } > requirements.lock.new
+	@mv requirements.lock.new requirements.lock
+	@echo "requirements.lock: $$(grep -c '==' requirements.lock) pins"
+
+clean: ## Remove the workspace build, caches and the setup stamp (keeps .venv)
+	rm -rf ros2_ws/build ros2_ws/install ros2_ws/log .setup-stamp .pytest_cache *.egg-info
+	find . -path ./.venv -prune -o -name __pycache__ -type d -prune -exec rm -rf {} +
+
+distclean: clean ## clean, and remove .venv too
+	rm -rf .venv
