@@ -8,6 +8,7 @@ find_package(std_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/FaultState.msg"
+  "msg/FootContacts.msg"
   "msg/JointCommand.msg"
   "msg/JointStatusEstimate.msg"
   "srv/InjectFault.srv"
