@@ -5,8 +5,9 @@
 #   3. create .venv, install requirements.txt with requirements.lock as constraints, install this package,
 #   4. rewrite the build-machine paths in the ROS wheels' CMake files (facts: ros2_jazzy_from_pypi.md),
 #   5. build ros2_ws with colcon (--symlink-install: Python edits under ros2_ws/src take effect unbuilt).
-# Steps 3-5 are skipped when the stamp (.setup-stamp: hashes of the requirements, pyproject.toml, this
-# script and ros2_ws/src) says nothing changed, so a second run takes about a second and changes nothing.
+# Steps 3-5 are skipped when the stamp (.setup-stamp: hashes of the requirements, pyproject.toml, the setup
+# scripts and ros2_ws/src, minus its Python modules) says nothing changed: a second run takes well under a
+# second and changes nothing.
 #
 # Environment: PYTHON=<interpreter> picks the interpreter for a new .venv; CI=true never prompts;
 # SETUP_JOBS=<n> compile jobs for the workspace build (default 1, CI: all cores).
@@ -21,6 +22,7 @@ CI=${CI:-false}
 [ "$CI" = true ] && default_jobs=$(nproc) || default_jobs=1
 SETUP_JOBS=${SETUP_JOBS:-$default_jobs}
 SUPPORTED_PYTHONS="3.11 3.12"
+SUPPORTED_TEXT="3.11 or 3.12"
 start=$SECONDS
 
 log() { printf 'setup: %s\n' "$*"; }
@@ -47,7 +49,7 @@ if [ -x "$VENV/bin/python" ]; then
   PY="$VENV/bin/python"
   ver=$(python_version "$PY") || ver="broken"
   is_supported "$ver" || die "the existing .venv runs Python $ver, but this project supports Python \
-$SUPPORTED_PYTHONS (the ROS 2 Jazzy wheels are built for cp311 and cp312 only). Remove it (rm -rf .venv) \
+$SUPPORTED_TEXT (the ROS 2 Jazzy wheels are built for cp311 and cp312 only). Remove it (rm -rf .venv) \
 and run 'make setup' again, with PYTHON=/path/to/python3.11 if python3 is another version."
 else
   PY=""
@@ -57,7 +59,7 @@ else
     if is_supported "$ver"; then PY=$(command -v "$c"); break; fi
   done
   [ -n "$PY" ] || die "no supported Python found (tried: $candidates). This project needs CPython \
-$SUPPORTED_PYTHONS, because the ROS 2 Jazzy wheels exist for cp311 and cp312 only. Install one (Debian 12: \
+$SUPPORTED_TEXT, because the ROS 2 Jazzy wheels exist for cp311 and cp312 only. Install one (Debian 12: \
 apt install python3 python3-venv python3-dev gives 3.11; Ubuntu 24.04 gives 3.12; or pyenv) and run \
 'make setup' again, with PYTHON=/path/to/python3.11 if it is not the first python3 on PATH."
   "$PY" -c 'import venv, ensurepip' 2>/dev/null || die "$PY (Python $ver) cannot create virtual \
@@ -112,7 +114,12 @@ fi
 hash_files() { sha256sum "$@" | sha256sum | cut -d' ' -f1; }
 pip_hash=$( { hash_files requirements.txt requirements.lock pyproject.toml scripts/setup.sh scripts/fix_ros_wheel_cmake.py; \
   echo "$ver $arch"; } | sha256sum | cut -d' ' -f1)
-ws_files() { find ros2_ws/src -type f ! -path '*/__pycache__/*' ! -path '*.egg-info/*' ! -name '*.pyc' -print0 | sort -z; }
+# What the workspace build depends on. Python modules are left out (except setup.py and launch files):
+# --symlink-install makes edits and new modules visible without a rebuild.
+ws_files() {
+  find ros2_ws/src -type f ! -path '*/__pycache__/*' ! -path '*.egg-info/*' ! -name '*.pyc' \
+    \( ! -name '*.py' -o -name setup.py -o -path '*/launch/*' \) -print0 | sort -z
+}
 ws_hash=$( { echo "$pip_hash"; ws_files | xargs -0 -r sha256sum; } | sha256sum | cut -d' ' -f1)
 stamp_get() { [ -f "$STAMP" ] && sed -n "s/^$1=//p" "$STAMP" || true; }
 stamp_set() {
@@ -130,8 +137,12 @@ else
   fi
   pip=("$VENV/bin/python" -m pip)
   log "installing requirements.txt with requirements.lock as constraints (a fresh venv takes a few minutes)"
-  "${pip[@]}" install -q -c requirements.lock pip setuptools wheel
-  "${pip[@]}" install -q -r requirements.txt -c requirements.lock
+  { "${pip[@]}" install -q -c requirements.lock pip setuptools wheel \
+    && "${pip[@]}" install -q -r requirements.txt -c requirements.lock; } || die "pip could not install \
+requirements.txt with the pins of requirements.lock (see pip's message above). The lock pins the CPU build \
+torch==2.13.0+cpu: where no local wheel provides it, point pip at the PyTorch CPU index, e.g. \
+PIP_EXTRA_INDEX_URL=https://download.pytorch.org/whl/cpu make setup. The lock was made on CPython 3.11; on \
+3.12 a pinned package may lack a wheel."
   "${pip[@]}" install -q --no-build-isolation --no-deps -e .
   "$VENV/bin/python" scripts/fix_ros_wheel_cmake.py "$VENV"
   # The workspace was built against the previous environment: rebuild it from scratch.
