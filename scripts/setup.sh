@@ -70,13 +70,15 @@ fi
 # --- 2. Debian packages -------------------------------------------------------------------------------
 # Build tools for the colcon workspace, Python headers for the generated interface code, and libosmesa6
 # for offscreen MuJoCo rendering (MUJOCO_GL=osmesa).
+has_python_headers() {
+  "$PY" -c 'import os, sysconfig; raise SystemExit(not os.path.exists(os.path.join(sysconfig.get_paths()["include"], "Python.h")))'
+}
+osmesa_ok() { ldconfig -p 2>/dev/null | grep -q 'libOSMesa\.so'; }
 missing=()
 command -v cmake >/dev/null || missing+=(cmake)
 command -v g++ >/dev/null || missing+=(g++)
 command -v make >/dev/null || missing+=(make)
-"$PY" -c 'import os, sysconfig; raise SystemExit(not os.path.exists(os.path.join(sysconfig.get_paths()["include"], "Python.h")))' \
-  || missing+=("python$ver-dev")
-osmesa_ok() { ldconfig -p 2>/dev/null | grep -q 'libOSMesa\.so'; }
+has_python_headers || missing+=("python$ver-dev")
 osmesa_ok || missing+=(libosmesa6)
 
 if [ ${#missing[@]} -gt 0 ]; then
@@ -101,7 +103,7 @@ if [ ${#missing[@]} -gt 0 ]; then
   for p in "${missing[@]}"; do
     case $p in
       libosmesa6) osmesa_ok || log "warning: libosmesa6 is missing: offscreen rendering (MUJOCO_GL=osmesa) will not work; everything else does." ;;
-      python*-dev) "$PY" -c 'import os, sysconfig; raise SystemExit(not os.path.exists(os.path.join(sysconfig.get_paths()["include"], "Python.h")))' || still+=("$p") ;;
+      python*-dev) has_python_headers || still+=("$p") ;;
       *) command -v "$p" >/dev/null || still+=("$p") ;;
     esac
   done
