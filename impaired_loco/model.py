@@ -4,7 +4,9 @@
 the sim bridge runs it by default. `load_model("training")` applies, to the compiled model, the changes that
 make batch simulation on two CPU cores affordable (Playground-style):
 
-* pyramidal friction cones, Newton solver with 1 iteration and 5 line-search iterations;
+* pyramidal friction cones, Newton solver with at most 4 iterations and 5 line-search iterations (Playground
+  uses 1, which relies on a warm start carried between steps; batch rollouts restart the solver cold every
+  policy step, and 1 iteration then diverged within a second of standing);
 * no self-collision: robot geoms only collide with the floor (contype 0, conaffinity 1); feet condim 3;
 * the torque motors become position servos implementing the same PD law as the motor board,
   tau = kp (q* - q) - kd dq (dq* = 0, tau_ff = 0, which is what the policy sends), clamped to the
@@ -74,7 +76,7 @@ def load_model(variant: str = "full", scene: bool = True) -> mujoco.MjModel:
 def apply_training_simplifications(model: mujoco.MjModel) -> None:
     """Apply, in place, the load-time simplifications described in the module docstring."""
     model.opt.cone = mujoco.mjtCone.mjCONE_PYRAMIDAL
-    model.opt.iterations = 1
+    model.opt.iterations = 4
     model.opt.ls_iterations = 5
     floor = model.geom(spec.FLOOR_GEOM).id
     robot_geoms = np.arange(model.ngeom) != floor

@@ -1,0 +1,115 @@
+"""Command line for training: `python -m impaired_loco.train.cli train --help` (or `make train ARGS=...`)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from impaired_loco.train import runner as runner_mod
+
+
+def _train_config(args: argparse.Namespace) -> runner_mod.TrainConfig:
+    cfg = runner_mod.TrainConfig(name=args.name, variant=args.variant, iterations=args.iterations, seed=args.seed,
+                                 checkpoint_interval=args.checkpoint_interval, log_dir=str(args.log_dir))
+    cfg.env.num_envs = args.num_envs
+    if args.smoke:
+        cfg.env.num_envs = min(args.num_envs, 32)
+        cfg.ppo.num_steps_per_env = 8
+        cfg.iterations = min(args.iterations, 3)
+        cfg.checkpoint_interval = 1
+    if args.thresholds:
+        cfg.curriculum_thresholds = tuple(args.thresholds)
+    return cfg
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    cfg = _train_config(args)
+    torch.set_num_threads(2)
+    run = runner_mod.Runner(cfg)
+    latest = run.run_dir / "latest.pt"
+    if args.resume:
+        if not latest.is_file():
+            print(f"error: --resume given but no checkpoint at {latest}", file=sys.stderr)
+            return 2
+        run.load(latest)
+        print(f"resumed {latest} at iteration {run.iteration}, curriculum level {run.curriculum.level}")
+    remaining = cfg.iterations - run.iteration
+    if remaining <= 0:
+        print(f"nothing to do: run is at iteration {run.iteration} of {cfg.iterations}")
+        return 0
+    stats = run.train(remaining, progress=not args.no_progress)
+    bundle = run.export(run.run_dir / "bundle")
+    print(f"done: iteration {run.iteration}, {run.total_steps} env steps in {run.wall_time:.0f} s; bundle {bundle}")
+    if args.smoke:
+        return _check_smoke(stats, bundle)
+    return 0
+
+
+def _check_smoke(stats: dict, bundle: Path) -> int:
+    """Smoke mode's promise: finite losses, and an exported bundle that loads and acts finitely."""
+    from impaired_loco import observation as obs_mod
+    from impaired_loco.policy_bundle import PolicyBundle
+
+    losses = {k: v for k, v in stats.items() if k.startswith(("loss/", "student/"))}
+    if not all(np.isfinite(v) for v in losses.values()):
+        print(f"smoke failed: non-finite losses {losses}", file=sys.stderr)
+        return 1
+    loaded = PolicyBundle.load(bundle)
+    out = loaded.act(np.zeros(obs_mod.OBS_DIM), np.zeros((obs_mod.HISTORY_LENGTH, obs_mod.OBS_DIM)))
+    if not np.all(np.isfinite(out.action)):
+        print("smoke failed: bundle produced non-finite actions", file=sys.stderr)
+        return 1
+    print(f"smoke ok: losses {', '.join(f'{k}={v:.4g}' for k, v in losses.items())}; bundle loads and acts")
+    return 0
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    ckpt = torch.load(args.checkpoint, map_location="cpu", weights_only=False)
+    cfg_dict = ckpt["config"]
+    cfg = runner_mod.TrainConfig(name=args.name or cfg_dict["name"], variant=cfg_dict["variant"], seed=cfg_dict["seed"])
+    cfg.env.num_envs = 1
+    run = runner_mod.Runner(cfg)
+    run.ac.load_state_dict(ckpt["model"])
+    run.iteration, run.total_steps, run.wall_time = ckpt["iteration"], ckpt["total_steps"], ckpt["wall_time"]
+    run.curriculum.load_state_dict(ckpt["curriculum"])
+    print(run.export(args.out))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="impaired_loco.train.cli", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    train = sub.add_parser("train", help="train a policy (PPO + random joint masking + estimator + curriculum)")
+    train.add_argument("--name", default="go1_fault_aware", help="run name: runs/<name>/ holds logs and checkpoints")
+    train.add_argument("--variant", default="fault_aware", choices=list(runner_mod.VARIANTS),
+                       help="fault_aware = the paper's method; baseline = no masking, no estimator")
+    train.add_argument("--iterations", type=int, default=3000, help="total PPO iterations (a resumed run continues to it)")
+    train.add_argument("--num-envs", type=int, default=1024)
+    train.add_argument("--seed", type=int, default=0)
+    train.add_argument("--checkpoint-interval", type=int, default=50)
+    train.add_argument("--log-dir", type=Path, default=Path("runs"), help="TensorBoard logs and checkpoints (outside git)")
+    train.add_argument("--resume", action="store_true", help="continue from runs/<name>/latest.pt")
+    train.add_argument("--thresholds", type=float, nargs=3, metavar=("L1", "L2", "L3"),
+                       help="curriculum reward thresholds per second (knee, hip pitch, hip roll)")
+    train.add_argument("--smoke", action="store_true", help="a few tiny iterations: checks the pipeline in seconds")
+    train.add_argument("--no-progress", action="store_true", help="no progress bar (for log files)")
+    train.set_defaults(func=cmd_train)
+    exp = sub.add_parser("export", help="export a checkpoint as a policy bundle")
+    exp.add_argument("checkpoint", type=Path)
+    exp.add_argument("out", type=Path, help="bundle directory, e.g. policies/go1_fault_aware")
+    exp.add_argument("--name", help="bundle name (default: the run name)")
+    exp.set_defaults(func=cmd_export)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,387 @@
+"""Vectorized MuJoCo Go1 environment with random joint masking (the trainer sees only this VecEnv).
+
+A batch of envs is stepped by one persistent `mujoco.rollout.Rollout` over a list of per-env `MjModel`
+copies: each env owns its model, so friction, restitution substitute, added mass, motor strength and the
+joint fault are plain writes into that env's arrays, with no recompilation and no penalty per variant.
+One policy step is `CONTROL_DECIMATION` physics steps run in C; the action latency is expressed inside those
+substeps (the first `latency` substeps still see the previous target).
+
+Restitution: MuJoCo has no restitution coefficient. A restitution e in [0, 0.4] is mapped to the foot contact
+damping ratio zeta = -ln(e) / sqrt(pi^2 + ln(e)^2) of a mass-spring-damper (e = 0 -> zeta = 1), which is
+what the privileged observation reports as `restitution`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+import torch
+from mujoco import rollout
+
+from impaired_loco import gait
+from impaired_loco import model as go1
+from impaired_loco import observation as obs_mod
+from impaired_loco import robot_spec as spec
+from impaired_loco.faults import FaultMode
+from impaired_loco.train import rewards, scenarios
+
+NUM_MASK_CLASSES: int = spec.NUM_JOINTS + 1
+PRIV_DIM: int = 2 + NUM_MASK_CLASSES + 1  # friction, restitution, one-hot mask, locked flag
+CRITIC_EXTRA_DIM: int = PRIV_DIM + 3 + 1  # + base linear velocity (trunk frame) + trunk height
+
+
+@dataclass
+class EnvConfig:
+    num_envs: int = 1024
+    episode_length_s: float = 20.0
+    nthread: int = 2
+    seed: int = 0
+    # Commands: half the envs anywhere in the ranges, half near the evaluation's 1 m/s forward.
+    command_ranges: tuple[tuple[float, float], ...] = ((-1.0, 1.5), (-0.3, 0.3), (-0.5, 0.5))
+    forward_focus_range: tuple[float, float] = (0.7, 1.3)  # m/s, U()
+    command_resample_s: float = 10.0
+    zero_command_prob: float = 0.05
+    # Domain randomization.
+    friction_range: tuple[float, float] = (0.3, 1.25)  # U(), foot friction
+    restitution_range: tuple[float, float] = (0.0, 0.4)  # U(), mapped to contact damping ratio
+    added_mass_range: tuple[float, float] = (-0.5, 1.5)  # kg on the trunk, U()
+    motor_strength_range: tuple[float, float] = (0.9, 1.1)  # x kp and kd per joint, U()
+    max_latency_substeps: int = 5  # latency U{0..5} physics steps = 0..20 ms
+    push_interval_s: float = 8.0
+    push_velocity: float = 0.5  # m/s, U(-v, v) added to the trunk's horizontal velocity
+    # Observation noise (uniform, +-), in physical units.
+    noise_joint_pos: float = 0.01
+    noise_joint_vel: float = 1.5
+    noise_gyro: float = 0.2
+    noise_quat: float = 0.02
+    # Random joint masking.
+    masking: bool = True
+    p_onset_at_reset: float = 0.5
+    lock_random_angle_prob: float = 0.5  # when the fault starts at reset: lock at a random angle
+    lock_angle_span: tuple[float, float, float] = (0.3, 0.5, 0.5)  # rad around the default, per joint type
+
+
+def restitution_to_damping_ratio(e: np.ndarray) -> np.ndarray:
+    """Contact damping ratio whose bounce has coefficient of restitution e (e = 0 gives 1: no bounce)."""
+    e = np.clip(e, 1e-6, 0.99)
+    log_e = np.log(e)
+    return np.minimum(1.0, -log_e / np.sqrt(np.pi**2 + log_e**2))
+
+
+@dataclass
+class _Buffers:
+    state: np.ndarray
+    command: np.ndarray
+    episode_step: np.ndarray
+    mask: np.ndarray  # current mask id (0 before onset)
+    scenario_mask: np.ndarray
+    scenario_mode: np.ndarray
+    onset_step: np.ndarray
+    lock_angle: np.ndarray
+    friction: np.ndarray
+    restitution: np.ndarray
+    target: np.ndarray
+    latency: np.ndarray
+    air_time: np.ndarray
+    last_contact: np.ndarray
+    push_countdown: np.ndarray
+    sensordata: np.ndarray = field(default=None)
+
+
+class Go1MaskingEnv:
+    """rsl_rl-style VecEnv: `get_observations()`, `step(actions)` -> (obs, rewards, dones, extras)."""
+
+    def __init__(self, cfg: EnvConfig, level: int = scenarios.NUM_LEVELS - 1) -> None:
+        self.cfg = cfg
+        self.num_envs = cfg.num_envs
+        self.num_actions = spec.NUM_JOINTS
+        self.dt = spec.CONTROL_DT
+        self.max_episode_length = int(round(cfg.episode_length_s / self.dt))
+        self.level = level
+        self.rng = np.random.default_rng(cfg.seed)
+        self.base_model = go1.load_model("training")
+        self.ids = go1.ModelIds.of(self.base_model)
+        self.models = [go1.load_model("training") for _ in range(self.num_envs)]
+        self.datas = [mujoco.MjData(self.base_model) for _ in range(cfg.nthread)]
+        self.runner = rollout.Rollout(nthread=cfg.nthread)
+        self.nstate = mujoco.mj_stateSize(self.base_model, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        self._qpos = slice(1, 1 + self.base_model.nq)
+        self._qvel = slice(1 + self.base_model.nq, 1 + self.base_model.nq + self.base_model.nv)
+        self.pipeline = obs_mod.ObservationPipeline(self.num_envs)
+        self._home = self._home_state()
+        self._trunk_mass = float(self.base_model.body_mass[self.ids.trunk_body])
+        self._kp = np.full((self.num_envs, spec.NUM_JOINTS), spec.POLICY_KP)
+        self._kd = np.full((self.num_envs, spec.NUM_JOINTS), spec.POLICY_KD)
+        n = self.num_envs
+        self.buf = _Buffers(
+            state=np.tile(self._home, (n, 1)),
+            command=np.zeros((n, 3)),
+            episode_step=np.zeros(n, dtype=np.int64),
+            mask=np.zeros(n, dtype=np.int64),
+            scenario_mask=np.zeros(n, dtype=np.int64),
+            scenario_mode=np.zeros(n, dtype=np.int64),
+            onset_step=np.full(n, -1, dtype=np.int64),
+            lock_angle=np.zeros(n),
+            friction=np.zeros(n),
+            restitution=np.zeros(n),
+            target=np.tile(spec.DEFAULT_JOINT_POS, (n, 1)),
+            latency=np.zeros(n, dtype=np.int64),
+            air_time=np.zeros((n, spec.NUM_LEGS)),
+            last_contact=np.zeros((n, spec.NUM_LEGS), dtype=bool),
+            push_countdown=np.zeros(n, dtype=np.int64),
+        )
+        self._control = np.zeros((n, spec.CONTROL_DECIMATION, spec.NUM_JOINTS))
+        self._state_out = np.zeros((n, spec.CONTROL_DECIMATION, self.nstate))
+        self._sens_out = np.zeros((n, spec.CONTROL_DECIMATION, self.base_model.nsensordata))
+        self._warmstart = np.zeros((n, self.base_model.nv))
+        self.episode_length_buf = self.buf.episode_step
+        self._obs = None
+        self._critic_extra = None
+        self.reset(np.arange(n), spread_episode_steps=True)
+        self._simulate(np.tile(spec.DEFAULT_JOINT_POS, (n, 1)))
+        self._obs = self._observe()
+
+    # ------------------------------------------------------------------ setup and reset
+    def _home_state(self) -> np.ndarray:
+        data = mujoco.MjData(self.base_model)
+        go1.reset_to_home(self.base_model, data)
+        state = np.zeros(self.nstate)
+        mujoco.mj_getState(self.base_model, data, state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        return state
+
+    def set_level(self, level: int) -> None:
+        """Curriculum level for episodes that start from now on."""
+        self.level = level
+
+    def _restore_actuators(self, i: int) -> None:
+        m, base = self.models[i], self.base_model
+        m.actuator_gainprm[:] = base.actuator_gainprm
+        m.actuator_biasprm[:] = base.actuator_biasprm
+        m.actuator_forcerange[:] = base.actuator_forcerange
+        strength = self.rng.uniform(*self.cfg.motor_strength_range, size=spec.NUM_JOINTS)
+        m.actuator_gainprm[:, 0] *= strength
+        m.actuator_biasprm[:, 1:3] *= strength[:, None]
+        self._kp[i] = spec.POLICY_KP * strength
+        self._kd[i] = spec.POLICY_KD * strength
+
+    def _apply_fault(self, i: int) -> None:
+        """Start env i's drawn fault now (at reset or mid-episode)."""
+        joint = int(self.buf.scenario_mask[i]) - 1
+        mode = int(self.buf.scenario_mode[i])
+        m = self.models[i]
+        if mode == FaultMode.ZERO_TORQUE:
+            m.actuator_gainprm[joint, 0] = 0.0
+            m.actuator_biasprm[joint, 1:3] = 0.0
+        else:
+            m.actuator_gainprm[joint, 0] = spec.LOCK_KP
+            m.actuator_biasprm[joint, 1] = -spec.LOCK_KP
+            m.actuator_biasprm[joint, 2] = -spec.LOCK_KD
+            m.actuator_forcerange[joint] = (-spec.LOCK_TORQUE_LIMIT, spec.LOCK_TORQUE_LIMIT)
+            q_now = self.buf.state[i, self._qpos][self.ids.qpos_joints[joint]]
+            self.buf.lock_angle[i] = q_now
+        self._kp[i, joint] = 0.0
+        self._kd[i, joint] = 0.0
+        self.buf.mask[i] = joint + 1
+
+    def reset(self, env_ids: np.ndarray, spread_episode_steps: bool = False) -> None:
+        if len(env_ids) == 0:
+            return
+        cfg, b, rng = self.cfg, self.buf, self.rng
+        n = len(env_ids)
+        state = np.tile(self._home, (n, 1))
+        qpos = state[:, self._qpos]
+        qvel = state[:, self._qvel]
+        yaw = rng.uniform(-np.pi, np.pi, n)
+        qpos[:, 3] = np.cos(yaw / 2)
+        qpos[:, 6] = np.sin(yaw / 2)
+        qpos[:, self.ids.qpos_joints] += rng.uniform(-0.1, 0.1, (n, spec.NUM_JOINTS))
+        qvel[:, :3] = rng.uniform(-0.3, 0.3, (n, 3))
+        if cfg.masking:
+            masks, modes, onset = scenarios.draw_scenarios(
+                rng, n, self.level, self.max_episode_length, cfg.p_onset_at_reset, self.dt
+            )
+        else:
+            masks, modes, onset = np.zeros(n, np.int64), np.zeros(n, np.int64), np.full(n, -1, np.int64)
+        b.scenario_mask[env_ids], b.scenario_mode[env_ids], b.onset_step[env_ids] = masks, modes, onset
+        b.mask[env_ids] = 0
+        b.friction[env_ids] = rng.uniform(*cfg.friction_range, n)
+        b.restitution[env_ids] = rng.uniform(*cfg.restitution_range, n)
+        damping = restitution_to_damping_ratio(b.restitution[env_ids])
+        added_mass = rng.uniform(*cfg.added_mass_range, n)
+        for k, i in enumerate(env_ids):
+            m = self.models[i]
+            m.geom_friction[self.ids.foot_geoms, 0] = b.friction[i]
+            m.geom_solref[self.ids.foot_geoms, 1] = damping[k]
+            m.body_mass[self.ids.trunk_body] = self._trunk_mass + added_mass[k]
+            self._restore_actuators(i)
+        # Locked at reset: half at the standing angle, half at a random angle near it.
+        span = np.tile(np.array(cfg.lock_angle_span), spec.NUM_LEGS)
+        for k, i in enumerate(env_ids):
+            if onset[k] == 0:
+                joint = masks[k] - 1
+                if modes[k] == FaultMode.LOCKED and rng.random() < cfg.lock_random_angle_prob:
+                    lo = max(spec.SAFE_POSITION_LOWER[joint], spec.DEFAULT_JOINT_POS[joint] - span[joint])
+                    hi = min(spec.SAFE_POSITION_UPPER[joint], spec.DEFAULT_JOINT_POS[joint] + span[joint])
+                    qpos[k, self.ids.qpos_joints[joint]] = rng.uniform(lo, hi)
+        b.state[env_ids] = state
+        for k, i in enumerate(env_ids):
+            if onset[k] == 0:
+                self._apply_fault(i)
+        b.command[env_ids] = self._sample_commands(n)
+        b.episode_step[env_ids] = rng.integers(0, self.max_episode_length, n) if spread_episode_steps else 0
+        b.target[env_ids] = spec.DEFAULT_JOINT_POS
+        b.latency[env_ids] = rng.integers(0, cfg.max_latency_substeps + 1, n)
+        b.air_time[env_ids] = 0.0
+        b.last_contact[env_ids] = False
+        b.push_countdown[env_ids] = rng.integers(1, int(cfg.push_interval_s / self.dt), n)
+        self.pipeline.reset(env_ids)
+
+    def _sample_commands(self, n: int) -> np.ndarray:
+        cfg, rng = self.cfg, self.rng
+        cmd = np.stack([rng.uniform(lo, hi, n) for lo, hi in cfg.command_ranges], axis=1)
+        focus = rng.random(n) < 0.5
+        cmd[focus, 0] = rng.uniform(*cfg.forward_focus_range, int(focus.sum()))
+        cmd[focus, 1:] *= 0.2
+        cmd[rng.random(n) < cfg.zero_command_prob] = 0.0
+        return cmd
+
+    # ------------------------------------------------------------------ stepping
+    def _simulate(self, target: np.ndarray) -> None:
+        """Advance every env by one policy step; the first `latency` substeps still use the old target."""
+        sub = np.arange(spec.CONTROL_DECIMATION)[None, :, None]
+        late = sub < self.buf.latency[:, None, None]
+        self._control[:] = np.where(late, self.buf.target[:, None, :], target[:, None, :])
+        # Each thread's MjData is shared by many envs: without an explicit warm start, an env's first substep
+        # would start the solver from whichever env that thread ran before, which made some envs explode.
+        self.runner.rollout(
+            self.models, self.datas, self.buf.state, self._control,
+            nstep=spec.CONTROL_DECIMATION, initial_warmstart=self._warmstart,
+            state=self._state_out, sensordata=self._sens_out, skip_checks=True,
+        )
+        self.buf.state[:] = self._state_out[:, -1]
+        self.buf.sensordata = self._sens_out[:, -1]
+        self.buf.target[:] = target
+
+    def _sensor(self, name: str) -> np.ndarray:
+        return self.buf.sensordata[:, self.ids.sensor[name]]
+
+    def _observe(self) -> np.ndarray:
+        cfg, rng, n = self.cfg, self.rng, self.num_envs
+        qpos, qvel = self.buf.state[:, self._qpos], self.buf.state[:, self._qvel]
+        q = qpos[:, self.ids.qpos_joints] + rng.uniform(-cfg.noise_joint_pos, cfg.noise_joint_pos, (n, 12))
+        dq = qvel[:, self.ids.qvel_joints] + rng.uniform(-cfg.noise_joint_vel, cfg.noise_joint_vel, (n, 12))
+        gyro = self._sensor("imu_gyro") + rng.uniform(-cfg.noise_gyro, cfg.noise_gyro, (n, 3))
+        quat = qpos[:, 3:7] + rng.uniform(-cfg.noise_quat, cfg.noise_quat, (n, 4))
+        quat /= np.linalg.norm(quat, axis=1, keepdims=True)
+        force = np.stack([self._sensor(f"{f}_force")[:, 0] for f in spec.FOOT_NAMES], axis=1)
+        return self.pipeline.observe(q, dq, gyro, quat, force, self.buf.command)
+
+    def privileged(self) -> np.ndarray:
+        """e_t = [friction, restitution, one-hot mask id (0 normal, k joint k-1), locked flag]."""
+        b = self.buf
+        onehot = np.eye(NUM_MASK_CLASSES)[b.mask]
+        locked = ((b.mask > 0) & (b.scenario_mode == FaultMode.LOCKED)).astype(np.float64)
+        return np.concatenate([b.friction[:, None], b.restitution[:, None], onehot, locked[:, None]], axis=1)
+
+    def _critic_extras(self) -> np.ndarray:
+        lin_vel = self._sensor("trunk_linvel")
+        height = self.buf.state[:, self._qpos][:, 2:3]
+        return np.concatenate([self.privileged(), lin_vel, height], axis=1)
+
+    def get_observations(self) -> dict[str, torch.Tensor]:
+        """obs (N, OBS_DIM), history (N, H, OBS_DIM), priv (N, PRIV_DIM), critic (N, OBS_DIM + extras), status (N,)."""
+        return {
+            "obs": torch.from_numpy(self._obs),
+            "history": torch.from_numpy(self.pipeline.history.copy()),
+            "priv": torch.from_numpy(self.privileged().astype(np.float32)),
+            "critic": torch.from_numpy(np.concatenate([self._obs, self._critic_extras()], axis=1).astype(np.float32)),
+            "status": torch.from_numpy(self.buf.mask.copy()),
+        }
+
+    def step(self, actions: torch.Tensor) -> tuple[dict, torch.Tensor, torch.Tensor, dict]:
+        b, cfg = self.buf, self.cfg
+        action = np.clip(actions.detach().numpy().astype(np.float64), -obs_mod.ACTION_CLIP, obs_mod.ACTION_CLIP)
+        # Action masking (the paper's Eq. 2): the impaired joint's action is zeroed before it reaches the robot.
+        impaired = b.mask > 0
+        joint = np.where(impaired, b.mask - 1, 0)
+        applied = action.copy()
+        applied[impaired, joint[impaired]] = 0.0
+        target = obs_mod.action_to_target(applied)
+        locked = impaired & (b.scenario_mode == FaultMode.LOCKED)
+        target[locked, joint[locked]] = b.lock_angle[locked]
+        last_action = self.pipeline.last_action.copy()
+        self.pipeline.record_action(action)
+        self._push()
+        self._simulate(target)
+        b.episode_step += 1
+
+        qpos, qvel = b.state[:, self._qpos], b.state[:, self._qvel]
+        q, dq = qpos[:, self.ids.qpos_joints], qvel[:, self.ids.qvel_joints]
+        gravity = obs_mod.projected_gravity(qpos[:, 3:7])
+        force = np.stack([self._sensor(f"{f}_force")[:, 0] for f in spec.FOOT_NAMES], axis=1)
+        contact = force > spec.FOOT_CONTACT_FORCE
+        first_contact = contact & ~b.last_contact & (b.air_time > 0)
+        b.air_time += self.dt
+        air_at_touchdown = b.air_time * first_contact
+        b.air_time[contact] = 0.0
+        b.last_contact[:] = contact
+        foot_pos = np.stack([self._sensor(f"{f}_pos") for f in spec.FOOT_NAMES], axis=1)
+        foot_vel = np.stack([self._sensor(f"{f}_vel") for f in spec.FOOT_NAMES], axis=1)
+        healthy = np.ones((self.num_envs, spec.NUM_JOINTS))
+        healthy[impaired, joint[impaired]] = 0.0
+        torque = np.clip(self._kp * (target - q) - self._kd * dq, -spec.TORQUE_LIMIT, spec.TORQUE_LIMIT) * healthy
+        phase = self.pipeline.phase  # already advanced: the clock of the next observation
+        inputs = rewards.RewardInputs(
+            command=b.command, base_lin_vel=self._sensor("trunk_linvel"), base_ang_vel=self._sensor("imu_gyro"),
+            gravity=gravity, torques=torque, action=action, last_action=last_action,
+            joint_pos_error=(q - spec.DEFAULT_JOINT_POS) * healthy, first_contact=first_contact,
+            air_time=air_at_touchdown, foot_force=force, foot_vel_xy=np.linalg.norm(foot_vel[..., :2], axis=2),
+            foot_height=foot_pos[..., 2], desired_contact=gait.desired_contact(phase),
+            swing_progress=gait.swing_progress(phase),
+        )
+        reward, parts = rewards.compute(inputs, normal=b.mask == 0, dt=self.dt)
+
+        fell = (qpos[:, 2] < spec.FALL_HEIGHT) | (gravity[:, 2] > -np.cos(spec.FALL_TILT))
+        unstable = ~np.isfinite(b.state).all(axis=1)
+        fell |= unstable
+        reward = np.where(fell, rewards.TERMINATION_PENALTY, reward)
+        time_out = b.episode_step >= self.max_episode_length
+        done = fell | time_out
+
+        # Mid-episode onsets, command resampling, resets.
+        starting = (b.onset_step > 0) & (b.episode_step == b.onset_step) & ~done
+        for i in np.flatnonzero(starting):
+            self._apply_fault(i)
+        resample = (b.episode_step % int(cfg.command_resample_s / self.dt) == 0) & ~done
+        if resample.any():
+            b.command[resample] = self._sample_commands(int(resample.sum()))
+        reset_ids = np.flatnonzero(done)
+        level_at_step = self.level
+        self.reset(reset_ids)
+        if len(reset_ids):
+            # A reset env's state is the home pose: bring its sensors up to date with one settle step.
+            b.state[unstable] = self._home
+        self._obs = self._observe()
+        extras = {
+            "time_outs": torch.from_numpy(time_out & ~fell),
+            "log": {f"reward/{k}": float(v.mean()) for k, v in parts.items()},
+            "fell": fell,
+            "level": level_at_step,
+        }
+        return self.get_observations(), torch.from_numpy(reward.astype(np.float32)), torch.from_numpy(done), extras
+
+    def _push(self) -> None:
+        b = self.buf
+        b.push_countdown -= 1
+        push = b.push_countdown <= 0
+        if push.any():
+            n = int(push.sum())
+            qvel = b.state[:, self._qvel]
+            qvel[push, :2] += self.rng.uniform(-self.cfg.push_velocity, self.cfg.push_velocity, (n, 2))
+            b.state[:, self._qvel] = qvel
+            b.push_countdown[push] = int(self.cfg.push_interval_s / self.dt)
+
+    def close(self) -> None:
+        self.runner.close()

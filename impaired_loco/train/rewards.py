@@ -1,0 +1,132 @@
+"""Reward terms as small named functions, and the one weights table.
+
+Total reward per step = clip(sum_k weight_k * term_k * dt, min=0) + termination (a one-off penalty,
+not scaled by dt, added after the clip), as in legged_gym / the CPU recipe of training_anchors section 8.
+The three gait terms of the paper's Table "selectively utilized reward terms" (swing phase tracking,
+stance phase tracking, foot swing tracking) count only while the robot's joints are all normal.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+TRACKING_SIGMA: float = 0.25  # (m/s)^2 and (rad/s)^2
+SWING_FORCE_SCALE: float = 30.0  # N: a swing foot pushing this hard scores exp(-1)
+STANCE_SLIP_SIGMA: float = 0.25  # (m/s)^2, the paper's exp(-|v_xy|^2 / 0.25)
+SWING_HEIGHT: float = 0.08  # m of foot clearance commanded at mid-swing
+FOOT_RADIUS: float = 0.023  # m: foot site height when standing on the floor
+AIR_TIME_TARGET: float = 0.2  # s, the swing duration of the 2.5 Hz trot clock
+
+WEIGHTS: dict[str, float] = {
+    "tracking_lin_vel": 1.5,
+    "tracking_ang_vel": 0.5,
+    "lin_vel_z": -2.0,
+    "ang_vel_xy": -0.05,
+    "orientation": -1.0,
+    "torques": -2e-5,
+    "action_rate": -0.01,
+    "feet_air_time": 1.0,
+    "pose": -0.1,
+    "swing_phase_tracking": 1.0,
+    "stance_phase_tracking": 1.0,
+    "foot_swing_tracking": -30.0,
+}
+GAIT_TERMS: frozenset[str] = frozenset({"swing_phase_tracking", "stance_phase_tracking", "foot_swing_tracking"})
+TERMINATION_PENALTY: float = -1.0
+
+
+@dataclass
+class RewardInputs:
+    """What the terms read, for N envs (robot order / leg order)."""
+
+    command: np.ndarray  # (N, 3) vx, vy, yaw rate
+    base_lin_vel: np.ndarray  # (N, 3) trunk frame
+    base_ang_vel: np.ndarray  # (N, 3) trunk frame
+    gravity: np.ndarray  # (N, 3) unit gravity in trunk frame
+    torques: np.ndarray  # (N, 12), 0 on an impaired joint
+    action: np.ndarray  # (N, 12)
+    last_action: np.ndarray  # (N, 12)
+    joint_pos_error: np.ndarray  # (N, 12) q - q_default, 0 on an impaired joint
+    first_contact: np.ndarray  # (N, 4) bool, touchdown this step
+    air_time: np.ndarray  # (N, 4) s, air time ending at touchdown
+    foot_force: np.ndarray  # (N, 4) N
+    foot_vel_xy: np.ndarray  # (N, 4) m/s, world frame horizontal speed
+    foot_height: np.ndarray  # (N, 4) m
+    desired_contact: np.ndarray  # (N, 4) in [0, 1]
+    swing_progress: np.ndarray  # (N, 4) 0..1..0 over swing
+
+
+def tracking_lin_vel(r: RewardInputs) -> np.ndarray:
+    err = np.sum((r.command[:, :2] - r.base_lin_vel[:, :2]) ** 2, axis=1)
+    return np.exp(-err / TRACKING_SIGMA)
+
+
+def tracking_ang_vel(r: RewardInputs) -> np.ndarray:
+    return np.exp(-((r.command[:, 2] - r.base_ang_vel[:, 2]) ** 2) / TRACKING_SIGMA)
+
+
+def lin_vel_z(r: RewardInputs) -> np.ndarray:
+    return r.base_lin_vel[:, 2] ** 2
+
+
+def ang_vel_xy(r: RewardInputs) -> np.ndarray:
+    return np.sum(r.base_ang_vel[:, :2] ** 2, axis=1)
+
+
+def orientation(r: RewardInputs) -> np.ndarray:
+    return np.sum(r.gravity[:, :2] ** 2, axis=1)
+
+
+def torques(r: RewardInputs) -> np.ndarray:
+    return np.sum(r.torques**2, axis=1)
+
+
+def action_rate(r: RewardInputs) -> np.ndarray:
+    return np.sum((r.action - r.last_action) ** 2, axis=1)
+
+
+def feet_air_time(r: RewardInputs) -> np.ndarray:
+    moving = np.linalg.norm(r.command[:, :2], axis=1) > 0.1
+    return np.sum((r.air_time - AIR_TIME_TARGET) * r.first_contact, axis=1) * moving
+
+
+def pose(r: RewardInputs) -> np.ndarray:
+    return np.sum(r.joint_pos_error**2, axis=1)
+
+
+def swing_phase_tracking(r: RewardInputs) -> np.ndarray:
+    """Swing feet should carry no force: mean over feet of (1 - C) exp(-(f / f0)^2)."""
+    return np.mean((1.0 - r.desired_contact) * np.exp(-((r.foot_force / SWING_FORCE_SCALE) ** 2)), axis=1)
+
+
+def stance_phase_tracking(r: RewardInputs) -> np.ndarray:
+    """Stance feet should not slip: mean over feet of C exp(-|v_xy|^2 / 0.25)."""
+    return np.mean(r.desired_contact * np.exp(-(r.foot_vel_xy**2) / STANCE_SLIP_SIGMA), axis=1)
+
+
+def foot_swing_tracking(r: RewardInputs) -> np.ndarray:
+    """Swing feet should follow the commanded clearance profile (walk-these-ways' feet_clearance_cmd)."""
+    target = FOOT_RADIUS + SWING_HEIGHT * r.swing_progress
+    return np.sum((1.0 - r.desired_contact) * (r.foot_height - target) ** 2, axis=1)
+
+
+TERMS = {name: globals()[name] for name in WEIGHTS}
+
+
+def compute(r: RewardInputs, normal: np.ndarray, dt: float) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Total reward before termination, shape (N,), and each weighted term for logging.
+
+    Args:
+        normal: (N,) bool, True while the env's joints are all normal (gait terms count only then).
+    """
+    total = np.zeros(r.command.shape[0])
+    parts = {}
+    for name, weight in WEIGHTS.items():
+        value = TERMS[name](r) * weight * dt
+        if name in GAIT_TERMS:
+            value = value * normal
+        parts[name] = value
+        total += value
+    return np.maximum(total, 0.0), parts

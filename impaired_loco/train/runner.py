@@ -1,0 +1,214 @@
+"""The training loop: rollouts, PPO + student updates, curriculum, logging, checkpoints, export."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.utils.tensorboard import SummaryWriter
+from tqdm import tqdm
+
+from impaired_loco import observation as obs_mod
+from impaired_loco.train import export, scenarios
+from impaired_loco.train.env import CRITIC_EXTRA_DIM, PRIV_DIM, EnvConfig, Go1MaskingEnv
+from impaired_loco.train.ppo import PPO, ActorCritic, PPOConfig, RolloutBatch
+
+# Training variants: the paper's method and its baseline/ablations (Table I columns).
+VARIANTS: dict[str, dict] = {
+    "fault_aware": {"masking": True, "estimator": True, "curriculum": True},  # "Ours"
+    "masking_estimator": {"masking": True, "estimator": True, "curriculum": False},
+    "masking": {"masking": True, "estimator": False, "curriculum": False},
+    "baseline": {"masking": False, "estimator": False, "curriculum": False},  # legged_gym-style
+}
+
+
+@dataclass
+class TrainConfig:
+    name: str = "go1_fault_aware"
+    variant: str = "fault_aware"
+    iterations: int = 3000
+    seed: int = 0
+    checkpoint_interval: int = 50
+    log_dir: str = "runs"
+    # Reward per second, averaged over the level, needed to add the next joint type (Algorithm 1).
+    curriculum_thresholds: tuple[float, ...] = (1.6, 1.3, 1.2)
+    curriculum_min_iterations: int = 100
+    env: EnvConfig = field(default_factory=EnvConfig)
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+
+
+class Runner:
+    def __init__(self, cfg: TrainConfig) -> None:
+        if cfg.variant not in VARIANTS:
+            raise ValueError(f"unknown variant '{cfg.variant}'; valid: {', '.join(VARIANTS)}")
+        variant = VARIANTS[cfg.variant]
+        cfg.env.masking = variant["masking"]
+        cfg.env.seed = cfg.seed
+        cfg.ppo.estimator = variant["estimator"]
+        self.cfg = cfg
+        torch.manual_seed(cfg.seed)
+        self.curriculum = scenarios.Curriculum(cfg.curriculum_thresholds, min_iterations=cfg.curriculum_min_iterations)
+        start_level = 0 if variant["curriculum"] else scenarios.NUM_LEVELS - 1
+        self.curriculum.level = start_level
+        self.env = Go1MaskingEnv(cfg.env, level=start_level)
+        self.ac = ActorCritic(cfg.ppo, obs_mod.OBS_DIM, PRIV_DIM, obs_mod.OBS_DIM + CRITIC_EXTRA_DIM, self.env.num_actions)
+        self.ppo = PPO(self.ac, cfg.ppo)
+        self.run_dir = Path(cfg.log_dir) / cfg.name
+        self.iteration = 0
+        self.total_steps = 0
+        self.wall_time = 0.0
+        self.timing = {"rollout": 0.0, "physics": 0.0, "update": 0.0}
+        self._episode_return = np.zeros(self.env.num_envs)
+        self._episode_len = np.zeros(self.env.num_envs)
+        self._finished_returns: list[float] = []
+        self._finished_falls: list[float] = []
+
+    # ------------------------------------------------------------------ checkpoints
+    def save(self, path: Path) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        torch.save(
+            {
+                "model": self.ac.state_dict(),
+                "optimizer": self.ppo.optimizer.state_dict(),
+                "student_optimizer": self.ppo.student_optimizer.state_dict() if self.ppo.student_optimizer else None,
+                "learning_rate": self.ppo.learning_rate,
+                "iteration": self.iteration,
+                "total_steps": self.total_steps,
+                "wall_time": self.wall_time,
+                "curriculum": self.curriculum.state_dict(),
+                "config": config_dict(self.cfg),
+                "torch_rng": torch.get_rng_state(),
+                "env_rng": self.env.rng.bit_generator.state,
+            },
+            path,
+        )
+
+    def load(self, path: Path) -> None:
+        ckpt = torch.load(path, map_location="cpu", weights_only=False)
+        self.ac.load_state_dict(ckpt["model"])
+        self.ppo.optimizer.load_state_dict(ckpt["optimizer"])
+        if self.ppo.student_optimizer and ckpt["student_optimizer"]:
+            self.ppo.student_optimizer.load_state_dict(ckpt["student_optimizer"])
+        self.ppo.learning_rate = ckpt["learning_rate"]
+        self.iteration = ckpt["iteration"]
+        self.total_steps = ckpt["total_steps"]
+        self.wall_time = ckpt["wall_time"]
+        self.curriculum.load_state_dict(ckpt["curriculum"])
+        self.env.set_level(self.curriculum.level)
+        torch.set_rng_state(ckpt["torch_rng"])
+        self.env.rng.bit_generator.state = ckpt["env_rng"]
+
+    def export(self, out_dir: Path) -> Path:
+        return export.export_bundle(
+            self.ac.deployed(), out_dir, name=self.cfg.name,
+            command_ranges=[list(r) for r in self.cfg.env.command_ranges],
+            training={**config_dict(self.cfg), "iteration": self.iteration, "env_steps": self.total_steps,
+                      "wall_time_s": round(self.wall_time, 1), "curriculum_level": self.curriculum.level},
+            description=f"Go1 velocity policy, variant '{self.cfg.variant}'",
+        )
+
+    # ------------------------------------------------------------------ loop
+    @torch.no_grad()
+    def rollout(self) -> tuple[RolloutBatch, torch.Tensor, dict]:
+        env, ac, T = self.env, self.ac, self.cfg.ppo.num_steps_per_env
+        obs = env.get_observations()
+        keys = ("obs", "priv", "critic", "history", "status")
+        store = {k: [] for k in keys + ("actions", "log_prob", "values", "rewards", "dones")}
+        logs: dict[str, list[float]] = {}
+        physics = 0.0
+        for _ in range(T):
+            dist = ac.distribution(obs["obs"], obs["priv"])
+            action = dist.sample()
+            value = ac.value(obs["critic"])
+            for k in keys:
+                store[k].append(obs[k])
+            store["actions"].append(action)
+            store["log_prob"].append(dist.log_prob(action).sum(-1))
+            store["values"].append(value)
+            t0 = time.perf_counter()
+            obs, reward, done, extras = env.step(action)
+            physics += time.perf_counter() - t0
+            # Time-outs are not failures: bootstrap with the value of the state that was cut off.
+            reward = reward + self.cfg.ppo.gamma * value * extras["time_outs"].float()
+            store["rewards"].append(reward)
+            store["dones"].append(done)
+            for k, v in extras["log"].items():
+                logs.setdefault(k, []).append(v)
+            self._track_episodes(reward.numpy(), done.numpy(), extras["fell"])
+        last_value = ac.value(obs["critic"])
+        batch = RolloutBatch(**{k: torch.stack(v) for k, v in store.items()})
+        self.timing["physics"] += physics
+        return batch, last_value, {k: float(np.mean(v)) for k, v in logs.items()}
+
+    def _track_episodes(self, reward: np.ndarray, done: np.ndarray, fell: np.ndarray) -> None:
+        self._episode_return += reward
+        self._episode_len += 1
+        for i in np.flatnonzero(done):
+            self._finished_returns.append(self._episode_return[i] / (self._episode_len[i] * self.env.dt))
+            self._finished_falls.append(float(fell[i]))
+        self._episode_return[done] = 0.0
+        self._episode_len[done] = 0
+
+    def train(self, iterations: int, progress: bool = True) -> dict[str, float]:
+        writer = SummaryWriter(str(self.run_dir))
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        (self.run_dir / "config.json").write_text(json.dumps(config_dict(self.cfg), indent=2))
+        end = self.iteration + iterations
+        bar = tqdm(total=iterations, disable=not progress, desc=self.cfg.name, unit="it")
+        stats: dict[str, float] = {}
+        steps_per_iter = self.env.num_envs * self.cfg.ppo.num_steps_per_env
+        while self.iteration < end:
+            t0 = time.perf_counter()
+            batch, last_value, reward_logs = self.rollout()
+            t1 = time.perf_counter()
+            stats = self.ppo.update(batch, last_value)
+            self.ac.obs_norm.update(batch.obs)
+            self.ac.critic_norm.update(batch.critic)
+            t2 = time.perf_counter()
+            self.timing["rollout"] += t1 - t0
+            self.timing["update"] += t2 - t1
+            self.wall_time += t2 - t0
+            self.iteration += 1
+            self.total_steps += steps_per_iter
+            mean_reward_per_s = float(batch.rewards.mean()) / self.env.dt
+            level = self.curriculum.level
+            if VARIANTS[self.cfg.variant]["curriculum"] and self.curriculum.update(mean_reward_per_s):
+                self.env.set_level(self.curriculum.level)
+                tqdm.write(f"[curriculum] iteration {self.iteration}: level {level} -> {self.curriculum.level} "
+                           f"(average reward {mean_reward_per_s:.3f}/s passed {self.cfg.curriculum_thresholds[level]})")
+            stats.update(reward_logs)
+            stats["reward/mean_per_s"] = mean_reward_per_s
+            stats["curriculum/level"] = self.curriculum.level
+            stats["curriculum/average"] = self.curriculum.average
+            stats["curriculum/threshold"] = (
+                self.cfg.curriculum_thresholds[self.curriculum.level]
+                if self.curriculum.level < len(self.cfg.curriculum_thresholds) else float("nan")
+            )
+            if self._finished_returns:
+                stats["episode/return_per_s"] = float(np.mean(self._finished_returns))
+                stats["episode/fall_rate"] = float(np.mean(self._finished_falls))
+                self._finished_returns, self._finished_falls = [], []
+            stats["perf/steps_per_s"] = steps_per_iter / (t2 - t0)
+            stats["perf/rollout_s"] = t1 - t0
+            stats["perf/update_s"] = t2 - t1
+            for k, v in stats.items():
+                writer.add_scalar(k, v, self.iteration)
+            bar.update(1)
+            bar.set_postfix(rew=f"{mean_reward_per_s:.2f}", lvl=self.curriculum.level,
+                            sps=f"{stats['perf/steps_per_s']:.0f}", fall=f"{stats.get('episode/fall_rate', float('nan')):.2f}")
+            if self.iteration % self.cfg.checkpoint_interval == 0 or self.iteration == end:
+                self.save(self.run_dir / "latest.pt")
+                self.save(self.run_dir / f"model_{self.iteration}.pt")
+                self.export(self.run_dir / "bundle")
+        bar.close()
+        writer.close()
+        return stats
+
+
+def config_dict(cfg: TrainConfig) -> dict:
+    return json.loads(json.dumps(dataclasses.asdict(cfg)))
