@@ -1,0 +1,32 @@
+# Parameters of sim_bridge_node (go1_sim_bridge). The node declares the same names and defaults
+# (go1_sim_bridge/settings.py, SimBridgeConfig); a test keeps the two equal.
+# Use: --ros-args --params-file config/sim_bridge.yaml (ros2 run / launch pass it; so can the pip world).
+# Add `use_sim_time: true` to stamp messages with sim time and publish /clock.
+sim_bridge:
+  ros__parameters:
+    # MuJoCo model: "training" = the contact/solver simplifications the policy was trained with (its PD servos
+    # turned back into torque motors, the PD law runs in the bridge); "full" = the model as written, for sim2sim.
+    model_variant: training
+    # true: advance exactly CONTROL_DECIMATION (5) physics steps per /joint_commands message (deterministic tests).
+    lockstep: false
+    # s of sim time without a /joint_commands message before the motors go to damping (kp 0, kd DAMPING_KD).
+    command_timeout: 0.1
+    # Raise the MuJoCo Newton solver's iteration cap to at least this. The training variant's cap of 4 diverged
+    # within 3-10 s of the robot lying on the floor; Newton stops at its tolerance first whenever it converges
+    # (about 2 iterations while standing), so a higher cap only changes the hard steps. The full model has 100.
+    min_solver_iterations: 10
+    # true: open the MuJoCo passive viewer (needs a display).
+    viewer: false
+    # Offscreen video: a directory for PNG frames, or a .gif file; empty = off. Headless: MUJOCO_GL=osmesa.
+    video_path: ""
+    # One video frame every N physics steps (10 -> 25 frames per sim second; fewer if the renderer is slow).
+    video_every_n_steps: 10
+    # Video frame size, px.
+    video_width: 320
+    video_height: 240
+    # Publish ground-truth /odom (odom -> base_link, twist in base_link).
+    publish_odom: true
+    # "standing" = home keyframe; "lying" = trunk low, robot_spec.LYING_JOINT_POS.
+    initial_pose: standing
+    # Sim seconds per wall second (ignored in lock-step).
+    realtime_factor: 1.0

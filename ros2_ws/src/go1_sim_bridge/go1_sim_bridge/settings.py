@@ -1,0 +1,59 @@
+"""Parameters of sim_bridge_node: names, types, defaults and validation, without ROS.
+
+config/sim_bridge.yaml carries the same defaults with a comment each; a test keeps the two equal.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import ClassVar
+
+from impaired_loco import model as go1
+
+from go1_sim_bridge.simulator import INITIAL_POSES
+
+
+@dataclass
+class SimBridgeConfig:
+    """Every parameter of the sim bridge, with its default."""
+
+    model_variant: str = "training"  # "training" = the physics the policy was trained on; "full" for sim2sim
+    lockstep: bool = False  # True: advance CONTROL_DECIMATION physics steps per /joint_commands message
+    command_timeout: float = 0.1  # s (sim time) without a command before the motors go to damping
+    min_solver_iterations: int = 10  # raise the Newton iteration cap to at least this (training has 4: diverges lying)
+    viewer: bool = False  # MuJoCo passive viewer window (needs a display)
+    video_path: str = ""  # offscreen video: "<dir>" for PNG frames, "<file>.gif" for a GIF; "" = off
+    video_every_n_steps: int = 10  # one frame every N physics steps (10 -> 25 frames per sim second)
+    video_width: int = 320  # px
+    video_height: int = 240  # px
+    publish_odom: bool = True  # ground-truth /odom (sim only)
+    initial_pose: str = "standing"  # "standing" = home keyframe; "lying" = trunk low, LYING_JOINT_POS
+    realtime_factor: float = 1.0  # sim seconds per wall second (ignored in lock-step)
+
+    # The one parameter a running bridge takes a new value of; the others need a restart.
+    RUNTIME: ClassVar[tuple[str, ...]] = ("command_timeout",)
+
+    def problems(self) -> list[str]:
+        """What is wrong with these values; empty when they are valid."""
+        out = []
+        if self.model_variant not in go1.VARIANTS:
+            out.append(f"model_variant must be one of {', '.join(go1.VARIANTS)}, got '{self.model_variant}'")
+        if self.initial_pose not in INITIAL_POSES:
+            out.append(f"initial_pose must be one of {', '.join(INITIAL_POSES)}, got '{self.initial_pose}'")
+        for name in ("command_timeout", "realtime_factor"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                out.append(f"{name} must be a positive number, got {value}")
+        for name in ("min_solver_iterations", "video_every_n_steps", "video_width", "video_height"):
+            if getattr(self, name) < 1:
+                out.append(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.video_path and Path(self.video_path).suffix not in ("", ".gif"):
+            out.append(f"video_path must be a directory (PNG frames) or a .gif file, got '{self.video_path}'")
+        return out
+
+    @classmethod
+    def defaults(cls) -> dict[str, object]:
+        """Name -> default of every parameter (the node declares exactly these)."""
+        return {f.name: f.default for f in fields(cls)}
