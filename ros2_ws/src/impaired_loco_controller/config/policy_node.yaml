@@ -1,0 +1,26 @@
+# Parameters of policy_node (impaired_loco_controller). The node declares the same names and defaults
+# (impaired_loco_controller/controller.py, ControllerConfig); a test keeps the two equal.
+# Use: --ros-args --params-file config/policy_node.yaml (ros2 run / launch / the project CLI pass it).
+policy_node:
+  ros__parameters:
+    # Policy bundle: a name under policies/ or a directory path. Read at start-up only.
+    policy: go1_fault_aware
+    # true: stand up as soon as joint state arrives, then walk once the stand-up ramp is done.
+    # After any forced damping (stale state, fall) it stays damped: recovery needs ~/stand, ~/walk.
+    autostart: false
+    # s without /cmd_vel before the command falls back to zero (a teleop that died stops the robot).
+    cmd_vel_timeout: 0.5
+    # s without joint state (in walk also IMU and foot contacts) before the node damps. At most 0.1.
+    state_timeout: 0.05
+    # s of the stand-up ramp from the measured pose to the default pose.
+    stand_duration: 2.0
+    # Nudge the 50 Hz grid (<= 0.1 ms per step) so each step runs just after a joint state arrives.
+    align_to_state: true
+    # Torch threads for inference; batch-1 inference is fastest on one and leaves the cores to others.
+    torch_threads: 1
+    # SCHED_FIFO priority of the control thread (needs CAP_SYS_NICE or an rtprio limit); 0 = off.
+    realtime_priority: 0
+    # s between /diagnostics messages.
+    diagnostics_period: 1.0
+    # Path of a CSV with every step's timing, written at exit; empty = off (benchmarks set it).
+    timing_log: ""

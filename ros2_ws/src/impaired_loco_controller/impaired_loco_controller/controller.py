@@ -1,0 +1,435 @@
+"""Core of the policy node, free of ROS: state machine, stand-up ramp, velocity command filter, staleness.
+
+The node (policy_node.py) only moves messages in and out; every decision the robot's safety depends on is
+made here and unit-tested without a ROS graph. Times are seconds on one monotonic clock chosen by the caller
+(the node uses time.perf_counter), so tests can drive the controller with hand-picked times.
+
+States:
+  passive  -> no torque at all (kp = kd = tau = 0): the state the robot powers up in.
+  stand_up -> ramp from the measured pose to robot_spec.DEFAULT_JOINT_POS over `stand_duration` s with the
+              stand gains, then hold the default pose.
+  walk     -> the policy: ObservationPipeline.observe -> bundle.act -> record_action, q = action_to_target.
+  damping  -> kp = 0, kd = DAMPING_KD, tau = 0: the robot sinks slowly. Entered on request or whenever the
+              input the current state needs goes stale or bad; left only by an explicit request.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import time
+from dataclasses import dataclass, field, fields
+from typing import Protocol
+
+import numpy as np
+
+from impaired_loco import robot_spec as spec
+from impaired_loco.observation import OBS_DIM, ObservationPipeline, action_to_target, projected_gravity
+
+
+class Mode(str, enum.Enum):
+    PASSIVE = "passive"
+    STAND_UP = "stand_up"
+    WALK = "walk"
+    DAMPING = "damping"
+
+
+# Service name (~/<name>) -> the state it requests.
+REQUESTS: dict[str, Mode] = {"passive": Mode.PASSIVE, "stand": Mode.STAND_UP, "walk": Mode.WALK, "damp": Mode.DAMPING}
+
+
+@dataclass
+class ControllerConfig:
+    """Every parameter of the policy node, with its default; config/policy_node.yaml carries the same values."""
+
+    policy: str = "go1_fault_aware"  # bundle name under policies/ or a directory path; read at start-up only
+    autostart: bool = False  # stand up as soon as joint state arrives, then walk once the ramp is done
+    cmd_vel_timeout: float = 0.5  # s without /cmd_vel -> zero command
+    state_timeout: float = 0.05  # s without joint state (and, in walk, IMU / foot contacts) -> damping
+    stand_duration: float = 2.0  # s, stand-up ramp from the measured pose to the default pose
+    align_to_state: bool = True  # nudge the 50 Hz grid to run just after a joint state arrives (less latency)
+    torch_threads: int = 1  # batch-1 inference is fastest on one thread and leaves the other cores alone
+    realtime_priority: int = 0  # SCHED_FIFO priority of the control thread; 0 = normal scheduling
+    diagnostics_period: float = 1.0  # s between /diagnostics messages
+    timing_log: str = ""  # CSV of every step's timing, written at exit ("" = off; benchmarks set it)
+
+    # Parameters read at start-up only; the node refuses a later change.
+    STARTUP_ONLY = ("policy", "autostart", "torch_threads", "realtime_priority", "diagnostics_period", "timing_log")
+
+    def problems(self) -> list[str]:
+        """What is wrong with these values, empty when they are valid."""
+        out = []
+        if not self.policy.strip():
+            out.append("policy must name a bundle under policies/ or a directory")
+        for name in ("cmd_vel_timeout", "state_timeout", "stand_duration", "diagnostics_period"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                out.append(f"{name} must be a positive number of seconds, got {value}")
+        if self.state_timeout > 0.1:
+            # The runtime promises damping within 100 ms of the last joint state.
+            out.append(f"state_timeout must be <= 0.1 s, got {self.state_timeout}")
+        if self.torch_threads < 1:
+            out.append(f"torch_threads must be >= 1, got {self.torch_threads}")
+        if not 0 <= self.realtime_priority <= 99:
+            out.append(f"realtime_priority must be 0 (off) .. 99, got {self.realtime_priority}")
+        return out
+
+    @classmethod
+    def defaults(cls) -> dict[str, object]:
+        """Name -> default of every parameter (the node declares exactly these)."""
+        return {f.name: f.default for f in fields(cls)}
+
+
+class Actor(Protocol):
+    """What the controller needs of a policy bundle (impaired_loco.policy_bundle.PolicyBundle)."""
+
+    kp: np.ndarray
+    kd: np.ndarray
+    command_ranges: np.ndarray
+    has_estimator: bool
+
+    def act(self, obs: np.ndarray, history: np.ndarray): ...
+
+
+def warm_up(actor: Actor, history_length: int, calls: int = 5) -> None:
+    """Run the actor a few times on zeros: TorchScript optimises a module on its first calls (tens of ms
+    each), which must happen before the 50 Hz loop, not in its first walk step."""
+    obs, history = np.zeros(OBS_DIM, dtype=np.float32), np.zeros((history_length, OBS_DIM), dtype=np.float32)
+    for _ in range(calls):
+        actor.act(obs, history)
+
+
+@dataclass(frozen=True)
+class JointTargets:
+    """One low-level command, robot order (the fields of impaired_loco_interfaces/JointCommand)."""
+
+    q: np.ndarray
+    dq: np.ndarray
+    kp: np.ndarray
+    kd: np.ndarray
+    tau: np.ndarray
+
+
+def _uniform(q: np.ndarray, kp: float | np.ndarray, kd: float | np.ndarray) -> JointTargets:
+    zeros = np.zeros(spec.NUM_JOINTS)
+    return JointTargets(
+        q=np.asarray(q, dtype=np.float64).copy(), dq=zeros.copy(),
+        kp=np.broadcast_to(np.asarray(kp, dtype=np.float64), (spec.NUM_JOINTS,)).copy(),
+        kd=np.broadcast_to(np.asarray(kd, dtype=np.float64), (spec.NUM_JOINTS,)).copy(), tau=zeros.copy(),
+    )
+
+
+def passive_command(q: np.ndarray) -> JointTargets:
+    """No torque: kp = kd = tau = 0 (q carries the measured pose; it has no effect with kp = 0)."""
+    return _uniform(q, 0.0, 0.0)
+
+
+def damping_command(q: np.ndarray) -> JointTargets:
+    """Pure joint damping: kp = 0, kd = DAMPING_KD, tau = 0."""
+    return _uniform(q, 0.0, spec.DAMPING_KD)
+
+
+@dataclass(frozen=True)
+class StandUpRamp:
+    """Joint targets that move from `start` to the default pose over `duration` s, then stay there.
+
+    The profile is a half cosine: zero target velocity at both ends, so the ramp neither jerks off the
+    ground nor overshoots at the top, and every joint moves monotonically from its start to its goal.
+    """
+
+    start: np.ndarray
+    duration: float
+    goal: np.ndarray = field(default_factory=lambda: spec.DEFAULT_JOINT_POS.copy())
+
+    def progress(self, elapsed: float) -> float:
+        """0 at the start, 1 from `duration` on."""
+        s = min(max(elapsed / self.duration, 0.0), 1.0)
+        return 0.5 * (1.0 - math.cos(math.pi * s))
+
+    def target(self, elapsed: float) -> np.ndarray:
+        return self.start + self.progress(elapsed) * (self.goal - self.start)
+
+    def done(self, elapsed: float) -> bool:
+        return elapsed >= self.duration
+
+
+class CommandStatus(enum.Enum):
+    ACCEPTED = "accepted"
+    CLAMPED = "clamped"
+    REJECTED = "rejected"
+
+
+class VelocityCommandFilter:
+    """The velocity command the policy sees: clamped to the bundle's ranges, zero when bad or stale."""
+
+    def __init__(self, ranges: np.ndarray, timeout: float) -> None:
+        self.ranges = np.asarray(ranges, dtype=np.float64).reshape(3, 2)
+        self.timeout = timeout
+        self._command = np.zeros(3)
+        self._stamp: float | None = None
+
+    def update(self, command: np.ndarray, now: float) -> CommandStatus:
+        """Take (vx, vy, yaw rate) received at `now`.
+
+        A non-finite component rejects the whole message and sets the command to zero: holding the previous
+        command would keep the robot going on input that is known to be broken.
+        """
+        value = np.asarray(command, dtype=np.float64).reshape(3)
+        self._stamp = now
+        if not np.all(np.isfinite(value)):
+            self._command = np.zeros(3)
+            return CommandStatus.REJECTED
+        self._command = np.clip(value, self.ranges[:, 0], self.ranges[:, 1])
+        return CommandStatus.CLAMPED if np.any(self._command != value) else CommandStatus.ACCEPTED
+
+    def is_stale(self, now: float) -> bool:
+        return self._stamp is None or now - self._stamp > self.timeout
+
+    def current(self, now: float) -> np.ndarray:
+        """The command to use at `now`: zero when none arrived within the timeout."""
+        return np.zeros(3) if self.is_stale(now) else self._command.copy()
+
+
+@dataclass(frozen=True)
+class Reading:
+    """One sensor value with the time it was received (the caller's monotonic clock)."""
+
+    value: tuple[np.ndarray, ...]
+    stamp: float
+
+    def age(self, now: float) -> float:
+        return now - self.stamp
+
+
+@dataclass(frozen=True)
+class Sensors:
+    """The latest reading of each input; None until the first one arrives.
+
+    joints: (q, dq); imu: (quat_wxyz, gyro); feet: (foot_force,).
+    """
+
+    joints: Reading | None = None
+    imu: Reading | None = None
+    feet: Reading | None = None
+
+
+def joint_state_to_robot_order(
+    names: list[str], position: np.ndarray, velocity: np.ndarray, index_cache: dict[tuple[str, ...], np.ndarray]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Reorder a JointState into robot order; the message may list the joints in any order.
+
+    Raises:
+        ValueError: when a joint is missing, the arrays are short, or a value is not finite.
+    """
+    key = tuple(names)
+    order = index_cache.get(key)
+    if order is None:
+        lookup = {n: i for i, n in enumerate(names)}
+        missing = [n for n in spec.JOINT_NAMES if n not in lookup]
+        if missing:
+            raise ValueError(f"joint state lacks {', '.join(missing)}")
+        order = np.array([lookup[n] for n in spec.JOINT_NAMES])
+        index_cache[key] = order
+    position, velocity = np.asarray(position, dtype=np.float64), np.asarray(velocity, dtype=np.float64)
+    if len(position) != len(names) or len(velocity) != len(names):
+        raise ValueError(
+            f"joint state has {len(names)} names but {len(position)} positions and {len(velocity)} velocities"
+        )
+    q, dq = position[order], velocity[order]
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
+        raise ValueError("joint state has a non-finite position or velocity")
+    return q, dq
+
+
+def imu_reading(quat_xyzw: tuple[float, float, float, float], gyro: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray]:
+    """(quat_wxyz normalised, gyro) from a ROS Imu's orientation (x, y, z, w) and angular velocity.
+
+    Raises:
+        ValueError: when a value is not finite or the quaternion is degenerate.
+    """
+    x, y, z, w = quat_xyzw
+    quat = np.array([w, x, y, z], dtype=np.float64)
+    gyro_arr = np.asarray(gyro, dtype=np.float64)
+    norm = float(np.linalg.norm(quat))
+    if not (np.all(np.isfinite(quat)) and np.all(np.isfinite(gyro_arr))):
+        raise ValueError("IMU message has a non-finite orientation or angular velocity")
+    if norm < 0.5:
+        raise ValueError(f"IMU orientation is not a unit quaternion (norm {norm:.3f})")
+    return quat / norm, gyro_arr
+
+
+@dataclass(frozen=True)
+class Event:
+    """A state change and why; `unsafe` when the controller forced it (stale input, fall, bad output)."""
+
+    text: str
+    unsafe: bool
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """What one control step produced."""
+
+    command: JointTargets
+    mode: Mode
+    state_stamp: float | None  # receipt time of the joint state the step used
+    inference_time: float | None = None  # s spent in estimator + policy (walk only)
+    action: np.ndarray | None = None
+    status_prob: np.ndarray | None = None
+    latent: np.ndarray | None = None
+    events: tuple[Event, ...] = ()  # state changes since the previous step, one log line each
+
+
+class Controller:
+    """The policy node's decisions, one `step()` per 50 Hz tick; `request()` for operator transitions."""
+
+    def __init__(self, actor: Actor, config: ControllerConfig, clock=None) -> None:
+        self.actor = actor
+        self.config = config
+        self.pipeline = ObservationPipeline(num_envs=1)
+        self.commands = VelocityCommandFilter(actor.command_ranges, config.cmd_vel_timeout)
+        self.mode = Mode.PASSIVE
+        self._autostart_pending = config.autostart
+        self._ramp: StandUpRamp | None = None
+        self._mode_since = 0.0
+        self._pending_events: list[Event] = []
+        self.last_unsafe_reason = ""  # why the controller last forced damping, for diagnostics
+        self._last_q = spec.DEFAULT_JOINT_POS.copy()  # what passive/damping commands carry before any state
+
+    def set_timeouts(self, cmd_vel_timeout: float, state_timeout: float, stand_duration: float) -> None:
+        """Runtime parameter change (validated by the node's on-set callback)."""
+        self.config.cmd_vel_timeout = cmd_vel_timeout
+        self.config.state_timeout = state_timeout
+        self.config.stand_duration = stand_duration
+        self.commands.timeout = cmd_vel_timeout
+
+    def standing(self, now: float) -> bool:
+        """True once the stand-up ramp has reached the default pose."""
+        return self.mode is Mode.STAND_UP and self._ramp is not None and self._ramp.done(now - self._mode_since)
+
+    def _enter(self, mode: Mode, now: float, sensors: Sensors, why: str, unsafe: bool = False) -> None:
+        previous = self.mode
+        self.mode = mode
+        self._mode_since = now
+        if mode is Mode.STAND_UP:
+            # A fresh joint state is guaranteed by the callers; ramp from where the joints really are.
+            q = sensors.joints.value[0]
+            start = np.clip(q, spec.SAFE_POSITION_LOWER, spec.SAFE_POSITION_UPPER)
+            self._ramp = StandUpRamp(start=start, duration=self.config.stand_duration)
+        elif mode is Mode.WALK:
+            # A new walk starts from a fresh history, zero last actions and the gait clock at 0.
+            self.pipeline.reset()
+        self._pending_events.append(Event(f"{previous.value} -> {mode.value}: {why}", unsafe))
+        self.last_unsafe_reason = why if unsafe else ""
+
+    def _fresh(self, reading: Reading | None, now: float) -> bool:
+        return reading is not None and reading.age(now) <= self.config.state_timeout
+
+    def _stale_inputs(self, sensors: Sensors, now: float, mode: Mode) -> list[str]:
+        """The inputs `mode` needs that are missing or older than state_timeout, described for a log line."""
+        needed = [("joint state", sensors.joints)]
+        if mode is Mode.WALK:
+            needed += [("IMU", sensors.imu), ("foot contacts", sensors.feet)]
+        out = []
+        for name, reading in needed:
+            if reading is None:
+                out.append(f"no {name} yet")
+            elif not self._fresh(reading, now):
+                out.append(f"{name} {reading.age(now) * 1e3:.0f} ms old")
+        return out
+
+    def request(self, name: str, sensors: Sensors, now: float) -> tuple[bool, str]:
+        """An operator's transition request (~/passive, ~/stand, ~/walk, ~/damp): (accepted, message).
+
+        Any request ends autostart: from then on the operator is in charge.
+        """
+        if name not in REQUESTS:
+            return False, f"unknown request '{name}'; valid: {', '.join(REQUESTS)}"
+        self._autostart_pending = False
+        target, current = REQUESTS[name], self.mode
+        if target is current:
+            if current is Mode.STAND_UP:
+                return True, "already standing" if self.standing(now) else "already standing up"
+            return True, f"already {current.value}"
+        if target is Mode.DAMPING:
+            self._enter(target, now, sensors, "requested")
+            return True, "damping: kp = 0, kd = DAMPING_KD"
+        if target is Mode.PASSIVE:
+            if current in (Mode.STAND_UP, Mode.WALK):
+                return False, f"refused: passive from {current.value} would drop the robot; call ~/damp first"
+            self._enter(target, now, sensors, "requested")
+            return True, "passive: no torque"
+        if target is Mode.WALK and not self.standing(now):
+            return False, f"refused: walk needs the robot standing (state {current.value}); call ~/stand first"
+        stale = self._stale_inputs(sensors, now, target)
+        if stale:
+            return False, f"refused: {name} needs fresh state ({'; '.join(stale)})"
+        self._enter(target, now, sensors, "requested")
+        if target is Mode.STAND_UP:
+            return True, f"standing up over {self.config.stand_duration:.1f} s"
+        return True, "walking"
+
+    def step(self, sensors: Sensors, now: float) -> StepResult:
+        """One control tick at `now`: safety checks, autostart, then the command of the current state."""
+        if sensors.joints is not None:
+            self._last_q = sensors.joints.value[0]
+
+        if self.mode in (Mode.STAND_UP, Mode.WALK):
+            stale = self._stale_inputs(sensors, now, self.mode)
+            if stale:
+                self._autostart_pending = False  # never re-stand on its own after losing state
+                self._enter(Mode.DAMPING, now, sensors, f"stale input ({'; '.join(stale)}); call ~/stand to recover",
+                            unsafe=True)
+
+        if self._autostart_pending:
+            if self.mode is Mode.PASSIVE and self._fresh(sensors.joints, now):
+                self._enter(Mode.STAND_UP, now, sensors, "autostart: joint state arrived")
+            elif self.standing(now) and not self._stale_inputs(sensors, now, Mode.WALK):
+                self._autostart_pending = False
+                self._enter(Mode.WALK, now, sensors, "autostart: stand-up ramp done")
+
+        if self.mode is Mode.WALK:
+            result = self._walk(sensors, now)
+            if result is not None:
+                return result
+        return self._result(self._fixed_command(now), sensors)
+
+    def _fixed_command(self, now: float) -> JointTargets:
+        if self.mode is Mode.STAND_UP:
+            return _uniform(self._ramp.target(now - self._mode_since), spec.STAND_KP, spec.STAND_KD)
+        if self.mode is Mode.DAMPING:
+            return damping_command(self._last_q)
+        return passive_command(self._last_q)
+
+    def _result(self, command: JointTargets, sensors: Sensors, **extra) -> StepResult:
+        events, self._pending_events = tuple(self._pending_events), []
+        stamp = sensors.joints.stamp if sensors.joints is not None else None
+        return StepResult(command=command, mode=self.mode, state_stamp=stamp, events=events, **extra)
+
+    def _walk(self, sensors: Sensors, now: float) -> StepResult | None:
+        """The policy step; None (after switching to damping) when the robot or the policy output is unsafe."""
+        q, dq = sensors.joints.value
+        quat, gyro = sensors.imu.value
+        (force,) = sensors.feet.value
+        gravity = projected_gravity(quat[None])[0]
+        tilt = math.acos(min(1.0, max(-1.0, -float(gravity[2]))))
+        if tilt > spec.FALL_TILT:
+            self._enter(Mode.DAMPING, now, sensors, f"trunk tilted {math.degrees(tilt):.0f} deg "
+                        f"(> {math.degrees(spec.FALL_TILT):.0f}): fallen; call ~/stand to recover", unsafe=True)
+            return None
+        command = self.commands.current(now)
+        t0 = time.perf_counter()
+        obs = self.pipeline.observe(q[None], dq[None], gyro[None], quat[None], force[None], command[None])
+        out = self.actor.act(obs[0], self.pipeline.history[0])
+        inference = time.perf_counter() - t0
+        if not np.all(np.isfinite(out.action)):
+            self._enter(Mode.DAMPING, now, sensors, "policy produced a non-finite action; call ~/stand to recover",
+                        unsafe=True)
+            return None
+        self.pipeline.record_action(out.action[None])
+        targets = JointTargets(
+            q=action_to_target(out.action), dq=np.zeros(spec.NUM_JOINTS), kp=self.actor.kp.copy(),
+            kd=self.actor.kd.copy(), tau=np.zeros(spec.NUM_JOINTS),
+        )
+        return self._result(targets, sensors, inference_time=inference, action=out.action,
+                            status_prob=out.status_prob, latent=out.latent)

@@ -1,0 +1,364 @@
+"""Unit tests of the policy node's core (controller.py), without ROS."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from impaired_loco import robot_spec as spec
+from impaired_loco.observation import action_to_target
+from impaired_loco.policy_bundle import PolicyBundle, PolicyOutput
+from impaired_loco.train.export import export_random_bundle
+from impaired_loco_controller.controller import (
+    CommandStatus,
+    Controller,
+    ControllerConfig,
+    Mode,
+    Reading,
+    Sensors,
+    StandUpRamp,
+    VelocityCommandFilter,
+    imu_reading,
+    joint_state_to_robot_order,
+    REQUESTS,
+)
+
+PACKAGE = Path(__file__).resolve().parent.parent
+RANGES = np.array([[-1.0, 1.5], [-0.3, 0.3], [-0.5, 0.5]])
+UPRIGHT = np.array([1.0, 0.0, 0.0, 0.0])  # wxyz
+STANDING_FORCE = np.full(4, 30.0)
+DT = spec.CONTROL_DT
+
+
+class FixedActor:
+    """Returns one known action, so the walk command can be checked against action_to_target by hand."""
+
+    def __init__(self, action: np.ndarray, has_estimator: bool = True) -> None:
+        self.action = action
+        self.kp = np.full(spec.NUM_JOINTS, spec.POLICY_KP)
+        self.kd = np.full(spec.NUM_JOINTS, spec.POLICY_KD)
+        self.command_ranges = RANGES
+        self.has_estimator = has_estimator
+        self.calls: list[tuple[np.ndarray, np.ndarray]] = []
+
+    def act(self, obs: np.ndarray, history: np.ndarray) -> PolicyOutput:
+        self.calls.append((obs.copy(), history.copy()))
+        prob = np.zeros(13)
+        prob[0] = 1.0
+        return PolicyOutput(action=self.action.copy(), latent=np.zeros(8), status_prob=prob)
+
+
+def sensors(t: float, q: np.ndarray | None = None, quat: np.ndarray = UPRIGHT, imu_t: float | None = None,
+            feet_t: float | None = None) -> Sensors:
+    """All inputs received at `t` (or at imu_t / feet_t), robot at pose q."""
+    q = spec.LYING_JOINT_POS if q is None else q
+    return Sensors(
+        joints=Reading((np.asarray(q, dtype=float), np.zeros(12)), t),
+        imu=Reading((quat, np.zeros(3)), t if imu_t is None else imu_t),
+        feet=Reading((STANDING_FORCE,), t if feet_t is None else feet_t),
+    )
+
+
+def make(actor=None, **overrides) -> Controller:
+    return Controller(actor or FixedActor(np.zeros(12)), ControllerConfig(**overrides))
+
+
+def stand_up(ctl: Controller, t0: float = 0.0) -> float:
+    """Request stand and run the ramp to its end; returns the time after it."""
+    ok, msg = ctl.request("stand", sensors(t0), t0)
+    assert ok, msg
+    t = t0
+    while t <= t0 + ctl.config.stand_duration + DT:
+        ctl.step(sensors(t, q=spec.DEFAULT_JOINT_POS), t)
+        t += DT
+    assert ctl.standing(t)
+    return t
+
+
+def walking(ctl: Controller) -> float:
+    t = stand_up(ctl)
+    ok, msg = ctl.request("walk", sensors(t), t)
+    assert ok, msg
+    return t
+
+
+# --- parameters -------------------------------------------------------------------------------------------
+def test_yaml_defaults_equal_the_declared_defaults():
+    data = yaml.safe_load((PACKAGE / "config" / "policy_node.yaml").read_text())
+    assert data["policy_node"]["ros__parameters"] == ControllerConfig.defaults()
+
+
+def test_config_problems_name_the_bad_value():
+    assert ControllerConfig().problems() == []
+    problems = ControllerConfig(cmd_vel_timeout=-1.0, state_timeout=0.2, stand_duration=math.nan).problems()
+    assert any("cmd_vel_timeout" in p for p in problems)
+    assert any("state_timeout must be <= 0.1" in p for p in problems)
+    assert any("stand_duration" in p for p in problems)
+
+
+# --- stand-up ramp ----------------------------------------------------------------------------------------
+def test_stand_up_ramp_is_monotonic_and_ends_at_the_default_pose():
+    ramp = StandUpRamp(start=spec.LYING_JOINT_POS.copy(), duration=2.0)
+    times = np.linspace(0.0, 2.5, 251)
+    targets = np.array([ramp.target(t) for t in times])
+    np.testing.assert_allclose(targets[0], spec.LYING_JOINT_POS)
+    np.testing.assert_allclose(ramp.target(2.0), spec.DEFAULT_JOINT_POS, atol=1e-12)
+    np.testing.assert_allclose(targets[-1], spec.DEFAULT_JOINT_POS, atol=1e-12)
+    direction = np.sign(spec.DEFAULT_JOINT_POS - spec.LYING_JOINT_POS)
+    steps = np.diff(targets, axis=0) * direction
+    assert np.all(steps >= -1e-12), "a joint moved backwards during the ramp"
+    assert not ramp.done(1.99) and ramp.done(2.0)
+
+
+def test_stand_command_ramps_from_the_measured_pose_with_stand_gains():
+    ctl = make(stand_duration=1.0)
+    start = spec.LYING_JOINT_POS + 0.05
+    ok, _ = ctl.request("stand", sensors(0.0, q=start), 0.0)
+    assert ok
+    first = ctl.step(sensors(0.0, q=start), 0.0).command
+    np.testing.assert_allclose(first.q, start)
+    np.testing.assert_allclose(first.kp, spec.STAND_KP)
+    np.testing.assert_allclose(first.kd, spec.STAND_KD)
+    np.testing.assert_allclose(first.tau, 0.0)
+    held = ctl.step(sensors(1.5, q=spec.DEFAULT_JOINT_POS), 1.5).command
+    np.testing.assert_allclose(held.q, spec.DEFAULT_JOINT_POS)
+
+
+# --- velocity command -------------------------------------------------------------------------------------
+def test_command_is_clamped_to_the_bundle_ranges():
+    f = VelocityCommandFilter(RANGES, timeout=0.5)
+    assert f.update(np.array([3.0, -1.0, 0.2]), 0.0) is CommandStatus.CLAMPED
+    np.testing.assert_allclose(f.current(0.1), [1.5, -0.3, 0.2])
+    assert f.update(np.array([1.0, 0.0, 0.0]), 0.2) is CommandStatus.ACCEPTED
+    np.testing.assert_allclose(f.current(0.3), [1.0, 0.0, 0.0])
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_non_finite_command_is_rejected_and_treated_as_zero(bad):
+    f = VelocityCommandFilter(RANGES, timeout=0.5)
+    f.update(np.array([1.0, 0.0, 0.0]), 0.0)
+    assert f.update(np.array([bad, 0.0, 0.0]), 0.1) is CommandStatus.REJECTED
+    np.testing.assert_array_equal(f.current(0.2), np.zeros(3))
+
+
+def test_stale_or_missing_command_is_zero():
+    f = VelocityCommandFilter(RANGES, timeout=0.5)
+    np.testing.assert_array_equal(f.current(0.0), np.zeros(3))
+    f.update(np.array([1.0, 0.1, 0.2]), 1.0)
+    np.testing.assert_allclose(f.current(1.5), [1.0, 0.1, 0.2])
+    np.testing.assert_array_equal(f.current(1.51), np.zeros(3))
+
+
+def test_walk_uses_the_filtered_command_in_the_observation():
+    actor = FixedActor(np.zeros(12))
+    ctl = make(actor)
+    t = walking(ctl)
+    ctl.commands.update(np.array([5.0, 0.0, 0.0]), t)
+    ctl.step(sensors(t), t)
+    obs = actor.calls[-1][0]
+    from impaired_loco.observation import COMMAND_SCALE, layout
+
+    command = next(e for e in layout() if e["name"] == "command")
+    np.testing.assert_allclose(obs[command["start"]:command["start"] + 3], np.array([1.5, 0.0, 0.0]) * COMMAND_SCALE)
+
+
+# --- message parsing --------------------------------------------------------------------------------------
+def test_joint_state_is_reordered_by_name():
+    rng = np.random.default_rng(0)
+    perm = rng.permutation(12)
+    names = [spec.JOINT_NAMES[i] for i in perm]
+    q_robot = np.arange(12) * 0.1
+    q, dq = joint_state_to_robot_order(names, q_robot[perm], -q_robot[perm], {})
+    np.testing.assert_allclose(q, q_robot)
+    np.testing.assert_allclose(dq, -q_robot)
+
+
+def test_bad_joint_state_is_refused():
+    names = list(spec.JOINT_NAMES)
+    with pytest.raises(ValueError, match="lacks FR_hip_joint"):
+        joint_state_to_robot_order(names[1:], np.zeros(11), np.zeros(11), {})
+    with pytest.raises(ValueError, match="non-finite"):
+        joint_state_to_robot_order(names, np.full(12, math.nan), np.zeros(12), {})
+    with pytest.raises(ValueError, match="velocities"):
+        joint_state_to_robot_order(names, np.zeros(12), np.zeros(0), {})
+
+
+def test_imu_quaternion_is_converted_to_wxyz_and_checked():
+    quat, gyro = imu_reading((0.0, 0.0, 0.0, 2.0), (0.1, 0.2, 0.3))
+    np.testing.assert_allclose(quat, [1.0, 0.0, 0.0, 0.0])
+    np.testing.assert_allclose(gyro, [0.1, 0.2, 0.3])
+    with pytest.raises(ValueError, match="unit quaternion"):
+        imu_reading((0.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match="non-finite"):
+        imu_reading((0.0, 0.0, 0.0, 1.0), (math.nan, 0.0, 0.0))
+
+
+# --- state machine ----------------------------------------------------------------------------------------
+def test_starts_passive_without_torque():
+    result = make().step(Sensors(), 0.0)
+    assert result.mode is Mode.PASSIVE
+    for gains in (result.command.kp, result.command.kd, result.command.tau):
+        np.testing.assert_array_equal(gains, 0.0)
+
+
+def test_walk_before_standing_is_refused():
+    ctl = make()
+    ok, msg = ctl.request("walk", sensors(0.0), 0.0)
+    assert not ok and "~/stand" in msg and ctl.mode is Mode.PASSIVE
+    ctl.request("stand", sensors(0.0), 0.0)
+    ok, msg = ctl.request("walk", sensors(0.5), 0.5)  # ramp not finished yet
+    assert not ok and ctl.mode is Mode.STAND_UP
+
+
+def test_stand_without_joint_state_is_refused():
+    ctl = make()
+    ok, msg = ctl.request("stand", Sensors(), 0.0)
+    assert not ok and "no joint state" in msg
+    ok, msg = ctl.request("stand", sensors(0.0), 0.2)  # 200 ms old
+    assert not ok and "200 ms old" in msg
+    assert ctl.mode is Mode.PASSIVE
+
+
+def test_passive_from_walk_is_refused_but_damping_then_passive_works():
+    ctl = make()
+    t = walking(ctl)
+    ok, msg = ctl.request("passive", sensors(t), t)
+    assert not ok and "~/damp" in msg and ctl.mode is Mode.WALK
+    assert ctl.request("damp", sensors(t), t)[0] and ctl.mode is Mode.DAMPING
+    assert ctl.request("passive", sensors(t), t)[0] and ctl.mode is Mode.PASSIVE
+
+
+def test_unknown_request_is_refused():
+    ok, msg = make().request("dance", sensors(0.0), 0.0)
+    assert not ok and all(name in msg for name in REQUESTS)
+
+
+def test_walk_command_is_the_policy_target_with_bundle_gains():
+    action = np.linspace(-1.0, 1.0, 12)
+    actor = FixedActor(action)
+    ctl = make(actor)
+    t = walking(ctl)
+    result = ctl.step(sensors(t), t)
+    assert result.mode is Mode.WALK
+    np.testing.assert_allclose(result.command.q, action_to_target(action))
+    np.testing.assert_allclose(result.command.kp, actor.kp)
+    np.testing.assert_allclose(result.command.kd, actor.kd)
+    np.testing.assert_array_equal(result.command.dq, 0.0)
+    np.testing.assert_array_equal(result.command.tau, 0.0)
+    assert result.inference_time is not None and result.inference_time >= 0.0
+
+
+def test_entering_walk_resets_the_observation_history():
+    actor = FixedActor(np.full(12, 0.5))
+    ctl = make(actor)
+    t = walking(ctl)
+    for _ in range(10):
+        ctl.step(sensors(t), t)
+        t += DT
+    ctl.request("damp", sensors(t), t)
+    t = stand_up(ctl, t)
+    ctl.request("walk", sensors(t), t)
+    ctl.step(sensors(t), t)
+    obs, history = actor.calls[-1]
+    np.testing.assert_array_equal(obs[-24:], 0.0)  # last and previous action forgotten
+    np.testing.assert_array_equal(history, np.broadcast_to(obs, history.shape))  # a fresh history
+
+
+def test_stale_joint_state_damps_and_stays_damped():
+    ctl = make(autostart=True)
+    t = walking(ctl)
+    last_state = t
+    result = ctl.step(sensors(last_state), t)
+    assert result.mode is Mode.WALK
+    t = last_state + 0.06  # 60 ms without joint state
+    result = ctl.step(sensors(last_state), t)
+    assert result.mode is Mode.DAMPING
+    np.testing.assert_array_equal(result.command.kp, 0.0)
+    np.testing.assert_array_equal(result.command.kd, spec.DAMPING_KD)
+    assert len(result.events) == 1 and result.events[0].unsafe and "joint state 60 ms old" in result.events[0].text
+    # Fresh state again: still damped, no re-stand on its own (autostart is spent), no second log line.
+    for _ in range(200):
+        t += DT
+        result = ctl.step(sensors(t), t)
+        assert result.mode is Mode.DAMPING and not result.events
+    assert ctl.request("stand", sensors(t), t)[0]
+
+
+def test_state_just_inside_the_timeout_keeps_walking():
+    ctl = make()
+    t = walking(ctl)
+    assert ctl.step(sensors(t), t + 0.049).mode is Mode.WALK
+
+
+def test_stale_imu_or_feet_damps_in_walk():
+    for field in ("imu_t", "feet_t"):
+        ctl = make()
+        t = walking(ctl)
+        result = ctl.step(sensors(t, **{field: t - 0.2}), t)
+        assert result.mode is Mode.DAMPING, field
+
+
+def test_stand_up_ignores_imu_but_not_joint_state():
+    ctl = make()
+    ctl.request("stand", sensors(0.0), 0.0)
+    assert ctl.step(Sensors(joints=sensors(0.5).joints), 0.5).mode is Mode.STAND_UP
+    assert ctl.step(Sensors(joints=sensors(0.5).joints), 0.6).mode is Mode.DAMPING
+
+
+def test_fall_damps():
+    ctl = make()
+    t = walking(ctl)
+    tilted = np.array([math.cos(0.6), math.sin(0.6), 0.0, 0.0])  # 69 deg roll
+    result = ctl.step(sensors(t, quat=tilted), t)
+    assert result.mode is Mode.DAMPING and "tilted 69 deg" in result.events[-1].text
+
+
+def test_non_finite_action_damps():
+    ctl = make(FixedActor(np.full(12, math.nan)))
+    t = walking(ctl)
+    result = ctl.step(sensors(t), t)
+    assert result.mode is Mode.DAMPING
+    np.testing.assert_array_equal(result.command.kp, 0.0)
+
+
+def test_autostart_stands_then_walks():
+    ctl = make(autostart=True, stand_duration=0.5)
+    assert ctl.step(Sensors(), 0.0).mode is Mode.PASSIVE  # nothing to stand from yet
+    t = 0.02
+    result = ctl.step(sensors(t), t)
+    assert result.mode is Mode.STAND_UP and "autostart" in result.events[0].text
+    modes = []
+    while t < 1.0:
+        t += DT
+        modes.append(ctl.step(sensors(t, q=spec.DEFAULT_JOINT_POS), t).mode)
+    assert modes[-1] is Mode.WALK
+    first_walk = modes.index(Mode.WALK)
+    assert first_walk * DT >= 0.5 - DT  # not before the ramp is done
+
+
+def test_a_request_cancels_autostart():
+    ctl = make(autostart=True, stand_duration=0.1)
+    ctl.step(sensors(0.0), 0.0)
+    ctl.request("damp", sensors(0.0), 0.0)
+    for i in range(20):
+        assert ctl.step(sensors(i * DT), i * DT).mode is Mode.DAMPING
+
+
+@pytest.fixture(scope="module")
+def random_bundle(tmp_path_factory) -> PolicyBundle:
+    return PolicyBundle.load(export_random_bundle(tmp_path_factory.mktemp("bundle") / "random"))
+
+
+def test_real_bundle_walks_with_targets_inside_the_safe_limits(random_bundle):
+    ctl = Controller(random_bundle, ControllerConfig())
+    t = walking(ctl)
+    for _ in range(20):
+        result = ctl.step(sensors(t, q=spec.DEFAULT_JOINT_POS), t)
+        assert result.mode is Mode.WALK
+        assert np.all(result.command.q >= spec.SAFE_POSITION_LOWER) and np.all(result.command.q <= spec.SAFE_POSITION_UPPER)
+        assert result.status_prob.shape == (13,) and abs(result.status_prob.sum() - 1.0) < 1e-5
+        t += DT
