@@ -23,5 +23,10 @@ setup(
     description="Policy, joint status estimator, fault injection and trial recording nodes of the impaired-joint Go1 locomotion stack.",
     license="BSD-3-Clause",
     # Console scripts are added by the engineers who write the nodes.
-    entry_points={"console_scripts": []},
+    entry_points={
+        "console_scripts": [
+            "policy_node = impaired_loco_controller.policy_node:main",
+            "teleop_keyboard = impaired_loco_controller.teleop_keyboard:main",
+        ]
+    },
 )

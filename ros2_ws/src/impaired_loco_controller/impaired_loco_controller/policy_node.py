@@ -1,0 +1,354 @@
+"""policy_node: runs the student estimator and the policy at 50 Hz on the robot's state (docs/runtime_controller.md).
+
+Thin ROS wiring around controller.Controller. Subscriptions only store the latest reading with its
+receipt time; the control loop runs on its own thread on absolute deadlines (loop_timing.DeadlineLoop),
+not on an rclpy timer, whose period drifts with the executor's load. It never subscribes to /faults: the
+joint status comes from the estimator.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+import os
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import rclpy
+import torch
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Twist
+from impaired_loco_interfaces.msg import FootContacts, JointCommand, JointStatusEstimate
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Imu, JointState
+from std_srvs.srv import Trigger
+
+from impaired_loco import robot_spec as spec
+from impaired_loco.policy_bundle import BundleError, PolicyBundle
+from impaired_loco_controller.controller import (
+    REQUESTS,
+    CommandStatus,
+    Controller,
+    ControllerConfig,
+    Mode,
+    Reading,
+    Sensors,
+    StepResult,
+    imu_reading,
+    joint_state_to_robot_order,
+    warm_up,
+)
+from impaired_loco_controller.loop_timing import DeadlineLoop, PhaseAligner, RateMeter, RollingStats
+
+# docs/INTERFACES.md: sensor data = best effort, keep last 10; the rest reliable, keep last 10.
+SENSOR_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST, depth=10)
+RELIABLE_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=10)
+STATS_WINDOW = 500  # control steps (10 s) behind each percentile in /diagnostics
+WARN_THROTTLE_S = 1.0
+TIMING_COLUMNS = ("woke", "mode", "period", "lateness", "missed", "state_age", "inference", "latency")
+
+
+class StartupError(RuntimeError):
+    """The node cannot start (bad parameters, missing or mismatched bundle); the message says why."""
+
+
+class PolicyNode(Node):
+    def __init__(self) -> None:
+        super().__init__("policy_node")
+        # The one place parameters are declared: names, defaults and types come from ControllerConfig.
+        for name, default in ControllerConfig.defaults().items():
+            self.declare_parameter(name, default)
+        self.config = ControllerConfig(**{n: self.get_parameter(n).value for n in ControllerConfig.defaults()})
+        problems = self.config.problems()
+        if problems:
+            raise StartupError("invalid parameters: " + "; ".join(problems))
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+
+        torch.set_num_threads(self.config.torch_threads)
+        try:
+            self.bundle = PolicyBundle.load(self.config.policy)
+        except BundleError as exc:
+            raise StartupError(str(exc)) from None
+        warm_up(self.bundle, self.bundle.history_length)
+        self.controller = Controller(self.bundle, self.config)
+        self.get_logger().info(
+            f"loaded bundle '{self.bundle.name}' from {self.bundle.path} "
+            f"(estimator: {'yes' if self.bundle.has_estimator else 'no'}, "
+            f"command ranges vx {self.bundle.command_ranges[0].tolist()} vy {self.bundle.command_ranges[1].tolist()} "
+            f"yaw {self.bundle.command_ranges[2].tolist()}); state passive"
+            + (", autostart on" if self.config.autostart else "")
+        )
+
+        # Lock order: only `_lock` guards the controller (services, /cmd_vel and the control step); sensor
+        # callbacks replace the immutable `_sensors` snapshot, an atomic assignment read by the loop.
+        self._lock = threading.Lock()
+        self._sensors = Sensors()
+        self._joint_index_cache: dict[tuple[str, ...], np.ndarray] = {}
+        self._stats_lock = threading.Lock()
+        self._inference = RollingStats(STATS_WINDOW)
+        self._latency = RollingStats(STATS_WINDOW)
+        self._jitter = RollingStats(STATS_WINDOW)
+        self._rate = RateMeter(time.perf_counter())
+        self._missed_total = 0
+        self._timing_rows: list[tuple] = []
+
+        self._cmd_pub = self.create_publisher(JointCommand, "/joint_commands", SENSOR_QOS)
+        self._status_pub = (
+            self.create_publisher(JointStatusEstimate, "/joint_status", RELIABLE_QOS) if self.bundle.has_estimator else None
+        )
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE_QOS)
+        self.create_subscription(JointState, "/joint_states", self._on_joint_state, SENSOR_QOS)
+        self.create_subscription(Imu, "/imu/data", self._on_imu, SENSOR_QOS)
+        self.create_subscription(FootContacts, "/foot_contacts", self._on_feet, SENSOR_QOS)
+        self.create_subscription(Twist, "/cmd_vel", self._on_cmd_vel, RELIABLE_QOS)
+        for name in REQUESTS:
+            self.create_service(Trigger, f"~/{name}", self._service(name))
+        self.create_timer(self.config.diagnostics_period, self._publish_diagnostics)
+
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._control_loop, name="policy_control", daemon=True)
+
+    # --- parameters -----------------------------------------------------------------------------------
+    def _candidate(self, params: list[Parameter]) -> ControllerConfig:
+        return dataclasses.replace(self.config, **{p.name: p.value for p in params if p.name in ControllerConfig.defaults()})
+
+    def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        frozen = [p.name for p in params if p.name in ControllerConfig.STARTUP_ONLY]
+        if frozen:
+            return SetParametersResult(successful=False, reason=f"{', '.join(frozen)}: read at start-up only; restart the node")
+        problems = self._candidate(params).problems()
+        return SetParametersResult(successful=not problems, reason="; ".join(problems))
+
+    def _apply_parameters(self, params: list[Parameter]) -> None:
+        new = self._candidate(params)
+        with self._lock:
+            # self.config is the controller's config object: one copy of the values.
+            self.controller.set_timeouts(new.cmd_vel_timeout, new.state_timeout, new.stand_duration)
+        self.get_logger().info("parameters changed: " + ", ".join(f"{p.name}={p.value}" for p in params))
+
+    # --- inputs -----------------------------------------------------------------------------------------
+    def _on_joint_state(self, msg: JointState) -> None:
+        stamp = time.perf_counter()
+        try:
+            q, dq = joint_state_to_robot_order(list(msg.name), msg.position, msg.velocity, self._joint_index_cache)
+        except ValueError as exc:
+            # Dropped: the state goes stale and the controller damps; the log says why.
+            self.get_logger().warning(f"ignoring /joint_states: {exc}", throttle_duration_sec=WARN_THROTTLE_S)
+            return
+        self._sensors = dataclasses.replace(self._sensors, joints=Reading((q, dq), stamp))
+
+    def _on_imu(self, msg: Imu) -> None:
+        stamp = time.perf_counter()
+        o, w = msg.orientation, msg.angular_velocity
+        try:
+            value = imu_reading((o.x, o.y, o.z, o.w), (w.x, w.y, w.z))
+        except ValueError as exc:
+            self.get_logger().warning(f"ignoring /imu/data: {exc}", throttle_duration_sec=WARN_THROTTLE_S)
+            return
+        self._sensors = dataclasses.replace(self._sensors, imu=Reading(value, stamp))
+
+    def _on_feet(self, msg: FootContacts) -> None:
+        stamp = time.perf_counter()
+        force = np.asarray(msg.force, dtype=np.float64)
+        if force.shape != (spec.NUM_LEGS,) or not np.all(np.isfinite(force)):
+            self.get_logger().warning(f"ignoring /foot_contacts: force {force.tolist()} is not 4 finite values",
+                                   throttle_duration_sec=WARN_THROTTLE_S)
+            return
+        self._sensors = dataclasses.replace(self._sensors, feet=Reading((force,), stamp))
+
+    def _on_cmd_vel(self, msg: Twist) -> None:
+        value = (msg.linear.x, msg.linear.y, msg.angular.z)
+        with self._lock:
+            status = self.controller.commands.update(np.array(value), time.perf_counter())
+        if status is CommandStatus.REJECTED:
+            self.get_logger().warning(f"rejected /cmd_vel {value}: not finite; using zero command",
+                                   throttle_duration_sec=WARN_THROTTLE_S)
+        elif status is CommandStatus.CLAMPED:
+            self.get_logger().info(f"/cmd_vel {value} clamped to the bundle's command ranges "
+                                   f"{self.bundle.command_ranges.tolist()}", throttle_duration_sec=WARN_THROTTLE_S)
+
+    def _service(self, name: str):
+        def handle(_request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+            with self._lock:
+                response.success, response.message = self.controller.request(name, self._sensors, time.perf_counter())
+            if response.success:
+                self.get_logger().info(f"~/{name}: {response.message}")
+            else:
+                self.get_logger().warning(f"~/{name}: {response.message}")
+            return response
+
+        return handle
+
+    # --- control loop -----------------------------------------------------------------------------------
+    def start(self) -> None:
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=1.0)
+        self._write_timing_log()
+
+    def _set_realtime_priority(self) -> None:
+        priority = self.config.realtime_priority
+        if priority == 0:
+            return
+        try:
+            # On Linux, pid 0 applies the policy to the calling thread only.
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+            self.get_logger().info(f"control thread runs SCHED_FIFO priority {priority}")
+        except (PermissionError, OSError) as exc:
+            self.get_logger().warning(f"cannot set SCHED_FIFO priority {priority} ({exc}); normal scheduling")
+
+    def _control_loop(self) -> None:
+        self._set_realtime_priority()
+        loop = DeadlineLoop(spec.CONTROL_DT)
+        aligner = PhaseAligner() if self.config.align_to_state else None
+        previous_woke: float | None = None
+        loop.start()
+        while not self._stop.is_set():
+            tick = loop.wait()
+            sensors = self._sensors
+            with self._lock:
+                result = self.controller.step(sensors, tick.woke)
+            try:
+                self._cmd_pub.publish(self._command_msg(result))
+                published = time.perf_counter()
+                if self._status_pub is not None and result.status_prob is not None:
+                    self._status_pub.publish(self._status_msg(result))
+            except Exception:
+                # rclpy's SIGINT/SIGTERM handler shuts the context down before spin() returns; publishing
+                # then fails. That is the normal way out, not an error worth a traceback.
+                if not self.context.ok():
+                    return
+                raise
+            for event in result.events:
+                # One call site per severity: rclpy's logger refuses a severity change at the same line.
+                if event.unsafe:
+                    self.get_logger().error(event.text)
+                else:
+                    self.get_logger().info(event.text)
+
+            period = tick.woke - previous_woke if previous_woke is not None else math.nan
+            previous_woke = tick.woke
+            state_age = tick.woke - result.state_stamp if result.state_stamp is not None else math.nan
+            latency = published - result.state_stamp if result.state_stamp is not None else math.nan
+            self._record(tick.woke, result, period, tick.woke - tick.deadline, tick.missed, state_age, latency)
+            if aligner is not None:
+                # The age of the state at the start of the step is what the grid's phase controls.
+                loop.shift(aligner.correction(state_age))
+
+    def _record(self, woke: float, result: StepResult, period: float, lateness: float, missed: int,
+                state_age: float, latency: float) -> None:
+        with self._stats_lock:
+            self._rate.tick()
+            self._missed_total += missed
+            if math.isfinite(period):
+                self._jitter.add(abs(period - spec.CONTROL_DT))
+            if result.inference_time is not None:
+                self._inference.add(result.inference_time)
+                self._latency.add(latency)
+            if self.config.timing_log:
+                inference = result.inference_time if result.inference_time is not None else math.nan
+                self._timing_rows.append((woke, result.mode.value, period, lateness, missed, state_age, inference, latency))
+
+    def _command_msg(self, result: StepResult) -> JointCommand:
+        msg = JointCommand()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        c = result.command
+        msg.q, msg.dq, msg.kp, msg.kd, msg.tau = c.q, c.dq, c.kp, c.kd, c.tau
+        return msg
+
+    def _status_msg(self, result: StepResult) -> JointStatusEstimate:
+        msg = JointStatusEstimate()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        prob = result.status_prob.astype(np.float32)
+        status = int(np.argmax(prob))
+        msg.probability = prob
+        msg.status = status
+        msg.impaired_joint = spec.JOINT_SHORT_NAMES[status - 1] if status > 0 else ""
+        msg.confidence = float(prob[status])
+        msg.latent = result.latent.astype(np.float32).tolist()
+        return msg
+
+    # --- diagnostics ------------------------------------------------------------------------------------
+    def _publish_diagnostics(self) -> None:
+        now = time.perf_counter()
+        with self._stats_lock:
+            rate = self._rate.read(now)
+            values = {
+                "loop_rate_hz": rate,
+                "inference_p50_ms": self._inference.percentile(50) * 1e3,
+                "inference_p99_ms": self._inference.percentile(99) * 1e3,
+                "latency_p99_ms": self._latency.percentile(99) * 1e3,
+                "jitter_p99_ms": self._jitter.percentile(99) * 1e3,
+                "missed_deadlines": self._missed_total,
+            }
+        with self._lock:
+            mode = self.controller.mode
+            reason = self.controller.last_unsafe_reason
+            command = self.controller.commands.current(now)
+        joints = self._sensors.joints
+        state_age = (now - joints.stamp) * 1e3 if joints is not None else math.nan
+        values.update(state=mode.value, state_age_ms=state_age, command=np.round(command, 3).tolist(),
+                      policy=self.bundle.name)
+        status = DiagnosticStatus(name="policy_node: control loop", hardware_id=self.bundle.name)
+        if reason:
+            status.level, status.message = DiagnosticStatus.ERROR, f"damping: {reason}"
+        elif joints is None:
+            status.level, status.message = DiagnosticStatus.WARN, "waiting for /joint_states"
+        elif mode is not Mode.PASSIVE and math.isfinite(rate) and rate < 0.98 / spec.CONTROL_DT:
+            status.level, status.message = DiagnosticStatus.WARN, f"control loop at {rate:.1f} Hz"
+        else:
+            status.level, status.message = DiagnosticStatus.OK, mode.value
+        status.values = [KeyValue(key=k, value=f"{v:.3f}" if isinstance(v, float) else str(v)) for k, v in values.items()]
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(msg)
+
+    def _write_timing_log(self) -> None:
+        if not self.config.timing_log:
+            return
+        path = Path(self.config.timing_log)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with self._stats_lock, path.open("w", newline="") as fh:
+            writer = csv.writer(fh)
+            writer.writerow(TIMING_COLUMNS)
+            writer.writerows(self._timing_rows)
+        # print, not the ROS logger: this runs after a signal has already shut the ROS context down.
+        print(f"policy_node: wrote {len(self._timing_rows)} step timings to {path}", file=sys.stderr)
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args)
+    node: PolicyNode | None = None
+    code = 0
+    try:
+        node = PolicyNode()
+        node.start()
+        rclpy.spin(node)
+    except StartupError as exc:
+        # No traceback: the operator needs the reason and what to do, the stack is no use to them.
+        print(f"policy_node: cannot start: {exc}", file=sys.stderr)
+        code = 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.stop()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
