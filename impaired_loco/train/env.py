@@ -42,6 +42,7 @@ class EnvConfig:
     command_ranges: tuple[tuple[float, float], ...] = ((-1.0, 1.5), (-0.3, 0.3), (-0.5, 0.5))
     forward_focus_range: tuple[float, float] = (0.7, 1.3)  # m/s, U()
     command_resample_s: float = 10.0
+    reset_velocity: float = 0.3  # m/s, U(-v, v) trunk velocity at reset
     zero_command_prob: float = 0.05
     # Domain randomization.
     friction_range: tuple[float, float] = (0.3, 1.25)  # U(), foot friction
@@ -65,9 +66,8 @@ class EnvConfig:
 
 def restitution_to_damping_ratio(e: np.ndarray) -> np.ndarray:
     """Contact damping ratio whose bounce has coefficient of restitution e (e = 0 gives 1: no bounce)."""
-    e = np.clip(e, 1e-6, 0.99)
-    log_e = np.log(e)
-    return np.minimum(1.0, -log_e / np.sqrt(np.pi**2 + log_e**2))
+    log_e = np.log(np.clip(e, 1e-12, 0.99))
+    return np.where(e <= 0.0, 1.0, np.minimum(1.0, -log_e / np.sqrt(np.pi**2 + log_e**2)))
 
 
 @dataclass
@@ -138,7 +138,9 @@ class Go1MaskingEnv:
         self._warmstart = np.zeros((n, self.base_model.nv))
         self.episode_length_buf = self.buf.episode_step
         self._obs = None
-        self._critic_extra = None
+        # Evaluation pins every env's scenario (mask, mode, onset step) and command instead of drawing them.
+        self.fixed_scenarios: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self.fixed_command: np.ndarray | None = None
         self.reset(np.arange(n), spread_episode_steps=True)
         self._simulate(np.tile(spec.DEFAULT_JOINT_POS, (n, 1)))
         self._obs = self._observe()
@@ -197,8 +199,10 @@ class Go1MaskingEnv:
         qpos[:, 3] = np.cos(yaw / 2)
         qpos[:, 6] = np.sin(yaw / 2)
         qpos[:, self.ids.qpos_joints] += rng.uniform(-0.1, 0.1, (n, spec.NUM_JOINTS))
-        qvel[:, :3] = rng.uniform(-0.3, 0.3, (n, 3))
-        if cfg.masking:
+        qvel[:, :3] = rng.uniform(-cfg.reset_velocity, cfg.reset_velocity, (n, 3))
+        if self.fixed_scenarios is not None:
+            masks, modes, onset = (a[env_ids].copy() for a in self.fixed_scenarios)
+        elif cfg.masking:
             masks, modes, onset = scenarios.draw_scenarios(
                 rng, n, self.level, self.max_episode_length, cfg.p_onset_at_reset, self.dt
             )
@@ -238,8 +242,16 @@ class Go1MaskingEnv:
         b.push_countdown[env_ids] = rng.integers(1, int(cfg.push_interval_s / self.dt), n)
         self.pipeline.reset(env_ids)
 
+    def restart(self) -> None:
+        """Reset every env now (evaluation: after pinning scenarios and commands) and observe."""
+        self.reset(np.arange(self.num_envs))
+        self._simulate(np.tile(spec.DEFAULT_JOINT_POS, (self.num_envs, 1)))
+        self._obs = self._observe()
+
     def _sample_commands(self, n: int) -> np.ndarray:
         cfg, rng = self.cfg, self.rng
+        if self.fixed_command is not None:
+            return np.tile(self.fixed_command, (n, 1))
         cmd = np.stack([rng.uniform(lo, hi, n) for lo, hi in cfg.command_ranges], axis=1)
         focus = rng.random(n) < 0.5
         cmd[focus, 0] = rng.uniform(*cfg.forward_focus_range, int(focus.sum()))

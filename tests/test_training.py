@@ -1,0 +1,159 @@
+"""Training pieces: GAE oracle, rewards table, curriculum, scenarios, the masking env, bundles, smoke run."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from impaired_loco import policy_bundle
+from impaired_loco import robot_spec as spec
+from impaired_loco.faults import FaultMode
+from impaired_loco.train import rewards, scenarios
+from impaired_loco.train.env import EnvConfig, Go1MaskingEnv, restitution_to_damping_ratio
+from impaired_loco.train.export import export_random_bundle
+from impaired_loco.train.ppo import compute_gae
+
+
+def test_gae_matches_hand_computation():
+    # Two steps, one env, gamma 0.5, lambda 0.5, episode ends after step 1.
+    rewards_ = torch.tensor([[1.0], [2.0]])
+    values = torch.tensor([[0.5], [1.0]])
+    dones = torch.tensor([[False], [True]])
+    returns, adv = compute_gae(rewards_, values, dones, torch.tensor([3.0]), gamma=0.5, lam=0.5)
+    # t=1: delta = 2 - 1 = 1 (done: no bootstrap); A1 = 1.
+    # t=0: delta = 1 + 0.5 * 1.0 - 0.5 = 1.0; A0 = 1.0 + 0.25 * 1 = 1.25.
+    np.testing.assert_allclose(adv[:, 0], [1.25, 1.0])
+    np.testing.assert_allclose(returns[:, 0], [1.75, 2.0])
+
+
+def test_reward_weights_and_terms_have_the_same_keys():
+    assert set(rewards.WEIGHTS) == set(rewards.TERMS)
+    assert rewards.GAIT_TERMS <= set(rewards.WEIGHTS)
+
+
+def test_gait_terms_count_only_in_normal_scenarios():
+    n = 2
+    r = rewards.RewardInputs(
+        command=np.tile([1.0, 0, 0], (n, 1)), base_lin_vel=np.tile([1.0, 0, 0], (n, 1)), base_ang_vel=np.zeros((n, 3)),
+        gravity=np.tile([0, 0, -1.0], (n, 1)), torques=np.zeros((n, 12)), action=np.zeros((n, 12)),
+        last_action=np.zeros((n, 12)), joint_pos_error=np.zeros((n, 12)), first_contact=np.zeros((n, 4), bool),
+        air_time=np.zeros((n, 4)), foot_force=np.zeros((n, 4)), foot_vel_xy=np.zeros((n, 4)),
+        foot_height=np.full((n, 4), 0.2), desired_contact=np.full((n, 4), 0.5), swing_progress=np.ones((n, 4)),
+    )
+    total, parts = rewards.compute(r, normal=np.array([True, False]), dt=0.02)
+    for name in rewards.GAIT_TERMS:
+        assert parts[name][1] == 0.0
+        assert parts[name][0] != 0.0
+    assert total[0] != total[1]
+
+
+def test_curriculum_levels_follow_the_papers_order():
+    assert list(scenarios.level_masks(0)) == [0]
+    knees = [j + 1 for j in spec.joint_type_indices("calf")]
+    assert list(scenarios.level_masks(1)) == [0] + knees
+    assert len(scenarios.level_masks(3)) == 13
+
+
+def test_curriculum_advances_only_after_window_and_threshold():
+    cur = scenarios.Curriculum(thresholds=(1.0, 2.0, 3.0), window=3, min_iterations=5)
+    for _ in range(4):
+        assert not cur.update(5.0)
+    assert cur.update(5.0) and cur.level == 1
+    for _ in range(10):
+        cur.update(1.5)
+    assert cur.level == 1  # 1.5 does not pass the level-1 threshold of 2.0
+    state = cur.state_dict()
+    other = scenarios.Curriculum(thresholds=(1.0, 2.0, 3.0), window=3, min_iterations=5)
+    other.load_state_dict(state)
+    assert other.level == 1 and other.average == pytest.approx(1.5)
+
+
+def test_final_level_draws_all_conditions_about_equally():
+    rng = np.random.default_rng(0)
+    masks, modes, onset = scenarios.draw_scenarios(rng, 26000, 3, 1000, 0.5, 0.02)
+    counts = np.bincount(masks, minlength=13)
+    assert counts.min() > 0.9 * 2000 and counts.max() < 1.1 * 2000
+    assert np.all(modes[masks == 0] == FaultMode.NORMAL) and np.all(onset[masks == 0] == -1)
+    faulty = masks > 0
+    assert set(np.unique(modes[faulty])) == {FaultMode.ZERO_TORQUE, FaultMode.LOCKED}
+    assert 0.4 < np.mean(onset[faulty] == 0) < 0.6 and np.all(onset[faulty] < 750)
+
+
+def test_restitution_substitute_mapping():
+    assert restitution_to_damping_ratio(np.array([0.0]))[0] == pytest.approx(1.0)
+    zeta = restitution_to_damping_ratio(np.array([0.4]))[0]
+    assert np.exp(-zeta * np.pi / np.sqrt(1 - zeta**2)) == pytest.approx(0.4, rel=1e-6)
+
+
+@pytest.fixture(scope="module")
+def small_env():
+    env = Go1MaskingEnv(EnvConfig(num_envs=8, seed=3))
+    yield env
+    env.close()
+
+
+def test_env_step_shapes_and_privileged_kept_apart(small_env):
+    obs, rew, done, extras = small_env.step(torch.zeros(8, 12))
+    assert obs["obs"].shape == (8, 65) and obs["history"].shape == (8, 30, 65)
+    assert obs["priv"].shape[1] == 16 and rew.shape == (8,) and done.shape == (8,)
+    assert "time_outs" in extras
+    # The actor observation is exactly what the shared builder made; privileged state lives elsewhere.
+    np.testing.assert_array_equal(obs["obs"].numpy(), small_env.pipeline.history[:, -1])
+
+
+def test_pinned_faults_act_on_the_actuators(small_env):
+    env = small_env
+    knee = spec.resolve_joint("FL_calf").index
+    masks = np.array([0, knee + 1, knee + 1, 0, 0, 0, 0, 0])
+    modes = np.array([0, FaultMode.ZERO_TORQUE, FaultMode.LOCKED, 0, 0, 0, 0, 0])
+    env.fixed_scenarios = (masks, modes, np.where(masks > 0, 3, -1))
+    env.fixed_command = np.array([1.0, 0, 0])
+    env.restart()
+    for _ in range(2):
+        env.step(torch.zeros(8, 12))
+    assert env.buf.mask.tolist()[:3] == [0, 0, 0]
+    env.step(torch.zeros(8, 12))  # the onset: after 3 policy steps the fault acts on the next physics step
+    q_at_onset = env.buf.state[2, 1:20][env.ids.qpos_joints[knee]]
+    assert env.buf.mask.tolist()[:3] == [0, knee + 1, knee + 1]
+    assert env.models[1].actuator_gainprm[knee, 0] == 0.0 and np.all(env.models[1].actuator_biasprm[knee, :3] == 0)
+    assert env.models[2].actuator_gainprm[knee, 0] == spec.LOCK_KP
+    assert env.buf.lock_angle[2] == pytest.approx(q_at_onset)
+    priv = env.privileged()
+    assert priv[1, 2 + knee + 1] == 1.0 and priv[1, -1] == 0.0 and priv[2, -1] == 1.0
+    env.fixed_scenarios = None
+    env.fixed_command = None
+
+
+def test_bundle_roundtrip_and_contract_check(tmp_path):
+    path = export_random_bundle(tmp_path / "rand")
+    bundle = policy_bundle.PolicyBundle.load(path)
+    out = bundle.act(np.zeros(65), np.zeros((30, 65)))
+    assert out.action.shape == (12,) and np.all(np.isfinite(out.action))
+    assert out.status_prob.shape == (13,) and out.status_prob.sum() == pytest.approx(1.0, abs=1e-5)
+    meta = json.loads((path / "metadata.json").read_text())
+    meta["joint_names"] = list(reversed(meta["joint_names"]))
+    (path / "metadata.json").write_text(json.dumps(meta))
+    with pytest.raises(policy_bundle.BundleError, match="joint_names"):
+        policy_bundle.PolicyBundle.load(path)
+    with pytest.raises(policy_bundle.BundleError, match="no policy bundle"):
+        policy_bundle.PolicyBundle.load(tmp_path / "missing")
+
+
+def test_smoke_training_run_exports_a_working_bundle(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "impaired_loco.train.cli", "train", "--smoke", "--no-progress", "--name", "smoke",
+         "--log-dir", str(tmp_path)],
+        capture_output=True, text=True, timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "smoke ok" in proc.stdout
+    assert (tmp_path / "smoke" / "latest.pt").is_file()
+    resumed = subprocess.run(
+        [sys.executable, "-m", "impaired_loco.train.cli", "train", "--smoke", "--no-progress", "--name", "smoke",
+         "--log-dir", str(tmp_path), "--resume"],
+        capture_output=True, text=True, timeout=300,
+    )
+    assert resumed.returncode == 0 and "nothing to do" in resumed.stdout
