@@ -23,5 +23,5 @@ setup(
     description="MuJoCo simulation of the Unitree Go1 behind the same ROS 2 interface as the real robot.",
     license="BSD-3-Clause",
     # Console scripts are added by the engineers who write the nodes.
-    entry_points={"console_scripts": []},
+    entry_points={"console_scripts": ["sim_bridge_node = go1_sim_bridge.sim_bridge_node:main"]},
 )

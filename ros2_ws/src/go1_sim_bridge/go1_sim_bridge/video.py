@@ -28,6 +28,8 @@ QUEUE_DEPTH: int = 4
 CAMERA_DISTANCE: float = 1.2  # m
 CAMERA_AZIMUTH: float = 135.0  # deg
 CAMERA_ELEVATION: float = -20.0  # deg
+# The model has no meshes: the robot is drawn by its collision primitives, in geom group 3 (hidden by default).
+ROBOT_GEOM_GROUP: int = 3
 
 
 class VideoRecorder:
@@ -87,12 +89,15 @@ class VideoRecorder:
         camera.type = mujoco.mjtCamera.mjCAMERA_TRACKING
         camera.trackbodyid = self._model.body(spec.TRUNK_BODY).id
         camera.distance, camera.azimuth, camera.elevation = CAMERA_DISTANCE, CAMERA_AZIMUTH, CAMERA_ELEVATION
+        options = mujoco.MjvOption()
+        options.geomgroup[ROBOT_GEOM_GROUP] = 1
         try:
             while (item := self._queue.get()) is not None:
                 sim_time, qpos = item
                 data.qpos[:] = qpos
                 mujoco.mj_kinematics(self._model, data)
-                renderer.update_scene(data, camera)
+                mujoco.mj_comPos(self._model, data)  # the tracking camera looks at the trunk's subtree centre of mass
+                renderer.update_scene(data, camera, scene_option=options)
                 image = Image.fromarray(renderer.render())
                 if self._gif:
                     # Palette images are a third of the size of RGB ones: the GIF is held in memory until close.

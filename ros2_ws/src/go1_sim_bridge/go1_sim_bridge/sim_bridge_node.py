@@ -1,0 +1,348 @@
+"""sim_bridge_node: the simulated Go1 behind the same topics as the real robot (docs/INTERFACES.md).
+
+Thin ROS wiring around go1_sim_bridge.simulator: the physics runs on its own thread (PhysicsLoop) and publishes
+the robot's state after every physics step; ROS callbacks only hand commands and faults to the simulator.
+
+Subscribes /joint_commands (JointCommand), /faults (FaultState, transient local).
+Publishes at every physics step /joint_states, /imu/data, /foot_contacts, /odom (ground truth, `publish_odom`),
+/clock (when use_sim_time); /diagnostics at 1 Hz.
+"""
+
+from __future__ import annotations
+
+import os
+
+# Offscreen rendering needs a GL backend chosen before mujoco is first imported; without a display that is
+# OSMesa (CPU). The passive viewer opens its own GLFW window and does not use this.
+if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+    os.environ.setdefault("MUJOCO_GL", "osmesa")
+
+import dataclasses  # noqa: E402
+import signal  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from types import FrameType  # noqa: E402
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+import rclpy  # noqa: E402
+from builtin_interfaces.msg import Time  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402
+from impaired_loco_interfaces.msg import FaultState, FootContacts, JointCommand  # noqa: E402
+from nav_msgs.msg import Odometry  # noqa: E402
+from rcl_interfaces.msg import SetParametersResult  # noqa: E402
+from rclpy.clock import Clock, ClockType  # noqa: E402
+from rclpy.executors import ExternalShutdownException  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from rclpy.signals import SignalHandlerOptions  # noqa: E402
+from rosgraph_msgs.msg import Clock as ClockMsg  # noqa: E402
+from sensor_msgs.msg import Imu, JointState  # noqa: E402
+
+from impaired_loco import robot_spec as spec  # noqa: E402
+from impaired_loco.faults import describe_faults  # noqa: E402
+
+from go1_sim_bridge.settings import SimBridgeConfig  # noqa: E402
+from go1_sim_bridge.simulator import Go1Simulator, JointTargets, PhysicsLoop, RtfMeter, SimState  # noqa: E402
+from go1_sim_bridge.video import ROBOT_GEOM_GROUP, VideoRecorder  # noqa: E402
+
+# QoS of docs/INTERFACES.md.
+SENSOR_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT,
+    durability=DurabilityPolicy.VOLATILE,
+)
+FAULTS_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE)
+DIAGNOSTICS_DEPTH = 10
+
+DIAGNOSTICS_PERIOD = 1.0  # s (wall clock: diagnostics keep coming while a lock-step sim waits)
+RTF_LOG_PERIOD = 10.0  # s between real-time-factor log lines
+RTF_WARN_FRACTION = 0.9  # WARN on /diagnostics when the sim runs below this fraction of the target pace
+VIEWER_SYNC_STEPS = 4  # sync the viewer every 4 physics steps (62.5 Hz)
+ODOM_FRAME, BASE_FRAME, IMU_FRAME = "odom", "base_link", "imu"
+
+
+class StartupError(RuntimeError):
+    """The bridge cannot start (bad parameters, no display for the viewer); the message says why."""
+
+
+def _stamp(seconds: float) -> Time:
+    sec = int(seconds // 1)
+    return Time(sec=sec, nanosec=min(int(round((seconds - sec) * 1e9)), 999_999_999))
+
+
+class SimBridgeNode(Node):
+    def __init__(self) -> None:
+        super().__init__("sim_bridge")
+        # The one place parameters are declared: names, types and defaults come from SimBridgeConfig.
+        for name, default in SimBridgeConfig.defaults().items():
+            self.declare_parameter(name, default)
+        self.config = SimBridgeConfig(**{n: self.get_parameter(n).value for n in SimBridgeConfig.defaults()})
+        problems = self.config.problems()
+        if problems:
+            raise StartupError("invalid parameters: " + "; ".join(problems))
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+        self.sim_time = bool(self.get_parameter("use_sim_time").value)
+
+        self.sim = Go1Simulator(
+            self.config.model_variant, self.config.initial_pose, self.config.command_timeout,
+            self.config.min_solver_iterations,
+        )
+        mujoco.set_mju_user_warning(lambda text: self.get_logger().warning(f"MuJoCo: {text.strip()}"))
+
+        self._joint_pub = self.create_publisher(JointState, "/joint_states", SENSOR_QOS)
+        self._imu_pub = self.create_publisher(Imu, "/imu/data", SENSOR_QOS)
+        self._feet_pub = self.create_publisher(FootContacts, "/foot_contacts", SENSOR_QOS)
+        self._odom_pub = self.create_publisher(Odometry, "/odom", SENSOR_QOS) if self.config.publish_odom else None
+        self._clock_pub = self.create_publisher(ClockMsg, "/clock", CLOCK_QOS) if self.sim_time else None
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_DEPTH)
+        self.create_subscription(JointCommand, "/joint_commands", self._on_command, SENSOR_QOS)
+        self.create_subscription(FaultState, "/faults", self._on_faults, FAULTS_QOS)
+        self._init_messages()
+
+        self._viewer = self._open_viewer() if self.config.viewer else None
+        self._video = None
+        if self.config.video_path:
+            self._video = VideoRecorder(
+                self.sim.model, self.config.video_path, self.config.video_every_n_steps,
+                self.config.video_width, self.config.video_height,
+            )
+        self.loop = PhysicsLoop(
+            self.sim, self._publish_state, lockstep=self.config.lockstep,
+            realtime_factor=self.config.realtime_factor, on_event=self._on_event, on_error=self._on_physics_error,
+        )
+        self._rtf = RtfMeter()
+        self._last_rtf: float | None = None
+        self._last_rtf_log = time.monotonic()
+        self._command_problem: str | None = None
+        wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics, clock=wall)
+
+        self.loop.start()
+        pace = "lock-step (5 physics steps per command)" if self.config.lockstep else (
+            f"real time x{self.config.realtime_factor}")
+        self.get_logger().info(
+            f"Go1 '{self.config.model_variant}' model, {self.config.initial_pose}, physics {1 / spec.PHYSICS_DT:.0f} Hz "
+            f"in {pace}; {'sim' if self.sim_time else 'wall'}-clock stamps; no command yet: damping "
+            f"(kd {spec.DAMPING_KD}) until /joint_commands arrive"
+        )
+
+    # --- parameters ---------------------------------------------------------------------------------------
+    def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        frozen = [p.name for p in params if p.name in SimBridgeConfig.defaults() and p.name not in SimBridgeConfig.RUNTIME]
+        if frozen:
+            return SetParametersResult(successful=False, reason=f"read at start-up only: {', '.join(frozen)}")
+        known = {p.name: p.value for p in params if p.name in SimBridgeConfig.defaults()}
+        problems = dataclasses.replace(self.config, **known).problems()
+        return SetParametersResult(successful=not problems, reason="; ".join(problems))
+
+    def _apply_parameters(self, params: list[Parameter]) -> None:
+        known = {p.name: p.value for p in params if p.name in SimBridgeConfig.defaults()}
+        if known:
+            self.config = dataclasses.replace(self.config, **known)
+            self.sim.command_timeout = self.config.command_timeout
+            self.get_logger().info("parameters changed: " + ", ".join(f"{k}={v}" for k, v in known.items()))
+
+    # --- inputs -------------------------------------------------------------------------------------------
+    def _on_command(self, msg: JointCommand) -> None:
+        targets = JointTargets(
+            np.array(msg.q, dtype=np.float64), np.array(msg.dq, dtype=np.float64),
+            np.array(msg.kp, dtype=np.float64), np.array(msg.kd, dtype=np.float64),
+            np.array(msg.tau, dtype=np.float64),
+        )
+        problem = self.loop.submit(targets)
+        if problem is not None and problem != self._command_problem:
+            self.get_logger().error(f"refused /joint_commands: {problem}; motors in damping until a valid one")
+        elif problem is None and self._command_problem is not None:
+            self.get_logger().info("valid /joint_commands again")
+        self._command_problem = problem
+
+    def _on_faults(self, msg: FaultState) -> None:
+        mode, lock = np.array(msg.mode, dtype=np.uint8), np.array(msg.lock_position, dtype=np.float64)
+        before = describe_faults(*self.sim.faults)
+        problem = self.sim.set_faults(mode, lock)
+        if problem is not None:
+            self.get_logger().error(f"refused /faults: {problem}; keeping {before}", throttle_duration_sec=1.0)
+            return
+        now = describe_faults(mode, lock)
+        if now != before:  # /faults also repeats at 2 Hz: log changes only
+            self.get_logger().info(f"faults in force: {now}")
+
+    def _on_event(self, message: str) -> None:
+        # One call site per severity: rclpy refuses to log from one site at two severities.
+        if "following commands" in message:
+            self.get_logger().info(message)
+        else:
+            self.get_logger().warning(message)
+
+    def _on_physics_error(self, err: Exception) -> None:
+        if rclpy.ok(context=self.context):  # during shutdown publishing fails by design: not worth a word
+            self.get_logger().error(f"physics thread stopped: {type(err).__name__}: {err}")
+
+    # --- outputs ------------------------------------------------------------------------------------------
+    def _init_messages(self) -> None:
+        # Messages are reused at 250 Hz; publish() serializes them at once.
+        self._joint_msg = JointState()
+        self._joint_msg.name = list(spec.JOINT_NAMES)
+        self._imu_msg = Imu()
+        self._imu_msg.header.frame_id = IMU_FRAME
+        self._feet_msg = FootContacts()
+        self._odom_msg = Odometry()
+        self._odom_msg.header.frame_id = ODOM_FRAME
+        self._odom_msg.child_frame_id = BASE_FRAME
+        self._clock_msg = ClockMsg()
+
+    def _publish_state(self, state: SimState) -> None:
+        stamp = _stamp(state.time) if self.sim_time else self.get_clock().now().to_msg()
+        try:
+            if self._clock_pub is not None:
+                self._clock_msg.clock = stamp
+                self._clock_pub.publish(self._clock_msg)
+            j = self._joint_msg
+            j.header.stamp = stamp
+            j.position, j.velocity, j.effort = state.q.tolist(), state.dq.tolist(), state.tau.tolist()
+            self._joint_pub.publish(j)
+
+            imu = self._imu_msg
+            imu.header.stamp = stamp
+            w, x, y, z = state.quat_wxyz
+            imu.orientation.w, imu.orientation.x, imu.orientation.y, imu.orientation.z = w, x, y, z
+            av, la = imu.angular_velocity, imu.linear_acceleration
+            av.x, av.y, av.z = state.gyro
+            la.x, la.y, la.z = state.acc
+            self._imu_pub.publish(imu)
+
+            feet = self._feet_msg
+            feet.header.stamp = stamp
+            feet.force = state.foot_force
+            feet.contact = state.contact.tolist()
+            self._feet_pub.publish(feet)
+
+            if self._odom_pub is not None:
+                odom = self._odom_msg
+                odom.header.stamp = stamp
+                pose, twist = odom.pose.pose, odom.twist.twist
+                pose.position.x, pose.position.y, pose.position.z = state.base_pos
+                pose.orientation.w, pose.orientation.x, pose.orientation.y, pose.orientation.z = w, x, y, z
+                twist.linear.x, twist.linear.y, twist.linear.z = state.base_lin_vel
+                twist.angular.x, twist.angular.y, twist.angular.z = state.base_ang_vel
+                self._odom_pub.publish(odom)
+        except Exception:
+            if rclpy.ok(context=self.context):
+                raise
+            return  # the context went down under us (Ctrl-C): the loop is being stopped
+        if self._viewer is not None and state.step % VIEWER_SYNC_STEPS == 0 and self._viewer.is_running():
+            with self._viewer.lock():
+                self._viewer.sync()
+        if self._video is not None:
+            self._video.offer(state.step, state.time, self.sim.data.qpos)
+
+    def _open_viewer(self):
+        # MuJoCo's viewer exits the process from C when GLFW finds no display: check first, and say so.
+        if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+            raise StartupError("viewer: true needs a display (DISPLAY is not set); use video_path for headless runs")
+        import mujoco.viewer
+
+        try:
+            viewer = mujoco.viewer.launch_passive(self.sim.model, self.sim.data)
+        except Exception as err:
+            raise StartupError(f"viewer: true, but the MuJoCo viewer cannot open: {err}") from err
+        with viewer.lock():
+            viewer.opt.geomgroup[ROBOT_GEOM_GROUP] = 1  # the robot's primitives (the model has no meshes)
+        return viewer
+
+    def _publish_diagnostics(self) -> None:
+        sim = self.sim
+        rtf = self._rtf.sample(sim.time, time.monotonic())
+        if rtf is not None:
+            self._last_rtf = rtf
+        age = sim.command_age()
+        mode, lock = sim.faults
+        faults = describe_faults(mode, lock)
+        status = DiagnosticStatus(name="sim_bridge: physics", hardware_id="go1_sim")
+        target = self.config.realtime_factor
+        if self.loop.error is not None:
+            status.level, status.message = DiagnosticStatus.ERROR, f"physics stopped: {self.loop.error}"
+        elif not self.config.lockstep and self._last_rtf is not None and self._last_rtf < RTF_WARN_FRACTION * target:
+            status.level, status.message = DiagnosticStatus.WARN, f"slower than real time: rtf {self._last_rtf:.2f}"
+        else:
+            status.level = DiagnosticStatus.OK
+            status.message = "damping (no fresh command)" if sim.damping else "following commands"
+        values = {
+            "rtf": "nan" if self._last_rtf is None else f"{self._last_rtf:.3f}",
+            "realtime_factor_target": f"{target}",
+            "steps": str(sim.steps),
+            "sim_time": f"{sim.time:.3f}",
+            "command_age": "inf" if not np.isfinite(age) else f"{age:.3f}",
+            "damping": str(sim.damping).lower(),
+            "active_faults": faults,
+            "model_variant": self.config.model_variant,
+            "lockstep": str(self.config.lockstep).lower(),
+            "deadline_resyncs": str(self.loop.clock.resyncs),
+            "divergences": str(sim.divergences),
+        }
+        if self._video is not None:
+            values["video_frames"] = str(self._video.frames_written)
+            values["video_frames_dropped"] = str(self._video.frames_dropped)
+            if self._video.error:
+                values["video_error"] = self._video.error
+        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(array)
+        now = time.monotonic()
+        if now - self._last_rtf_log >= RTF_LOG_PERIOD and self._last_rtf is not None:
+            self._last_rtf_log = now
+            self.get_logger().info(
+                f"rtf {self._last_rtf:.3f} (target {target}), {sim.steps} steps, sim time {sim.time:.1f} s, "
+                f"{status.message}, faults: {faults}"
+            )
+
+    def close(self) -> None:
+        """Stop the physics, then the viewer and the video (which writes its file)."""
+        self.loop.stop()
+        if self._viewer is not None:
+            self._viewer.close()
+        if self._video is not None:
+            self._video.close()
+            self.get_logger().info(
+                f"video: {self._video.frames_written} frames to {self._video.path} "
+                f"({self._video.frames_dropped} dropped while the renderer was busy)"
+            )
+
+
+def _interrupt(signum: int, frame: FrameType | None) -> None:
+    raise KeyboardInterrupt
+
+
+def main(args: list[str] | None = None) -> int:
+    # SIGINT and SIGTERM interrupt the spin as KeyboardInterrupt while the context is still up, so that close()
+    # (the video file, its log line) runs before ROS shuts down; rclpy's own handlers would shut it down first.
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGINT, _interrupt)
+    signal.signal(signal.SIGTERM, _interrupt)
+    node = None
+    code = 0
+    try:
+        node = SimBridgeNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except StartupError as err:
+        rclpy.logging.get_logger("sim_bridge").fatal(str(err))
+        code = 1
+    finally:
+        if node is not None:
+            node.close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
