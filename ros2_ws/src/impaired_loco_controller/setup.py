@@ -27,6 +27,9 @@ setup(
         "console_scripts": [
             "policy_node = impaired_loco_controller.policy_node:main",
             "teleop_keyboard = impaired_loco_controller.teleop_keyboard:main",
+            "fault_manager = impaired_loco_controller.fault_manager_node:main",
+            "trial_recorder = impaired_loco_controller.trial_recorder_node:main",
+            "trial_report = impaired_loco_controller.trial_report:main",
         ]
     },
 )

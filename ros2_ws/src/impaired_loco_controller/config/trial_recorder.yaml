@@ -1,0 +1,6 @@
+# Parameters of trial_recorder (impaired_loco_controller).
+# Use: --ros-args --params-file config/trial_recorder.yaml, or -p output_dir:=bags/my_trial
+trial_recorder:
+  ros__parameters:
+    # Bag directory to create (it must not exist); empty = bags/trial_<UTC timestamp> under the working directory.
+    output_dir: ""

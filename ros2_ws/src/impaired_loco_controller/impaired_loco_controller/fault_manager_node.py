@@ -1,0 +1,184 @@
+"""fault_manager: serves /inject_fault and publishes the faults in force on /faults (docs/INTERFACES.md).
+
+The decisions are impaired_loco.faults.FaultTable's (validation; a rejected request changes nothing); this node
+moves requests in and FaultState out: on every change, and every `publish_period` so that a late subscriber
+that missed the transient-local sample still converges. Timed faults are cleared when their duration is up.
+Times (onset) are this node's clock: sim time when use_sim_time, as the rest of a simulated trial.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+from dataclasses import dataclass, fields
+
+import numpy as np
+import rclpy
+from builtin_interfaces.msg import Time
+from impaired_loco_interfaces.msg import FaultState
+from impaired_loco_interfaces.srv import InjectFault
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+from impaired_loco import robot_spec as spec
+from impaired_loco.faults import FaultSnapshot, FaultTable
+
+FAULTS_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+SENSOR_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT,
+    durability=DurabilityPolicy.VOLATILE,
+)
+EXPIRY_CHECK_PERIOD = 0.02  # s: a timed fault ends within 20 ms of its duration
+
+
+@dataclass
+class FaultManagerConfig:
+    """Every parameter of fault_manager, with its default; config/fault_manager.yaml carries the same values."""
+
+    publish_period: float = 0.5  # s between periodic /faults messages (2 Hz), besides one on every change
+    joint_state_max_age: float = 0.5  # s: an older /joint_states is no basis for "lock where it is" (NaN)
+
+    def problems(self) -> list[str]:
+        """What is wrong with these values; empty when they are valid."""
+        return [
+            f"{f.name} must be a positive number of seconds, got {getattr(self, f.name)}"
+            for f in fields(self)
+            if not (math.isfinite(getattr(self, f.name)) and getattr(self, f.name) > 0.0)
+        ]
+
+    @classmethod
+    def defaults(cls) -> dict[str, object]:
+        """Name -> default of every parameter (the node declares exactly these)."""
+        return {f.name: f.default for f in fields(cls)}
+
+
+class StartupError(RuntimeError):
+    """The node cannot start (bad parameters); the message says why."""
+
+
+def _time_msg(seconds: float) -> Time:
+    sec = int(seconds // 1)
+    return Time(sec=sec, nanosec=min(int(round((seconds - sec) * 1e9)), 999_999_999))
+
+
+def fault_state_msg(snapshot: FaultSnapshot, stamp: Time) -> FaultState:
+    """FaultState for a snapshot; onset zero where the joint is NORMAL, as the message documents."""
+    msg = FaultState()
+    msg.header.stamp = stamp
+    msg.mode = snapshot.mode.astype(np.uint8)
+    msg.lock_position = snapshot.lock_position.astype(np.float64)
+    msg.onset = [_time_msg(t) if m else Time() for t, m in zip(snapshot.onset, snapshot.mode)]
+    msg.duration = snapshot.duration.astype(np.float64)
+    return msg
+
+
+class FaultManagerNode(Node):
+    def __init__(self) -> None:
+        super().__init__("fault_manager")
+        # The one place parameters are declared: names, types and defaults come from FaultManagerConfig.
+        for name, default in FaultManagerConfig.defaults().items():
+            self.declare_parameter(name, default)
+        self.config = FaultManagerConfig(**{n: self.get_parameter(n).value for n in FaultManagerConfig.defaults()})
+        problems = self.config.problems()
+        if problems:
+            raise StartupError("invalid parameters: " + "; ".join(problems))
+        self.add_on_set_parameters_callback(self._validate_parameters)
+
+        self.table = FaultTable()
+        self._q_meas: np.ndarray | None = None
+        self._q_meas_time = -math.inf
+        self._order: dict[tuple[str, ...], np.ndarray | None] = {}
+        self._pub = self.create_publisher(FaultState, "/faults", FAULTS_QOS)
+        self.create_subscription(JointState, "/joint_states", self._on_joint_state, SENSOR_QOS)
+        self.create_service(InjectFault, "/inject_fault", self._on_inject)
+        self.create_timer(self.config.publish_period, self._publish)
+        self.create_timer(EXPIRY_CHECK_PERIOD, self._expire)
+        self._publish()
+        self.get_logger().info("serving /inject_fault; no faults in force")
+
+    def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        known = {p.name: p.value for p in params if p.name in FaultManagerConfig.defaults()}
+        if not known:
+            return SetParametersResult(successful=True)
+        if "publish_period" in known:
+            return SetParametersResult(successful=False, reason="publish_period is read at start-up only")
+        candidate = dataclasses.replace(self.config, **known)
+        problems = candidate.problems()
+        if not problems:
+            self.config = candidate
+        return SetParametersResult(successful=not problems, reason="; ".join(problems))
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_joint_state(self, msg: JointState) -> None:
+        names = tuple(msg.name)
+        if names not in self._order:
+            index = {n: i for i, n in enumerate(names)}
+            self._order[names] = (
+                np.array([index[n] for n in spec.JOINT_NAMES]) if all(n in index for n in spec.JOINT_NAMES) else None
+            )
+        order = self._order[names]
+        if order is None or len(msg.position) != len(names):
+            return  # not the Go1's joints: no basis for a lock angle
+        self._q_meas = np.asarray(msg.position, dtype=np.float64)[order]
+        self._q_meas_time = self._now()
+
+    def _on_inject(self, request: InjectFault.Request, response: InjectFault.Response) -> InjectFault.Response:
+        now = self._now()
+        fresh = now - self._q_meas_time <= self.config.joint_state_max_age
+        ok, message = self.table.apply(
+            request.joint, request.mode, request.lock_position, request.duration, now,
+            self._q_meas if fresh else None,
+        )
+        response.success, response.message = ok, message
+        if ok:
+            self.get_logger().info(f"inject_fault: {message}; in force: {self.table.describe()}")
+            self._publish()
+        else:
+            self.get_logger().warning(
+                f"inject_fault rejected (joint '{request.joint}', mode '{request.mode}', lock_position "
+                f"{request.lock_position}, duration {request.duration}): {message}"
+            )
+        response.active_faults = fault_state_msg(self.table.snapshot(), self.get_clock().now().to_msg())
+        return response
+
+    def _expire(self) -> None:
+        ended = self.table.expire(self._now())
+        if ended:
+            self.get_logger().info(f"fault duration over: cleared {', '.join(ended)}; in force: {self.table.describe()}")
+            self._publish()
+
+    def _publish(self) -> None:
+        self._pub.publish(fault_state_msg(self.table.snapshot(), self.get_clock().now().to_msg()))
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args)
+    node: FaultManagerNode | None = None
+    code = 0
+    try:
+        node = FaultManagerNode()
+        rclpy.spin(node)
+    except StartupError as exc:
+        print(f"fault_manager: cannot start: {exc}", file=sys.stderr)
+        code = 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
