@@ -1,0 +1,342 @@
+"""The simulation runtime as real processes: sim_bridge_node, fault_manager, trial_recorder, trial_report.
+
+Each test starts the installed executables (where `ros2 run` finds them) on a random ROS_DOMAIN_ID restricted to
+this host, talks to them from an rclpy node in this process, and stops them with SIGINT.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+rclpy = pytest.importorskip("rclpy")
+from ament_index_python import get_package_prefix  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
+from geometry_msgs.msg import Twist  # noqa: E402
+from impaired_loco_interfaces.msg import (  # noqa: E402
+    FaultState,
+    FootContacts,
+    JointCommand,
+    JointStatusEstimate,
+)
+from impaired_loco_interfaces.srv import InjectFault  # noqa: E402
+from mcap.reader import make_reader  # noqa: E402
+from mcap_ros2.decoder import DecoderFactory  # noqa: E402
+from nav_msgs.msg import Odometry  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from rclpy.serialization import deserialize_message  # noqa: E402
+from rosbags.rosbag2 import Reader  # noqa: E402
+from sensor_msgs.msg import Imu, JointState  # noqa: E402
+
+from impaired_loco import robot_spec as spec  # noqa: E402
+
+pytestmark = pytest.mark.integration
+
+SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+RELIABLE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
+FAULTS_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+
+
+def executable(package: str, name: str) -> str:
+    return str(Path(get_package_prefix(package)) / "lib" / package / name)
+
+
+class Graph:
+    """This test's ROS side: one node on the test's domain, and the processes it started."""
+
+    def __init__(self, domain: int) -> None:
+        self.domain = domain
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain)
+        self.node = rclpy.create_node("test_probe", context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.procs: list[subprocess.Popen] = []
+
+    def start(self, package: str, exe: str, *ros_args: str, log: Path) -> subprocess.Popen:
+        cmd = [executable(package, exe)] + (["--ros-args", *ros_args] if ros_args else [])
+        out = log.open("w")
+        proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+        self.procs.append(proc)
+        return proc
+
+    def spin_until(self, condition, timeout: float) -> bool:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if condition():
+                return True
+            self.executor.spin_once(timeout_sec=0.01)
+        return condition()
+
+    def spin_for(self, seconds: float) -> None:
+        self.spin_until(lambda: False, seconds)
+
+    def stop(self, proc: subprocess.Popen, timeout: float = 10.0) -> int:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+        try:
+            return proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+            raise
+
+    def close(self) -> None:
+        for proc in self.procs:
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+        for proc in self.procs:
+            try:
+                proc.wait(10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+@pytest.fixture
+def graph(monkeypatch):
+    domain = random.randint(1, 200)
+    # Children inherit these; this process's own participant reads the discovery range at init.
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    g = Graph(domain)
+    yield g
+    g.close()
+
+
+def _diagnostics(values: list) -> dict[str, dict[str, str]]:
+    return {s.name: {kv.key: kv.value for kv in s.values} for msg in values for s in msg.status}
+
+
+# --- sim bridge ------------------------------------------------------------------------------------------------
+def test_sim_bridge_publishes_state_at_250_hz(graph, tmp_path):
+    got = {"/joint_states": [], "/imu/data": 0, "/foot_contacts": 0, "/odom": 0}
+    node = graph.node
+    node.create_subscription(JointState, "/joint_states", lambda m: got["/joint_states"].append((time.monotonic(), m)), SENSOR_QOS)
+    for topic, kind in (("/imu/data", Imu), ("/foot_contacts", FootContacts), ("/odom", Odometry)):
+        node.create_subscription(kind, topic, lambda m, t=topic: got.__setitem__(t, got[t] + 1), SENSOR_QOS)
+    diags = []
+    node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, RELIABLE_QOS)
+    bridge = graph.start("go1_sim_bridge", "sim_bridge_node", log=tmp_path / "sim.log")
+    assert graph.spin_until(lambda: len(got["/joint_states"]) > 10, 20.0), (tmp_path / "sim.log").read_text()
+    got["/joint_states"].clear()
+    graph.spin_for(2.5)
+    stamps = [t for t, _ in got["/joint_states"]]
+    rate = (len(stamps) - 1) / (stamps[-1] - stamps[0])
+    print(f"/joint_states: {len(stamps)} messages in {stamps[-1] - stamps[0]:.2f} s = {rate:.1f} Hz")
+    assert rate >= 200.0
+    last = got["/joint_states"][-1][1]
+    assert tuple(last.name) == spec.JOINT_NAMES and len(last.effort) == spec.NUM_JOINTS
+    assert min(got["/imu/data"], got["/foot_contacts"], got["/odom"]) > 0.8 * len(stamps)
+    assert graph.spin_until(lambda: diags, 3.0)
+    status = _diagnostics(diags)["sim_bridge: physics"]
+    print(f"sim bridge diagnostics: {status}")
+    assert float(status["rtf"]) > 0.9 and status["damping"] == "true"
+    assert graph.stop(bridge) == 0
+
+
+def test_stale_commands_fall_to_damping_within_100_ms(graph, tmp_path):
+    """Feed-forward 1 N m on every joint (kp = kd = 0), then silence: the effort must leave 1.0 in time."""
+    states = []
+    graph.node.create_subscription(JointState, "/joint_states", lambda m: states.append((time.monotonic(), m)), SENSOR_QOS)
+    diags = []
+    graph.node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, RELIABLE_QOS)
+    pub = graph.node.create_publisher(JointCommand, "/joint_commands", SENSOR_QOS)
+    bridge = graph.start("go1_sim_bridge", "sim_bridge_node", log=tmp_path / "sim.log")
+    assert graph.spin_until(lambda: states and pub.get_subscription_count() > 0, 20.0)
+    cmd = JointCommand()
+    cmd.tau = np.ones(spec.NUM_JOINTS)
+    following = lambda m: np.allclose(m.effort, 1.0)  # noqa: E731
+    for _ in range(25):  # 0.5 s at 50 Hz
+        pub.publish(cmd)
+        last_sent = time.monotonic()
+        graph.spin_for(0.02)
+    assert following(states[-1][1]), "the bridge did not follow the command"
+    states.clear()
+    assert graph.spin_until(lambda: any(not following(m) for _, m in states), 1.0)
+    damped_at = next(t for t, m in states if not following(m))
+    latency = damped_at - last_sent
+    print(f"last command -> damping seen on /joint_states: {1000 * latency:.1f} ms (command_timeout 100 ms)")
+    assert latency < 0.1 + 0.1  # damping within 100 ms of the command going stale
+    diags.clear()
+    assert graph.spin_until(lambda: diags, 3.0)
+    assert _diagnostics(diags)["sim_bridge: physics"]["damping"] == "true"
+    assert graph.stop(bridge) == 0
+    assert "damping" in (tmp_path / "sim.log").read_text()
+
+
+# --- fault manager ---------------------------------------------------------------------------------------------
+def test_fault_manager_rejects_bad_requests_and_changes_nothing(graph, tmp_path):
+    faults = []
+    graph.node.create_subscription(FaultState, "/faults", faults.append, FAULTS_QOS)
+    client = graph.node.create_client(InjectFault, "/inject_fault")
+    manager = graph.start("impaired_loco_controller", "fault_manager", log=tmp_path / "fm.log")
+    assert graph.spin_until(lambda: faults and client.service_is_ready(), 20.0)
+
+    def call(**fields) -> InjectFault.Response:
+        future = client.call_async(InjectFault.Request(**fields))
+        assert graph.spin_until(future.done, 5.0)
+        return future.result()
+
+    bad = [
+        (dict(joint="FL_knee", mode="zero_torque"), "valid joints: FR_hip, FR_thigh, FR_calf"),
+        (dict(joint="FL_calf", mode="broken"), "valid modes: zero_torque, locked, clear"),
+        (dict(joint="FL_calf", mode="locked", lock_position=0.0), "outside FL_calf's range [-2.818, -0.888]"),
+        (dict(joint="FL_calf", mode="locked", lock_position=math.nan), "no joint state"),
+        (dict(joint="all", mode="locked", lock_position=-1.0), "only valid with mode 'clear'"),
+        (dict(joint="FL_calf", mode="zero_torque", duration=-1.0), "duration"),
+    ]
+    for request, expected in bad:
+        response = call(**request)
+        assert not response.success and expected in response.message, (request, response.message)
+        assert not any(response.active_faults.mode)
+    faults.clear()
+    graph.spin_for(1.2)  # periodic /faults at 2 Hz: still nothing in force
+    assert len(faults) >= 2 and not any(any(m.mode) for m in faults)
+
+    response = call(joint="FL_calf", mode="locked", lock_position=-1.5, duration=0.5)
+    assert response.success, response.message
+    idx = spec.resolve_joint("FL_calf").index
+    assert response.active_faults.mode[idx] == FaultState.LOCKED and response.active_faults.lock_position[idx] == -1.5
+    assert graph.spin_until(lambda: faults[-1].mode[idx] == FaultState.LOCKED, 2.0)
+    assert graph.spin_until(lambda: not any(faults[-1].mode), 2.0)  # the 0.5 s fault expired
+    assert graph.stop(manager) == 0
+
+
+# --- recorder and report ---------------------------------------------------------------------------------------
+def test_recorder_writes_a_complete_bag_and_the_report_reads_it(graph, tmp_path):
+    bag = tmp_path / "trial"
+    recorder = graph.start(
+        "impaired_loco_controller", "trial_recorder", "-p", f"output_dir:={bag}", log=tmp_path / "rec.log"
+    )
+    node = graph.node
+    pubs = {
+        "/joint_states": node.create_publisher(JointState, "/joint_states", SENSOR_QOS),
+        "/imu/data": node.create_publisher(Imu, "/imu/data", SENSOR_QOS),
+        "/foot_contacts": node.create_publisher(FootContacts, "/foot_contacts", SENSOR_QOS),
+        "/odom": node.create_publisher(Odometry, "/odom", SENSOR_QOS),
+        "/cmd_vel": node.create_publisher(Twist, "/cmd_vel", RELIABLE_QOS),
+        "/joint_commands": node.create_publisher(JointCommand, "/joint_commands", SENSOR_QOS),
+        "/faults": node.create_publisher(FaultState, "/faults", FAULTS_QOS),
+        "/joint_status": node.create_publisher(JointStatusEstimate, "/joint_status", RELIABLE_QOS),
+        "/diagnostics": node.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE_QOS),
+    }
+    assert graph.spin_until(lambda: all(p.get_subscription_count() > 0 for p in pubs.values()), 20.0), (
+        (tmp_path / "rec.log").read_text())
+    graph.spin_for(0.5)  # let every subscription finish matching
+
+    # 2 s of a trial at nominal rates: state 250 Hz, commands and estimates 50 Hz, /cmd_vel 10 Hz, /faults 2 Hz,
+    # /diagnostics 1 Hz. Walking at 0.5 m/s as commanded; at 1 s FL_calf goes limp and the robot makes 0.3 m/s;
+    # the estimator names FL_calf from then on.
+    idx = spec.resolve_joint("FL_calf").index
+    sent = {topic: 0 for topic in pubs}
+    start = time.monotonic()
+    onset = None
+    x = 0.0
+    for k in range(500):
+        t = k * spec.PHYSICS_DT
+        time.sleep(max(0.0, start + t - time.monotonic()))
+        faulty = t >= 1.0
+        if faulty and onset is None:
+            onset = node.get_clock().now().to_msg()
+        vx = 0.3 if faulty else 0.5
+        odom = Odometry()
+        odom.pose.pose.position.x, odom.pose.pose.position.z = x, 0.28
+        odom.pose.pose.orientation.w = 1.0
+        odom.twist.twist.linear.x = vx
+        x += vx * spec.PHYSICS_DT
+        for topic, msg in (("/joint_states", JointState(name=list(spec.JOINT_NAMES), position=[t] * 12)),
+                           ("/imu/data", Imu()), ("/foot_contacts", FootContacts()), ("/odom", odom)):
+            pubs[topic].publish(msg)
+            sent[topic] += 1
+        if k % 5 == 0:
+            pubs["/joint_commands"].publish(JointCommand())
+            status = JointStatusEstimate(status=idx + 1 if faulty else 0, impaired_joint="FL_calf" if faulty else "")
+            pubs["/joint_status"].publish(status)
+            sent["/joint_commands"] += 1
+            sent["/joint_status"] += 1
+        if k % 25 == 0:
+            cmd = Twist()
+            cmd.linear.x = 0.5
+            pubs["/cmd_vel"].publish(cmd)
+            sent["/cmd_vel"] += 1
+        if k % 125 == 0:
+            state = FaultState()
+            if faulty:
+                state.mode[idx] = FaultState.ZERO_TORQUE
+                state.onset[idx] = onset
+            pubs["/faults"].publish(state)
+            sent["/faults"] += 1
+        if k % 250 == 0:
+            pubs["/diagnostics"].publish(DiagnosticArray(status=[DiagnosticStatus(name="test")]))
+            sent["/diagnostics"] += 1
+        graph.executor.spin_once(timeout_sec=0)
+    graph.spin_for(0.5)  # let the last messages arrive
+    assert graph.stop(recorder) == 0
+    log = (tmp_path / "rec.log").read_text()
+    assert "bag closed" in log, log
+
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
+    assert counts == sent, log
+    with Reader(bag) as reader:
+        states = [deserialize_message(raw, JointState) for c, _, raw in reader.messages() if c.topic == "/joint_states"]
+    assert [m.position[0] for m in states] == pytest.approx([k * spec.PHYSICS_DT for k in range(500)])
+    (mcap_file,) = bag.glob("*.mcap")
+    with mcap_file.open("rb") as f:
+        decoded = sum(1 for _ in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages())
+    assert decoded == sum(sent.values())
+
+    out = tmp_path / "report.json"
+    result = subprocess.run(
+        [sys.executable, "-m", "impaired_loco_controller.trial_report", str(bag), "--json", str(out)],
+        capture_output=True, text=True, timeout=60,
+    )
+    assert result.returncode == 0, result.stderr
+    print(result.stdout)
+    summary = json.loads(out.read_text())
+    (fault,) = summary["faults"]
+    assert fault["joint"] == "FL_calf" and fault["mode"] == "zero_torque"
+    # Receive times scatter the boundary by a few samples of 0.2 m/s error at most.
+    assert fault["rmse_vx_before"] == pytest.approx(0.0, abs=0.03)
+    assert fault["rmse_vx_after"] == pytest.approx(0.2, abs=0.03)
+    assert fault["diagnosis"] == "FL_calf" and fault["diagnosis_correct"]
+    assert summary["falls"] == 0
+    assert summary["distance_m"] == pytest.approx(0.5 * 1.0 + 0.3 * 1.0, abs=0.01)
+    assert Path(summary["plot"]).stat().st_size > 10_000
+
+
+def test_recorder_closes_the_bag_on_sigterm(graph, tmp_path):
+    bag = tmp_path / "trial"
+    recorder = graph.start(
+        "impaired_loco_controller", "trial_recorder", "-p", f"output_dir:={bag}", log=tmp_path / "rec.log"
+    )
+    pub = graph.node.create_publisher(Twist, "/cmd_vel", RELIABLE_QOS)
+    assert graph.spin_until(lambda: pub.get_subscription_count() > 0, 20.0)
+    for _ in range(10):
+        pub.publish(Twist())
+        graph.spin_for(0.02)
+    graph.spin_for(0.3)
+    recorder.send_signal(signal.SIGTERM)
+    assert recorder.wait(10) == 0
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["message_count"] == 10
+    assert "/cmd_vel 10" in (tmp_path / "rec.log").read_text()
