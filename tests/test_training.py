@@ -157,3 +157,20 @@ def test_smoke_training_run_exports_a_working_bundle(tmp_path):
         capture_output=True, text=True, timeout=300,
     )
     assert resumed.returncode == 0 and "nothing to do" in resumed.stdout
+
+
+def test_evaluation_covers_all_conditions_and_writes_table(tmp_path):
+    from impaired_loco.train import evaluate
+
+    bundle = policy_bundle.PolicyBundle.load(export_random_bundle(tmp_path / "rand"))
+    result = evaluate.evaluate_bundle(bundle, episodes=1, seed=0, progress=False)
+    assert len(result["rows"]) == 25
+    assert {r["condition"] for r in result["rows"]} >= {"normal", "FL_calf zero_torque", "RR_hip locked"}
+    for key in ("normal_rmse", "fault_avg_rmse", "fault_max_rmse", "fall_rate", "estimator_accuracy"):
+        assert key in result
+    # An untrained policy does not walk: its RMSE is about the whole 1 m/s command.
+    assert result["normal_rmse"] > 0.5
+    plots = evaluate.plot_traces([result], tmp_path)
+    evaluate.write_markdown([result], tmp_path / "EVAL.md", plots)
+    assert all(p.stat().st_size > 0 for p in plots)
+    assert "FL_calf zero_torque" in (tmp_path / "EVAL.md").read_text()

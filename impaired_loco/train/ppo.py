@@ -87,6 +87,7 @@ class RolloutBatch:
     status: torch.Tensor  # (T, N)
     actions: torch.Tensor
     log_prob: torch.Tensor  # (T, N)
+    action_mean: torch.Tensor  # (T, N, A), for the analytic KL
     values: torch.Tensor
     rewards: torch.Tensor
     dones: torch.Tensor
@@ -123,7 +124,8 @@ class PPO:
         returns, advantages = compute_gae(batch.rewards, batch.values, batch.dones, last_value, cfg.gamma, cfg.lam)
         flat = lambda x: x.reshape(-1, *x.shape[2:])  # noqa: E731
         obs, priv, critic, actions = flat(batch.obs), flat(batch.priv), flat(batch.critic), flat(batch.actions)
-        old_log_prob, old_values = flat(batch.log_prob), flat(batch.values)
+        old_log_prob, old_values, old_mean = flat(batch.log_prob), flat(batch.values), flat(batch.action_mean)
+        old_std = ac.log_std.detach().exp().clone()
         returns, advantages = flat(returns), flat(advantages)
         advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
         n = obs.shape[0]
@@ -138,8 +140,13 @@ class PPO:
                 log_prob = dist.log_prob(actions[idx]).sum(-1)
                 entropy = dist.entropy().sum(-1).mean()
                 with torch.no_grad():
-                    # Sample estimate of KL(old || new) from the stored log-probabilities.
-                    kl = (old_log_prob[idx] - log_prob.detach()).mean().abs()
+                    # Analytic KL(old || new) of the diagonal Gaussians, as rsl-rl computes it.
+                    new_std = dist.stddev
+                    kl = (
+                        torch.log(new_std / old_std)
+                        + (old_std**2 + (old_mean[idx] - dist.mean) ** 2) / (2.0 * new_std**2)
+                        - 0.5
+                    ).sum(-1).mean()
                 ratio = torch.exp(log_prob - old_log_prob[idx])
                 surrogate = -torch.min(
                     ratio * advantages[idx], torch.clamp(ratio, 1 - cfg.clip_param, 1 + cfg.clip_param) * advantages[idx]

@@ -118,7 +118,7 @@ class Runner:
         env, ac, T = self.env, self.ac, self.cfg.ppo.num_steps_per_env
         obs = env.get_observations()
         keys = ("obs", "priv", "critic", "history", "status")
-        store = {k: [] for k in keys + ("actions", "log_prob", "values", "rewards", "dones")}
+        store = {k: [] for k in keys + ("actions", "log_prob", "action_mean", "values", "rewards", "dones")}
         logs: dict[str, list[float]] = {}
         physics = 0.0
         for _ in range(T):
@@ -129,6 +129,7 @@ class Runner:
                 store[k].append(obs[k])
             store["actions"].append(action)
             store["log_prob"].append(dist.log_prob(action).sum(-1))
+            store["action_mean"].append(dist.mean)
             store["values"].append(value)
             t0 = time.perf_counter()
             obs, reward, done, extras = env.step(action)
