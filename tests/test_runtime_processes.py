@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import random
 import signal
 import subprocess
@@ -130,7 +129,9 @@ def _diagnostics(values: list) -> dict[str, dict[str, str]]:
 def test_sim_bridge_publishes_state_at_250_hz(graph, tmp_path):
     got = {"/joint_states": [], "/imu/data": 0, "/foot_contacts": 0, "/odom": 0}
     node = graph.node
-    node.create_subscription(JointState, "/joint_states", lambda m: got["/joint_states"].append((time.monotonic(), m)), SENSOR_QOS)
+    node.create_subscription(
+        JointState, "/joint_states", lambda m: got["/joint_states"].append((time.monotonic(), m)), SENSOR_QOS
+    )
     for topic, kind in (("/imu/data", Imu), ("/foot_contacts", FootContacts), ("/odom", Odometry)):
         node.create_subscription(kind, topic, lambda m, t=topic: got.__setitem__(t, got[t] + 1), SENSOR_QOS)
     diags = []
@@ -156,7 +157,9 @@ def test_sim_bridge_publishes_state_at_250_hz(graph, tmp_path):
 def test_stale_commands_fall_to_damping_within_100_ms(graph, tmp_path):
     """Feed-forward 1 N m on every joint (kp = kd = 0), then silence: the effort must leave 1.0 in time."""
     states = []
-    graph.node.create_subscription(JointState, "/joint_states", lambda m: states.append((time.monotonic(), m)), SENSOR_QOS)
+    graph.node.create_subscription(
+        JointState, "/joint_states", lambda m: states.append((time.monotonic(), m)), SENSOR_QOS
+    )
     diags = []
     graph.node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, RELIABLE_QOS)
     pub = graph.node.create_publisher(JointCommand, "/joint_commands", SENSOR_QOS)

@@ -127,14 +127,16 @@ class SimBridgeNode(Node):
         pace = "lock-step (5 physics steps per command)" if self.config.lockstep else (
             f"real time x{self.config.realtime_factor}")
         self.get_logger().info(
-            f"Go1 '{self.config.model_variant}' model, {self.config.initial_pose}, physics {1 / spec.PHYSICS_DT:.0f} Hz "
+            f"Go1 '{self.config.model_variant}' model, {self.config.initial_pose}, "
+            f"physics {1 / spec.PHYSICS_DT:.0f} Hz "
             f"in {pace}; {'sim' if self.sim_time else 'wall'}-clock stamps; no command yet: damping "
             f"(kd {spec.DAMPING_KD}) until /joint_commands arrive"
         )
 
     # --- parameters ---------------------------------------------------------------------------------------
     def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        frozen = [p.name for p in params if p.name in SimBridgeConfig.defaults() and p.name not in SimBridgeConfig.RUNTIME]
+        names = SimBridgeConfig.defaults()
+        frozen = [p.name for p in params if p.name in names and p.name not in SimBridgeConfig.RUNTIME]
         if frozen:
             return SetParametersResult(successful=False, reason=f"read at start-up only: {', '.join(frozen)}")
         known = {p.name: p.value for p in params if p.name in SimBridgeConfig.defaults()}

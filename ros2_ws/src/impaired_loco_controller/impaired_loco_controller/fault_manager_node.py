@@ -154,7 +154,9 @@ class FaultManagerNode(Node):
     def _expire(self) -> None:
         ended = self.table.expire(self._now())
         if ended:
-            self.get_logger().info(f"fault duration over: cleared {', '.join(ended)}; in force: {self.table.describe()}")
+            self.get_logger().info(
+                f"fault duration over: cleared {', '.join(ended)}; in force: {self.table.describe()}"
+            )
             self._publish()
 
     def _publish(self) -> None:

@@ -1,4 +1,6 @@
-"""trial_report: what a recorded trial shows. `trial_report BAG` or `python -m impaired_loco_controller.trial_report BAG`.
+"""trial_report: what a recorded trial shows.
+
+Run as `trial_report BAG` or `python -m impaired_loco_controller.trial_report BAG`.
 
 From a bag of trial_recorder it computes, and prints:
   * forward-velocity tracking RMSE (odom twist linear.x, trunk frame, vs /cmd_vel linear.x held between messages)

@@ -53,7 +53,8 @@ def test_round_trip(tmp_path, typestore):
         decoded = list(make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages())
     assert len(decoded) == 6
     schema, channel, _, feet = decoded[-1]
-    assert schema.name == "impaired_loco_interfaces/msg/FootContacts" and list(feet.contact) == [True, False, True, False]
+    assert schema.name == "impaired_loco_interfaces/msg/FootContacts"
+    assert list(feet.contact) == [True, False, True, False]
 
 
 def test_refuses_an_existing_directory(tmp_path, typestore):
