@@ -1,0 +1,85 @@
+"""Typed errors of the hardware bridge.
+
+Two families, because the 500 Hz loop treats them differently:
+
+* `TransientError`: one packet, frame or send went wrong; the loop counts it under `counter` and carries on
+  with the next cycle (the robot-state watchdog catches it if it never stops).
+* everything else derived from `BridgeError`: the bridge cannot run as configured (bad parameters, no socket,
+  no bus); it stops at start-up with the message.
+"""
+
+from __future__ import annotations
+
+
+class BridgeError(Exception):
+    """Base of the bridge's own errors."""
+
+
+class ConfigError(BridgeError, ValueError):
+    """A parameter or argument is invalid; the message names it and the valid values."""
+
+
+class TransportOpenError(BridgeError):
+    """A socket or CAN bus could not be opened."""
+
+
+class TransientError(BridgeError):
+    """Worth retrying next cycle; `counter` is the diagnostics counter it increments."""
+
+    counter: str = "transient_errors"
+
+
+class ProtocolError(TransientError):
+    """A received packet or frame does not decode."""
+
+    counter = "protocol_errors"
+
+
+class BadLengthError(ProtocolError):
+    counter = "bad_length"
+
+
+class BadHeaderError(ProtocolError):
+    """Wrong head bytes or level flag."""
+
+    counter = "bad_header"
+
+
+class BadCrcError(ProtocolError):
+    counter = "bad_crc"
+
+
+class UnknownIdError(ProtocolError):
+    """A CAN frame from an id no joint is configured with."""
+
+    counter = "unknown_id"
+
+
+class InvalidStateError(ProtocolError):
+    """A packet that decodes, but carries NaN/inf or values no robot produces."""
+
+    counter = "invalid_state"
+
+
+class StaleStateError(ProtocolError):
+    """A state older than one already received (a delayed or reordered packet)."""
+
+    counter = "stale_state"
+
+
+class MotorFaultError(TransientError):
+    """A motor reports an error code in its reply (over-temperature, over-current, ...)."""
+
+    counter = "motor_faults"
+
+
+class SendError(TransientError):
+    """A packet or frame could not be sent (socket error, CAN bus error or full transmit queue)."""
+
+    counter = "send_errors"
+
+
+class BusError(TransientError):
+    """The CAN bus reported an error (error frame, bus-off, read failure)."""
+
+    counter = "bus_errors"

@@ -1,0 +1,24 @@
+"""Fixtures shared by the go1_hw_bridge tests."""
+
+from __future__ import annotations
+
+import socket
+
+import pytest
+
+
+def free_udp_port() -> int:
+    """A UDP port on 127.0.0.1 nobody is bound to right now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def udp_ports() -> tuple[int, int]:
+    """(robot_port, local_port) for one test."""
+    robot = free_udp_port()
+    local = free_udp_port()
+    while local == robot:
+        local = free_udp_port()
+    return robot, local
