@@ -1,0 +1,268 @@
+"""The 500 Hz low-level loop: absolute deadlines on its own thread, timing statistics. No ROS.
+
+Deadlines are `t0 + k * period`, never "sleep a period after the work" (which drifts). The thread sleeps until
+`spin_s` before the deadline and busy-waits the rest: Linux wakes a sleeping thread some 50-100 us late (more on
+a loaded machine), the spin takes that out at a measured CPU cost (`cpu_fraction`). A cycle that ends past the
+next deadline is an overrun; when the loop falls more than a period behind it skips the missed deadlines (it
+never bursts to catch up), counting them.
+
+Between deadlines the loop also wakes when a new /joint_commands message arrives (`wake()`) and sends it at once
+("express" cycle): the policy's command then reaches the robot within the wake-up latency instead of waiting up
+to a period. Express cycles keep the deadline schedule and are not in the period statistics.
+
+One cycle: receive the newest robot state, ask the supervisor for the targets (watchdogs, safety layer), send
+them, then publish the state. Transient transport errors are counted and the loop goes on; any other exception
+in a cycle is counted, reported and answered with damping: the loop thread never dies while the bridge runs.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+import traceback
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from impaired_loco import robot_spec as spec
+
+from go1_hw_bridge.errors import TransientError
+from go1_hw_bridge.signals import JointTargets, RobotState
+from go1_hw_bridge.supervisor import CycleOutput, Supervisor
+
+
+SHUTDOWN_DAMPING_CYCLES: int = 10  # damping commands sent when the loop stops
+
+
+class Transport(Protocol):
+    """What the loop needs from a transport (udp, can)."""
+
+    counters: Counter[str]
+
+    def receive(self, now: float) -> RobotState | None:
+        """The newest valid state received since the last call, or None. Raises TransientError subclasses."""
+
+    def send(self, targets: JointTargets) -> None:
+        """Send one command. Raises TransientError subclasses."""
+
+    def close(self) -> None: ...
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    rate_hz: float = 1.0 / spec.LOWLEVEL_DT  # 500 Hz
+    spin_s: float = 0.0002  # s busy-waited before each deadline; 0 = sleep only
+    send_on_command: bool = True  # express cycle when a /joint_commands message arrives
+    stats_window: int = 2500  # cycles in the timing statistics (5 s at 500 Hz)
+
+    def problems(self) -> list[str]:
+        out = []
+        if not (math.isfinite(self.rate_hz) and 1.0 <= self.rate_hz <= 2000.0):
+            out.append(f"rate_hz must be in [1, 2000], got {self.rate_hz}")
+        elif not (math.isfinite(self.spin_s) and 0.0 <= self.spin_s < 0.5 / self.rate_hz):
+            out.append(f"spin_s must be in [0, half a period), got {self.spin_s}")
+        if self.stats_window < 10:
+            out.append(f"stats_window must be >= 10, got {self.stats_window}")
+        return out
+
+
+class Ring:
+    """Fixed-size window of floats; percentiles over what it holds."""
+
+    def __init__(self, size: int) -> None:
+        self._data = np.full(size, np.nan)
+        self._n = 0
+
+    def add(self, value: float) -> None:
+        self._data[self._n % self._data.size] = value
+        self._n += 1
+
+    def values(self) -> np.ndarray:
+        return self._data[: min(self._n, self._data.size)].copy()
+
+    def percentile(self, q: float) -> float:
+        v = self.values()
+        return float(np.percentile(v, q)) if v.size else math.nan
+
+
+class DeadlineClock:
+    """Absolute-deadline pacing with an early wake-up event."""
+
+    def __init__(self, period: float, spin_s: float, clock: Callable[[], float] = time.monotonic) -> None:
+        self.period, self.spin_s, self._clock = period, spin_s, clock
+        self.wake_event = threading.Event()
+        self.next_deadline = clock() + period
+        self.overruns = 0
+        self.skipped = 0
+
+    def wait(self, stop: threading.Event) -> tuple[bool, float, float]:
+        """Block until the next deadline, an early wake-up or `stop`.
+
+        Returns (on_deadline, deadline, woke): on_deadline False for an early wake-up (or stop).
+        """
+        deadline = self.next_deadline
+        while not stop.is_set():
+            remaining = deadline - self._clock() - self.spin_s
+            if remaining <= 0.0:
+                break
+            if self.wake_event.wait(remaining):
+                self.wake_event.clear()
+                return False, deadline, self._clock()
+        now = self._clock()
+        while now < deadline:  # final spin: at most spin_s plus the wake-up latency of the wait above
+            now = self._clock()
+        self.next_deadline = deadline + self.period
+        return True, deadline, now
+
+    def end_cycle(self) -> None:
+        """Account for the work done since the deadline: overrun, and skipping if a period or more behind."""
+        late = self._clock() - self.next_deadline
+        if late > 0.0:
+            self.overruns += 1
+            missed = math.floor(late / self.period) + 1 if late >= self.period else 0
+            if missed:
+                self.skipped += missed
+                self.next_deadline += missed * self.period
+
+
+class LowLevelLoop:
+    """Runs `transport` + `supervisor` at `config.rate_hz` on a thread; `publish(state, output)` after each send."""
+
+    def __init__(
+        self,
+        transport: Transport,
+        supervisor: Supervisor,
+        publish: Callable[[RobotState, CycleOutput], None],
+        config: LoopConfig,
+        on_error: Callable[[str], None] = lambda text: None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        problems = config.problems()
+        if problems:
+            raise ValueError("; ".join(problems))
+        self.transport, self.supervisor, self._publish, self.config = transport, supervisor, publish, config
+        self._on_error, self._clock = on_error, clock
+        self.clock = DeadlineClock(1.0 / config.rate_hz, config.spin_s, clock)
+        self.counters: Counter[str] = Counter()
+        self.periods = Ring(config.stats_window)
+        self.lateness = Ring(config.stats_window)
+        self.state_latency = Ring(config.stats_window)
+        self.command_latency = Ring(config.stats_window)
+        self.cycle_time = Ring(config.stats_window)
+        self.last_output: CycleOutput | None = None
+        self.last_error = ""
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="go1_lowlevel_loop", daemon=True)
+        self._sent_seq: int | None = None
+        self._last_wake: float | None = None
+        self._cpu0 = self._wall0 = 0.0
+        self._cpu = 0.0
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def stop(self, timeout: float = 1.0) -> None:
+        self._stop.set()
+        self.clock.wake_event.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout)
+
+    @property
+    def alive(self) -> bool:
+        return self._thread.is_alive()
+
+    def wake(self) -> None:
+        """A new command is waiting: run an express cycle now (when `send_on_command`)."""
+        if self.config.send_on_command:
+            self.clock.wake_event.set()
+
+    def _run(self) -> None:
+        self._cpu0, self._wall0 = time.thread_time(), self._clock()
+        self.clock.next_deadline = self._clock() + self.clock.period
+        while not self._stop.is_set():
+            on_deadline, deadline, woke = self.clock.wait(self._stop)
+            if self._stop.is_set():
+                break
+            if on_deadline:
+                if self._last_wake is not None:
+                    self.periods.add(woke - self._last_wake)
+                self._last_wake = woke
+                self.lateness.add(woke - deadline)
+                self.counters["cycles"] += 1
+            elif self.supervisor.command_seq == self._sent_seq:
+                continue  # woken for a command a deadline cycle has already sent
+            else:
+                self.counters["express_cycles"] += 1
+            self._cycle(woke)
+            if on_deadline:
+                self.cycle_time.add(self._clock() - woke)
+                self.clock.end_cycle()
+            self._cpu = time.thread_time() - self._cpu0
+        # Leave the robot in damping, not holding the last command: the Go1 board keeps applying what it got.
+        for _ in range(SHUTDOWN_DAMPING_CYCLES):
+            self._send_damping()
+            time.sleep(self.clock.period)
+
+    def _cycle(self, now: float) -> None:
+        try:
+            state = self._receive(now)
+            t_read = self._clock()
+            out = self.supervisor.step(t_read, state)
+            self.last_output = out
+            self._send(out.targets)
+            t_sent = self._clock()
+            if out.command_seq is not None and out.command_seq != self._sent_seq:
+                self._sent_seq = out.command_seq
+                self.command_latency.add(t_sent - out.command_time)
+            if state is not None:
+                self._publish(state, out)
+                self.state_latency.add(self._clock() - t_read)
+        except Exception as err:  # noqa: BLE001 - the loop must outlive any bug; damping is the answer
+            self.counters["internal_errors"] += 1
+            self.last_error = f"{type(err).__name__}: {err}"
+            self._on_error(traceback.format_exc())
+            self._send_damping()
+
+    def _send_damping(self) -> None:
+        try:
+            self._send(JointTargets.damping())
+        except Exception as err:  # noqa: BLE001 - a transport that cannot even send damping is counted
+            self.counters["internal_errors"] += 1
+            self.last_error = f"sending damping: {type(err).__name__}: {err}"
+
+    def _receive(self, now: float) -> RobotState | None:
+        try:
+            return self.transport.receive(now)
+        except TransientError as err:
+            self.transport.counters[err.counter] += 1
+            return None
+
+    def _send(self, targets: JointTargets) -> None:
+        try:
+            self.transport.send(targets)
+        except TransientError as err:
+            self.transport.counters[err.counter] += 1
+
+    def stats(self) -> dict[str, float]:
+        """Timing over the last `stats_window` cycles (seconds, except rate and CPU)."""
+        periods = self.periods.values()
+        jitter = np.abs(periods - self.clock.period)
+        wall = self._clock() - self._wall0
+        return {
+            "rate_hz": float(1.0 / periods.mean()) if periods.size else math.nan,
+            "period_jitter_p99": float(np.percentile(jitter, 99)) if periods.size else math.nan,
+            "period_jitter_max": float(jitter.max()) if periods.size else math.nan,
+            "lateness_p99": self.lateness.percentile(99),
+            "cycle_time_p99": self.cycle_time.percentile(99),
+            "state_latency_p50": self.state_latency.percentile(50),
+            "state_latency_p99": self.state_latency.percentile(99),
+            "command_latency_p50": self.command_latency.percentile(50),
+            "command_latency_p99": self.command_latency.percentile(99),
+            "overruns": float(self.clock.overruns),
+            "skipped_cycles": float(self.clock.skipped),
+            "cpu_fraction": self._cpu / wall if wall > 0.0 else math.nan,
+        }

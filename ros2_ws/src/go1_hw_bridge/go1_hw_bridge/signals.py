@@ -1,0 +1,92 @@
+"""What crosses the bridge's layers every cycle: joint targets going out, robot state coming in. No ROS.
+
+Arrays are (12,) in robot order (impaired_loco.robot_spec: the SDK motor order), in joint units (rad, rad/s,
+N m). Transports convert to their wire format; everything above them sees only these two types.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from impaired_loco import robot_spec as spec
+
+_FIELDS: tuple[str, ...] = ("q", "dq", "kp", "kd", "tau")
+
+
+@dataclass(frozen=True)
+class JointTargets:
+    """One low-level command: the motor board applies tau = kp (q - q_meas) + kd (dq - dq_meas) + tau."""
+
+    q: np.ndarray
+    dq: np.ndarray
+    kp: np.ndarray
+    kd: np.ndarray
+    tau: np.ndarray
+
+    @classmethod
+    def damping(cls, q_hold: np.ndarray | None = None) -> "JointTargets":
+        """Damping: kp 0, kd DAMPING_KD, no feed-forward; the robot sinks slowly. `q_hold` only fills the
+        (unused, kp = 0) position field, so that logs show where the joints were."""
+        zeros = np.zeros(spec.NUM_JOINTS)
+        q = zeros if q_hold is None else np.asarray(q_hold, dtype=np.float64).copy()
+        return cls(q, zeros, zeros, np.full(spec.NUM_JOINTS, spec.DAMPING_KD), zeros)
+
+    @classmethod
+    def from_arrays(cls, q, dq, kp, kd, tau) -> "JointTargets":
+        """Copies of array-likes (a ROS message's sequences) as float64 arrays; not validated (see `problem`)."""
+        return cls(*(np.array(v, dtype=np.float64) for v in (q, dq, kp, kd, tau)))
+
+    def problem(self) -> str | None:
+        """None when the command can be used, else why not (wrong length, NaN/inf, negative gains)."""
+        for name in _FIELDS:
+            value = getattr(self, name)
+            if value.shape != (spec.NUM_JOINTS,):
+                return f"{name} has shape {value.shape}, expected ({spec.NUM_JOINTS},)"
+            if not np.all(np.isfinite(value)):
+                bad = int(np.flatnonzero(~np.isfinite(value))[0])
+                return f"{name}[{spec.JOINT_SHORT_NAMES[bad]}] is {value[bad]}"
+        for name in ("kp", "kd"):
+            value = getattr(self, name)
+            if np.any(value < 0.0):
+                bad = int(np.flatnonzero(value < 0.0)[0])
+                return f"{name}[{spec.JOINT_SHORT_NAMES[bad]}] is negative ({value[bad]})"
+        return None
+
+    def is_damping(self) -> bool:
+        return bool(np.all(self.kp == 0.0) and np.all(self.kd == spec.DAMPING_KD) and np.all(self.tau == 0.0))
+
+
+@dataclass(frozen=True)
+class RobotState:
+    """One measurement of the robot. Sensors a transport does not have are None (a CAN bus has no IMU)."""
+
+    stamp: float  # s, time.monotonic() when received (CAN: the oldest of the 12 motor replies in it)
+    q: np.ndarray  # rad
+    dq: np.ndarray  # rad/s
+    tau_est: np.ndarray  # N m, the motors' torque estimate
+    temperature: np.ndarray | None = None  # deg C per motor
+    quaternion: np.ndarray | None = None  # (4,) w, x, y, z: trunk attitude
+    gyro: np.ndarray | None = None  # (3,) rad/s, IMU frame
+    acc: np.ndarray | None = None  # (3,) m/s^2, IMU frame, includes gravity
+    foot_force: np.ndarray | None = None  # (4,) N, leg order
+    tick: int | None = None  # the robot's own counter (Go1 LowState.tick)
+
+    def problem(self) -> str | None:
+        """None when every value present is finite (and the quaternion has a length), else why not."""
+        for name in ("q", "dq", "tau_est", "quaternion", "gyro", "acc", "foot_force"):
+            value = getattr(self, name)
+            if value is not None and not np.all(np.isfinite(value)):
+                return f"{name} contains NaN or inf"
+        if self.quaternion is not None and not np.linalg.norm(self.quaternion) > 0.5:
+            return f"quaternion {self.quaternion.tolist()} is not a rotation"
+        return None
+
+    def tilt(self) -> float | None:
+        """Angle between the trunk's z axis and the vertical (rad); None without an IMU."""
+        if self.quaternion is None:
+            return None
+        w, x, y, z = self.quaternion / np.linalg.norm(self.quaternion)
+        return math.acos(min(1.0, max(-1.0, 1.0 - 2.0 * (x * x + y * y))))

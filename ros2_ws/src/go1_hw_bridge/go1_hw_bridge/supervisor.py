@@ -1,0 +1,317 @@
+"""What the bridge sends each cycle: the mode machine, watchdogs, e-stop latch, stand/lie ramps, faults. No ROS.
+
+Modes (the bridge starts in DAMPING and only an explicit request leaves it):
+
+    DAMPING --stand_up--> STAND_UP --(ramp done)--> HOLD --enable_commands--> COMMAND
+    HOLD, COMMAND, STAND_UP --lie_down--> LIE_DOWN --(ramp done)--> DAMPING
+    DAMPING --enable_commands--> COMMAND      (a policy that ramps the robot up itself)
+
+`enable_commands` hands over only when the latest /joint_commands is fresh and its position targets are within
+`handover_max_error` of the measured joints, so that switching never makes the robot jump.
+
+Everything that goes wrong ends in DAMPING (kp 0, kd DAMPING_KD, tau 0), is counted, and is kept as the last
+event: no command for `command_timeout` while in COMMAND; no robot state for `state_timeout` (any mode); a
+command or fault message that does not validate (any mode); a safety trip (power protection, tilt). The last
+command is never held. `estop` also latches: every request except `damp` is refused until `estop_reset`.
+
+Faults (impaired_loco.faults.apply_faults) act on every active source (ramps, hold, policy); damping is never
+altered by them, so that the safe state stays safe. The torque limit apply_faults returns for a locked joint
+(a jammed gearbox in simulation) is not used: a real motor cannot exceed the safety layer's limit.
+The safety layer filters every output, damping included.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import threading
+from collections import Counter, deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from impaired_loco import robot_spec as spec
+from impaired_loco.faults import FaultMode, apply_faults, describe_faults, validate_fault_arrays
+
+from go1_hw_bridge.safety import SafetyLayer
+from go1_hw_bridge.signals import JointTargets, RobotState
+
+
+class Mode(enum.Enum):
+    DAMPING = "damping"
+    STAND_UP = "stand_up"
+    HOLD = "hold"
+    LIE_DOWN = "lie_down"
+    COMMAND = "command"
+
+
+REQUESTS: tuple[str, ...] = ("stand_up", "lie_down", "damp", "enable_commands", "estop", "estop_reset")
+
+
+@dataclass(frozen=True)
+class SupervisorConfig:
+    command_timeout: float = 0.1  # s without /joint_commands in COMMAND mode before damping
+    state_timeout: float = 0.05  # s without a valid robot state before damping
+    stand_up_duration: float = 2.0  # s, ramp from the measured pose to DEFAULT_JOINT_POS
+    lie_down_duration: float = 2.0  # s, ramp from the measured pose to LYING_JOINT_POS
+    handover_max_error: float = 0.3  # rad between command and measured position allowed by enable_commands
+
+    def problems(self) -> list[str]:
+        return [
+            f"{name} must be a positive number, got {getattr(self, name)}"
+            for name in ("command_timeout", "state_timeout", "stand_up_duration", "lie_down_duration",
+                         "handover_max_error")
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0.0)
+        ]
+
+
+@dataclass(frozen=True)
+class _Ramp:
+    start: np.ndarray
+    goal: np.ndarray
+    t0: float
+    duration: float
+
+    def targets(self, now: float) -> tuple[JointTargets, bool]:
+        """Smoothstep from start to goal (zero velocity at both ends); True once finished."""
+        u = min(max((now - self.t0) / self.duration, 0.0), 1.0)
+        s, ds = u * u * (3.0 - 2.0 * u), 6.0 * u * (1.0 - u) / self.duration
+        delta = self.goal - self.start
+        n = spec.NUM_JOINTS
+        return JointTargets(
+            self.start + s * delta, ds * delta, np.full(n, spec.STAND_KP), np.full(n, spec.STAND_KD), np.zeros(n)
+        ), u >= 1.0
+
+
+@dataclass(frozen=True)
+class CycleOutput:
+    targets: JointTargets  # filtered by the safety layer: what goes to the transport
+    mode: Mode
+    command_seq: int | None  # sequence number of the /joint_commands message in `targets`, if any
+    command_time: float | None  # when that message was received (monotonic s)
+    power: float  # W, PowerProtect's measured power (nan without state)
+
+
+class Supervisor:
+    """Thread-safe: ROS callbacks submit commands, faults and requests; the loop thread calls `step`."""
+
+    def __init__(self, config: SupervisorConfig, safety: SafetyLayer) -> None:
+        problems = config.problems()
+        if problems:
+            raise ValueError("; ".join(problems))
+        self.config = config
+        self.safety = safety
+        self._lock = threading.Lock()
+        self.mode = Mode.DAMPING
+        self.estopped = False
+        self.state: RobotState | None = None
+        self.state_ok = False
+        self._command: JointTargets | None = None
+        self._command_time = -math.inf
+        self.command_seq = 0
+        self._ramp: _Ramp | None = None
+        n = spec.NUM_JOINTS
+        self._fault_mode = np.zeros(n, dtype=np.uint8)
+        self._fault_lock = np.full(n, np.nan)
+        self._fault_expiry = np.full(n, math.inf)
+        self.counters: Counter[str] = Counter()
+        self.events: deque[str] = deque(maxlen=64)  # drained by the node for its log
+        self.last_event = "started in damping"
+
+    # --- inputs (ROS threads) ---------------------------------------------------------------------------
+    def submit_command(self, targets: JointTargets, now: float) -> str | None:
+        """Store a /joint_commands message; an invalid one is rejected and sends the robot to damping."""
+        problem = targets.problem()
+        with self._lock:
+            if problem is not None:
+                self.counters["invalid_commands"] += 1
+                self._to_damping(f"rejected /joint_commands: {problem}")
+                return problem
+            self._command, self._command_time = targets, now
+            self.command_seq += 1
+        return None
+
+    def set_faults(
+        self, mode: np.ndarray, lock: np.ndarray, duration: np.ndarray, elapsed: np.ndarray, now: float
+    ) -> str | None:
+        """Faults in force from a FaultState: per joint its `duration` (s, 0 = until cleared) and the time
+        `elapsed` since its onset (s, on the publisher's clock). An invalid message sends the robot to damping."""
+        problem = validate_fault_arrays(mode, lock)
+        duration, elapsed = np.asarray(duration, dtype=np.float64), np.asarray(elapsed, dtype=np.float64)
+        if problem is None and (duration.shape != (spec.NUM_JOINTS,) or elapsed.shape != (spec.NUM_JOINTS,)):
+            problem = f"fault durations and onsets must have {spec.NUM_JOINTS} entries"
+        elif problem is None and not (np.all(np.isfinite(duration)) and np.all(duration >= 0.0)):
+            problem = f"fault durations must be finite and >= 0 (0 = until cleared), got {duration.tolist()}"
+        elif problem is None and not np.all(np.isfinite(elapsed)):
+            problem = "fault onsets must be finite times"
+        with self._lock:
+            if problem is not None:
+                self.counters["invalid_faults"] += 1
+                self._to_damping(f"rejected /faults: {problem}")
+                return problem
+            self._fault_mode = np.asarray(mode, dtype=np.uint8).copy()
+            self._fault_lock = np.asarray(lock, dtype=np.float64).copy()
+            self._fault_expiry = np.where(duration > 0.0, now + duration - elapsed, math.inf)
+            self._event(f"faults in force: {describe_faults(self._fault_mode, self._fault_lock)}")
+        return None
+
+    def request(self, name: str, now: float) -> tuple[bool, str]:
+        """One of REQUESTS (the node's services); returns (accepted, message)."""
+        if name not in REQUESTS:
+            return False, f"unknown request '{name}'; valid: {', '.join(REQUESTS)}"
+        with self._lock:
+            if name == "damp":
+                self._to_damping("damping requested")
+                return True, "damping"
+            if name == "estop":
+                self.counters["estops"] += 1
+                self.estopped = True
+                self._to_damping("E-STOP: damping latched until /estop_reset")
+                return True, "e-stop latched: damping until /estop_reset"
+            if name == "estop_reset":
+                if not self.estopped:
+                    return True, "no e-stop was latched"
+                self.estopped = False
+                self._event("e-stop reset; still in damping until a request")
+                return True, "e-stop reset; the robot stays in damping"
+            refusal = self._refusal(name, now)
+            if refusal is not None:
+                return False, refusal
+            if name == "enable_commands":
+                self.mode, self._ramp = Mode.COMMAND, None
+                self._event("following /joint_commands")
+                return True, "following /joint_commands"
+            # From where the joints are, inside the safe limits (a lying Go1's calves rest beyond the SDK limit).
+            start = np.clip(self.state.q, *self.safety.config.position_bounds())
+            stand = name == "stand_up"
+            goal = spec.DEFAULT_JOINT_POS if stand else spec.LYING_JOINT_POS
+            duration = self.config.stand_up_duration if stand else self.config.lie_down_duration
+            self._ramp = _Ramp(start, goal.copy(), now, duration)
+            self.mode = Mode.STAND_UP if stand else Mode.LIE_DOWN
+            self._event(f"{name} over {duration:g} s")
+            return True, f"{name} over {duration:g} s"
+
+    def _refusal(self, name: str, now: float) -> str | None:
+        """Why `name` (stand_up, lie_down, enable_commands) cannot be done now; None when it can."""
+        if self.estopped:
+            return "e-stop is latched: call /estop_reset first"
+        if not self.state_ok or self.state is None:
+            return "no fresh robot state"
+        allowed = {
+            "stand_up": (Mode.DAMPING, Mode.LIE_DOWN),
+            "lie_down": (Mode.STAND_UP, Mode.HOLD, Mode.COMMAND),
+            "enable_commands": (Mode.DAMPING, Mode.HOLD),
+        }[name]
+        if self.mode not in allowed:
+            return f"{name} is not possible in mode {self.mode.value} (only from {', '.join(m.value for m in allowed)})"
+        tilt, limit = self.state.tilt(), self.safety.config.tilt_limit_deg
+        if tilt is not None and limit > 0.0 and math.degrees(tilt) > limit:
+            return f"the trunk is tilted {math.degrees(tilt):.0f} deg (limit {limit:.0f} deg)"
+        if name != "enable_commands":
+            return None
+        age = now - self._command_time
+        if self._command is None or age > self.config.command_timeout:
+            return f"no fresh /joint_commands (last {age:.2f} s ago)" if self._command else "no /joint_commands yet"
+        stiff = self._command.kp > 0.0
+        error = np.where(stiff, np.abs(self._command.q - self.state.q), 0.0)
+        worst = int(np.argmax(error))
+        if error[worst] > self.config.handover_max_error:
+            return (
+                f"/joint_commands targets {spec.JOINT_SHORT_NAMES[worst]} {error[worst]:.2f} rad away from where it "
+                f"is (max {self.config.handover_max_error} rad): switching would make the robot jump"
+            )
+        return None
+
+    # --- the cycle (loop thread) ------------------------------------------------------------------------
+    def step(self, now: float, new_state: RobotState | None) -> CycleOutput:
+        """Targets for this cycle; `new_state` is a state received since the last call, if any."""
+        with self._lock:
+            if new_state is not None:
+                self.state = new_state
+            self._watch(now)
+            raw, seq = self._source(now)
+            result = self.safety.filter(raw, self.state if self.state_ok else None)
+            if result.trip is not None and self.mode is not Mode.DAMPING:
+                self.counters[f"{result.trip.kind}_trips"] += 1
+                self._to_damping(result.trip.message)
+                raw, seq = self._damping(), None
+                result = self.safety.filter(raw, None)  # static clamps only: PowerProtect counted this cycle
+            return CycleOutput(result.targets, self.mode, seq, self._command_time if seq is not None else None, result.power)
+
+    def _watch(self, now: float) -> None:
+        age = math.inf if self.state is None else now - self.state.stamp
+        ok = age <= self.config.state_timeout
+        if self.state_ok and not ok:
+            self.counters["state_timeouts"] += 1
+            self._to_damping(f"no robot state for {age * 1e3:.0f} ms")
+        elif ok and not self.state_ok:
+            self._event("robot state received")
+        self.state_ok = ok
+        if self.mode is Mode.COMMAND and now - self._command_time > self.config.command_timeout:
+            self.counters["command_timeouts"] += 1
+            self._to_damping(f"no /joint_commands for {(now - self._command_time) * 1e3:.0f} ms")
+
+    def _source(self, now: float) -> tuple[JointTargets, int | None]:
+        if self.mode is Mode.DAMPING or not self.state_ok:
+            return self._damping(), None
+        seq = None
+        if self.mode is Mode.COMMAND:
+            targets, seq = self._command, self.command_seq
+        elif self.mode is Mode.HOLD:
+            n = spec.NUM_JOINTS
+            targets = JointTargets(
+                spec.DEFAULT_JOINT_POS.copy(), np.zeros(n), np.full(n, spec.STAND_KP), np.full(n, spec.STAND_KD),
+                np.zeros(n),
+            )
+        else:
+            targets, done = self._ramp.targets(now)
+            if done:
+                finished = self.mode
+                self.mode = Mode.HOLD if finished is Mode.STAND_UP else Mode.DAMPING
+                self._ramp = None
+                self._event(f"{finished.value} done: {self.mode.value}")
+                if self.mode is Mode.DAMPING:
+                    return self._damping(), None
+        return self._with_faults(targets, now), seq
+
+    def _with_faults(self, t: JointTargets, now: float) -> JointTargets:
+        modes = np.where(self._fault_expiry > now, self._fault_mode, FaultMode.NORMAL)
+        if not modes.any():
+            return t
+        q, dq, kp, kd, tau, _ = apply_faults(t.q, t.dq, t.kp, t.kd, t.tau, modes, self._fault_lock)
+        return JointTargets(q, dq, kp, kd, tau)
+
+    def _damping(self) -> JointTargets:
+        return JointTargets.damping(None if self.state is None else self.state.q)
+
+    def _to_damping(self, reason: str) -> None:
+        self.mode, self._ramp = Mode.DAMPING, None
+        self._event(reason)
+
+    def _event(self, message: str) -> None:
+        self.last_event = message
+        self.events.append(message)
+
+    # --- reporting --------------------------------------------------------------------------------------
+    def status(self, now: float) -> dict[str, object]:
+        """A consistent snapshot for /diagnostics."""
+        with self._lock:
+            modes = np.where(self._fault_expiry > now, self._fault_mode, FaultMode.NORMAL)
+            return {
+                "mode": self.mode.value,
+                "estop": self.estopped,
+                "state_ok": self.state_ok,
+                "state_age": math.inf if self.state is None else now - self.state.stamp,
+                "command_age": now - self._command_time,
+                "commands_received": self.command_seq,
+                "faults": describe_faults(modes, self._fault_lock),
+                "last_event": self.last_event,
+                "counters": dict(self.counters),
+                "power_count": self.safety.power_count,
+            }
+
+    def drain_events(self) -> list[str]:
+        with self._lock:
+            out = list(self.events)
+            self.events.clear()
+            return out

@@ -1,0 +1,141 @@
+"""The low-level loop with a scripted transport: deadlines, overruns and skipping, express sends, errors."""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import Counter
+
+import numpy as np
+import pytest
+
+from impaired_loco import robot_spec as spec
+
+from go1_hw_bridge.errors import BadCrcError
+from go1_hw_bridge.loop import SHUTDOWN_DAMPING_CYCLES, DeadlineClock, LoopConfig, LowLevelLoop
+from go1_hw_bridge.safety import SafetyConfig, SafetyLayer
+from go1_hw_bridge.signals import JointTargets, RobotState
+from go1_hw_bridge.supervisor import Supervisor, SupervisorConfig
+
+N = spec.NUM_JOINTS
+
+
+class ScriptedTransport:
+    """Answers every receive with a fresh standing state; records sends. `hook(kind)` may raise or sleep."""
+
+    def __init__(self, hook=lambda kind: None) -> None:
+        self.counters: Counter[str] = Counter()
+        self.sent: list[tuple[float, JointTargets]] = []
+        self.hook = hook
+        self.lock = threading.Lock()
+
+    def receive(self, now: float) -> RobotState:
+        self.hook("receive")
+        return RobotState(stamp=now, q=spec.DEFAULT_JOINT_POS.copy(), dq=np.zeros(N), tau_est=np.zeros(N))
+
+    def send(self, targets: JointTargets) -> None:
+        self.hook("send")
+        with self.lock:
+            self.sent.append((time.monotonic(), targets))
+
+    def close(self) -> None:
+        pass
+
+
+def make_loop(transport, **config) -> tuple[LowLevelLoop, Supervisor, list]:
+    sup = Supervisor(SupervisorConfig(), SafetyLayer(SafetyConfig()))
+    published = []
+    loop = LowLevelLoop(transport, sup, lambda s, o: published.append(o), LoopConfig(**config))
+    return loop, sup, published
+
+
+def test_deadlines_are_absolute():
+    t = [0.0]
+    clock = DeadlineClock(0.002, 0.0, clock=lambda: t[0])
+    stop = threading.Event()
+    for k in range(1, 6):
+        t[0] = 0.002 * k + 0.0005  # every cycle woken late and working: the schedule does not drift
+        on_deadline, deadline, _ = clock.wait(stop)
+        assert on_deadline and deadline == pytest.approx(0.002 * k)
+        clock.end_cycle()
+    assert clock.next_deadline == pytest.approx(0.012) and clock.overruns == 0
+
+
+def test_a_long_cycle_is_an_overrun_and_skips_missed_deadlines():
+    t = [0.0]
+    clock = DeadlineClock(0.002, 0.0, clock=lambda: t[0])
+    stop = threading.Event()
+    t[0] = 0.002
+    clock.wait(stop)
+    t[0] = 0.0095  # the cycle took 7.5 ms: deadlines at 4, 6, 8 ms are gone
+    clock.end_cycle()
+    assert clock.overruns == 1 and clock.skipped == 3
+    assert clock.next_deadline == pytest.approx(0.010)
+
+
+def test_loop_runs_near_rate_and_sends_damping_on_stop():
+    transport = ScriptedTransport()
+    loop, sup, published = make_loop(transport)
+    loop.start()
+    time.sleep(0.3)
+    loop.stop()
+    stats = loop.stats()
+    assert loop.counters["cycles"] > 100  # a loaded CI machine still runs most cycles
+    assert 400.0 < stats["rate_hz"] < 600.0
+    assert 0.0 < stats["cpu_fraction"] < 1.0
+    assert len(published) >= loop.counters["cycles"] - 1
+    tail = [t for _, t in transport.sent[-SHUTDOWN_DAMPING_CYCLES:]]
+    assert all(np.all(t.kp == 0.0) and np.all(t.kd == spec.DAMPING_KD) for t in tail)
+
+
+def test_a_new_command_is_sent_at_once():
+    transport = ScriptedTransport()
+    loop, sup, _ = make_loop(transport, rate_hz=20.0)  # 50 ms between deadlines
+    loop.start()
+    try:
+        time.sleep(0.06)  # one deadline cycle: the supervisor has a state
+        cmd = JointTargets(spec.DEFAULT_JOINT_POS.copy(), np.zeros(N), np.full(N, 20.0), np.full(N, 0.5), np.zeros(N))
+        sup.submit_command(cmd, time.monotonic())
+        assert sup.request("enable_commands", time.monotonic())[0]
+        for _ in range(3):
+            t_in = time.monotonic()
+            sup.submit_command(cmd, t_in)
+            loop.wake()
+            time.sleep(0.005)
+            with transport.lock:
+                after = [t for t, targets in transport.sent if t >= t_in and np.all(targets.kp == 20.0)]
+            assert after and after[0] - t_in < 0.005  # not the next deadline, up to 50 ms away
+        assert loop.counters["express_cycles"] >= 3
+        assert loop.stats()["command_latency_p99"] < 0.005
+    finally:
+        loop.stop()
+
+
+def test_transient_errors_are_counted_and_bugs_answered_with_damping():
+    calls = Counter()
+
+    def hook(kind):
+        calls[kind] += 1
+        if kind == "receive" and calls[kind] % 3 == 0:
+            raise BadCrcError("scripted")
+        if kind == "send" and calls[kind] == 5:
+            raise RuntimeError("scripted bug")
+
+    transport = ScriptedTransport(hook)
+    errors = []
+    sup = Supervisor(SupervisorConfig(), SafetyLayer(SafetyConfig()))
+    loop = LowLevelLoop(transport, sup, lambda s, o: None, LoopConfig(), on_error=errors.append)
+    loop.start()
+    time.sleep(0.1)
+    assert loop.alive
+    loop.stop()
+    assert transport.counters["bad_crc"] >= 5
+    assert loop.counters["internal_errors"] == 1 and "scripted bug" in loop.last_error
+    assert errors and "RuntimeError" in errors[0]
+
+
+def test_config_validation():
+    assert LoopConfig().problems() == []
+    assert LoopConfig().rate_hz == pytest.approx(1.0 / spec.LOWLEVEL_DT)
+    for bad in (dict(rate_hz=0.0), dict(spin_s=0.01), dict(stats_window=1)):
+        assert LoopConfig(**bad).problems(), bad

@@ -1,0 +1,249 @@
+"""Supervisor: start in damping, ramps, handover, watchdogs, e-stop latch, trips, faults. Time is passed in."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from impaired_loco import robot_spec as spec
+from impaired_loco.faults import FaultMode
+
+from go1_hw_bridge.safety import SafetyConfig, SafetyLayer
+from go1_hw_bridge.signals import JointTargets, RobotState
+from go1_hw_bridge.supervisor import Mode, Supervisor, SupervisorConfig
+
+N = spec.NUM_JOINTS
+FL_CALF = spec.resolve_joint("FL_calf").index
+RR_HIP = spec.resolve_joint("RR_hip").index
+
+
+def robot(t: float, q=None, dq=None, tau_est=None, quat=(1.0, 0.0, 0.0, 0.0)) -> RobotState:
+    return RobotState(
+        stamp=t, q=spec.DEFAULT_JOINT_POS.copy() if q is None else np.asarray(q, dtype=float),
+        dq=np.zeros(N) if dq is None else dq, tau_est=np.zeros(N) if tau_est is None else tau_est,
+        quaternion=np.asarray(quat, dtype=float),
+    )
+
+
+def policy(q=None, kp=spec.POLICY_KP) -> JointTargets:
+    q = spec.DEFAULT_JOINT_POS + 0.05 if q is None else q
+    return JointTargets(np.asarray(q, float), np.zeros(N), np.full(N, kp), np.full(N, spec.POLICY_KD), np.zeros(N))
+
+
+def is_damping(t: JointTargets) -> bool:
+    return bool(np.all(t.kp == 0.0) and np.all(t.kd == spec.DAMPING_KD) and np.all(t.tau == 0.0))
+
+
+@pytest.fixture
+def sup() -> Supervisor:
+    return Supervisor(SupervisorConfig(), SafetyLayer(SafetyConfig()))
+
+
+def commanding(sup: Supervisor, t: float = 0.0) -> float:
+    """Bring `sup` into COMMAND mode at time t; returns the time."""
+    sup.step(t, robot(t))
+    assert sup.submit_command(policy(), t) is None
+    ok, msg = sup.request("enable_commands", t)
+    assert ok, msg
+    return t
+
+
+def test_starts_in_damping_and_ignores_commands_until_enabled(sup):
+    out = sup.step(0.0, None)
+    assert out.mode is Mode.DAMPING and is_damping(out.targets)
+    sup.submit_command(policy(), 0.0)
+    out = sup.step(0.001, robot(0.001))
+    assert out.mode is Mode.DAMPING and is_damping(out.targets) and out.command_seq is None
+
+
+def test_requests_need_a_fresh_state(sup):
+    ok, msg = sup.request("stand_up", 0.0)
+    assert not ok and "robot state" in msg
+    sup.step(0.0, robot(0.0))
+    sup.step(0.2, None)  # 200 ms without a state
+    assert not sup.request("stand_up", 0.2)[0]
+
+
+def test_stand_up_ramps_from_the_measured_pose_then_holds(sup):
+    lying = spec.LYING_JOINT_POS.copy()
+    lying[2] = -2.80  # calf rests beyond the SDK limit: the ramp starts at the limit, no jump beyond it
+    sup.step(0.0, robot(0.0, q=lying))
+    ok, _ = sup.request("stand_up", 0.0)
+    assert ok and sup.mode is Mode.STAND_UP
+    start = np.clip(lying, spec.SAFE_POSITION_LOWER, spec.SAFE_POSITION_UPPER)
+    out = sup.step(0.0, robot(0.0, q=lying))
+    np.testing.assert_allclose(out.targets.q, start)
+    np.testing.assert_allclose(out.targets.dq, 0.0)
+    assert np.all(out.targets.kp == spec.STAND_KP) and np.all(out.targets.kd == spec.STAND_KD)
+    mid = sup.step(1.0, robot(1.0, q=lying)).targets  # u = 0.5: smoothstep 0.5, peak velocity 1.5 delta / T
+    # the torque limit may pull the target towards the measured joints; the raw ramp is halfway:
+    raw_mid = start + 0.5 * (spec.DEFAULT_JOINT_POS - start)
+    assert np.all(np.abs(mid.q - start) <= np.abs(raw_mid - start) + 1e-12)
+    out = sup.step(2.0, robot(2.0))
+    assert sup.mode is Mode.HOLD
+    np.testing.assert_allclose(sup.step(2.5, robot(2.5)).targets.q, spec.DEFAULT_JOINT_POS)
+
+
+def test_lie_down_ends_in_damping(sup):
+    sup.step(0.0, robot(0.0))
+    sup.request("stand_up", 0.0)
+    sup.step(2.0, robot(2.0))
+    assert sup.request("lie_down", 2.0)[0]
+    out = sup.step(3.0, robot(3.0))
+    assert out.mode is Mode.LIE_DOWN and not is_damping(out.targets)
+    out = sup.step(4.0, robot(4.0))
+    assert out.mode is Mode.DAMPING and is_damping(out.targets)
+
+
+def test_enable_commands_refuses_a_jump_and_a_stale_command(sup):
+    sup.step(0.0, robot(0.0))
+    assert "no /joint_commands" in sup.request("enable_commands", 0.0)[1]
+    sup.submit_command(policy(q=spec.DEFAULT_JOINT_POS + 0.5), 0.0)
+    ok, msg = sup.request("enable_commands", 0.0)
+    assert not ok and "jump" in msg
+    sup.submit_command(policy(), 0.0)
+    assert "no fresh" in sup.request("enable_commands", 0.5)[1]
+    assert sup.request("enable_commands", 0.05)[0]
+
+
+def test_command_mode_follows_commands_through_the_safety_layer(sup):
+    commanding(sup)
+    cmd = policy(q=spec.DEFAULT_JOINT_POS + 0.1)
+    sup.submit_command(cmd, 0.01)
+    out = sup.step(0.012, robot(0.012))
+    assert out.mode is Mode.COMMAND and out.command_seq == 2 and out.command_time == 0.01
+    np.testing.assert_allclose(out.targets.q, np.clip(cmd.q, spec.SAFE_POSITION_LOWER, spec.SAFE_POSITION_UPPER))
+
+
+def test_command_watchdog_damps_after_100_ms_and_does_not_resume(sup):
+    commanding(sup)
+    assert sup.step(0.099, robot(0.099)).mode is Mode.COMMAND
+    out = sup.step(0.101, robot(0.101))
+    assert out.mode is Mode.DAMPING and is_damping(out.targets)
+    assert sup.counters["command_timeouts"] == 1 and "no /joint_commands" in sup.last_event
+    sup.submit_command(policy(), 0.2)  # the publisher comes back: still damping until asked
+    assert is_damping(sup.step(0.21, robot(0.21)).targets)
+
+
+def test_state_watchdog_damps_in_any_mode(sup):
+    commanding(sup)
+    sup.submit_command(policy(), 0.04)
+    assert sup.step(0.04, None).mode is Mode.COMMAND  # state 40 ms old
+    out = sup.step(0.06, None)  # 60 ms > state_timeout 50 ms
+    assert out.mode is Mode.DAMPING and is_damping(out.targets)
+    assert sup.counters["state_timeouts"] == 1 and not sup.state_ok
+    sup.step(0.07, robot(0.07))
+    assert sup.state_ok and sup.mode is Mode.DAMPING
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_non_finite_command_is_rejected_and_damps(sup, bad):
+    commanding(sup)
+    cmd = policy()
+    cmd.q[FL_CALF] = bad
+    problem = sup.submit_command(cmd, 0.01)
+    assert problem is not None and "FL_calf" in problem
+    out = sup.step(0.012, robot(0.012))
+    assert out.mode is Mode.DAMPING and is_damping(out.targets) and np.all(np.isfinite(out.targets.q))
+    assert sup.counters["invalid_commands"] == 1
+
+
+def test_negative_gain_is_rejected(sup):
+    cmd = policy()
+    cmd.kd[0] = -1.0
+    assert "negative" in sup.submit_command(cmd, 0.0)
+
+
+def test_estop_latches_until_reset(sup):
+    commanding(sup)
+    ok, msg = sup.request("estop", 0.01)
+    assert ok and is_damping(sup.step(0.011, robot(0.011)).targets)
+    sup.submit_command(policy(), 0.012)
+    for name in ("stand_up", "enable_commands"):
+        ok, msg = sup.request(name, 0.012)
+        assert not ok and "estop_reset" in msg
+    assert sup.request("estop_reset", 0.02)[0]
+    assert sup.mode is Mode.DAMPING and is_damping(sup.step(0.021, robot(0.021)).targets)
+    assert sup.request("stand_up", 0.03)[0]
+    assert sup.counters["estops"] == 1
+
+
+def test_power_trip_damps_and_is_counted_once():
+    sup = Supervisor(SupervisorConfig(), SafetyLayer(SafetyConfig(power_protect_factor=1)))
+    commanding(sup)
+    hot = dict(dq=np.full(N, 2.0), tau_est=np.full(N, 10.0))  # 240 W
+    modes = []
+    for k in range(10):
+        t = 0.002 * (k + 1)
+        sup.submit_command(policy(), t)
+        modes.append(sup.step(t, robot(t, **hot)).mode)
+    assert modes[:5] == [Mode.COMMAND] * 5 and modes[5:] == [Mode.DAMPING] * 5
+    assert sup.counters["power_protect_trips"] == 1 and "power protection" in sup.last_event
+
+
+def test_tilt_trip_damps_and_blocks_standing(sup):
+    sup.step(0.0, robot(0.0))
+    sup.request("stand_up", 0.0)
+    fallen = (math.cos(0.6), math.sin(0.6), 0.0, 0.0)  # 69 deg roll
+    assert sup.step(0.01, robot(0.01, quat=fallen)).mode is Mode.DAMPING
+    assert sup.counters["tilt_trips"] == 1
+    ok, msg = sup.request("stand_up", 0.02)
+    assert not ok and "tilted" in msg
+
+
+def test_faults_act_on_active_sources_but_never_on_damping(sup):
+    mode = np.zeros(N, dtype=np.uint8)
+    mode[FL_CALF], mode[RR_HIP] = FaultMode.ZERO_TORQUE, FaultMode.LOCKED
+    lock = np.full(N, np.nan)
+    lock[RR_HIP] = -0.2
+    assert sup.set_faults(mode, lock, np.zeros(N), np.zeros(N), 0.0) is None
+    damp = sup.step(0.0, robot(0.0)).targets
+    assert is_damping(damp)  # zero-torque would have removed the FL_calf damping
+    sup.request("stand_up", 0.0)
+    sup.step(2.0, robot(2.0))
+    hold = sup.step(2.1, robot(2.1)).targets
+    assert hold.kp[FL_CALF] == 0.0 and hold.kd[FL_CALF] == 0.0
+    assert hold.kp[RR_HIP] == spec.LOCK_KP and hold.kd[RR_HIP] == spec.LOCK_KD
+    # the lock target is reached through the torque limit: kp 300 may ask at most TORQUE_LIMIT
+    s = robot(2.1)
+    assert abs(spec.LOCK_KP * (hold.q[RR_HIP] - s.q[RR_HIP])) <= spec.TORQUE_LIMIT[RR_HIP] + 1e-9
+    others = np.setdiff1d(np.arange(N), [FL_CALF, RR_HIP])
+    assert np.all(hold.kp[others] == spec.STAND_KP)
+
+
+def test_timed_fault_expires(sup):
+    mode = np.zeros(N, dtype=np.uint8)
+    mode[FL_CALF] = FaultMode.ZERO_TORQUE
+    duration, elapsed = np.zeros(N), np.zeros(N)
+    duration[FL_CALF], elapsed[FL_CALF] = 1.0, 0.25  # published 0.25 s after its onset
+    sup.set_faults(mode, np.full(N, np.nan), duration, elapsed, 10.0)
+    sup.step(10.0, robot(10.0))
+    sup.request("stand_up", 10.0)
+    sup.step(12.0, robot(12.0))
+    assert "FL_calf" in sup.status(10.7)["faults"]
+    assert sup.status(10.76)["faults"] == "none"
+    assert sup.step(12.1, robot(12.1)).targets.kp[FL_CALF] == spec.STAND_KP
+
+
+def test_invalid_faults_are_rejected_and_damp(sup):
+    sup.step(0.0, robot(0.0))
+    sup.request("stand_up", 0.0)
+    bad = np.zeros(N, dtype=np.uint8)
+    bad[0] = 7
+    assert sup.set_faults(bad, np.full(N, np.nan), np.zeros(N), np.zeros(N), 0.1) is not None
+    assert sup.mode is Mode.DAMPING and sup.counters["invalid_faults"] == 1
+    locked = np.zeros(N, dtype=np.uint8)
+    locked[0] = FaultMode.LOCKED
+    assert "lock position" in sup.set_faults(locked, np.full(N, np.nan), np.zeros(N), np.zeros(N), 0.1)
+    assert "durations" in sup.set_faults(np.zeros(N, np.uint8), np.full(N, np.nan), np.full(N, -1.0), np.zeros(N), 0.1)
+
+
+def test_unknown_request_status_and_events(sup):
+    assert not sup.request("jump", 0.0)[0]
+    status = sup.status(0.0)
+    assert status["mode"] == "damping" and status["estop"] is False and status["faults"] == "none"
+    sup.request("damp", 0.0)
+    assert sup.drain_events() == ["damping requested"]
+    assert sup.drain_events() == []
