@@ -1,0 +1,156 @@
+"""Transport `udp`: the Go1 low-level interface through Unitree's official SDK binding (`robot_interface`).
+
+The SDK owns the socket and the wire format (`UDP(0xff, local_port, robot_ip, robot_port)`, `InitCmdData`,
+`SetSend` + `Send`, `Recv` + `GetRecv`); this module converts between its LowCmd/LowState objects and the
+bridge's JointTargets/RobotState, and turns its return codes into counted errors.
+
+What the SDK lets us see of bad input (measured against the binding, see test_transport_udp.py):
+* `Recv()` returns 0 for a valid packet, -1 when nothing arrived, and also -1 for wrong head bytes (FE EF);
+  -3 for a CRC mismatch, which is also what a truncated datagram gives (the CRC is checked over 807 bytes).
+  Several queued packets are consumed by one call; the newest wins.
+* An oversized datagram is cut to 807 bytes by `recv`: it passes if those bytes are a valid LowState.
+* It neither checks values nor order: NaN/inf and older-than-seen packets (delayed, reordered) are caught
+  here, with the robot's `tick` counter (wrap-around safe; a robot that restarts its counter is followed after
+  `TICK_RESYNC` consecutive old ticks).
+* A local port that cannot be bound is only printed by the SDK, which then sends from a random port: the port
+  is checked here first.
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import socket
+from collections import Counter
+from dataclasses import dataclass
+
+import numpy as np
+
+from impaired_loco import robot_spec as spec
+
+from go1_hw_bridge.errors import (
+    BadCrcError,
+    ConfigError,
+    InvalidStateError,
+    ProtocolError,
+    SendError,
+    StaleStateError,
+    TransportOpenError,
+)
+from go1_hw_bridge.go1_protocol import LEVEL_LOW, MODE_SERVO
+from go1_hw_bridge.signals import JointTargets, RobotState
+
+RECV_OK, RECV_NOTHING, RECV_CRC = 0, -1, -3  # UDP::Recv() return codes (-2 is a timeout, blocking mode only)
+TICK_RESYNC: int = 50  # consecutive "older" ticks after which the robot is taken to have restarted its counter
+N = spec.NUM_JOINTS
+
+
+@dataclass(frozen=True)
+class UdpConfig:
+    robot_ip: str = "192.168.123.10"  # the Go1's motor-control board (UDP_SERVER_IP_BASIC)
+    robot_port: int = 8007  # UDP_SERVER_PORT
+    local_port: int = 8080  # the SDK's UDP_CLIENT_PORT
+    foot_force_scale: float = 1.0  # N per raw footForce unit (calibrate on the robot; the emulator sends N)
+
+    def problems(self) -> list[str]:
+        out = []
+        try:
+            ipaddress.IPv4Address(self.robot_ip)
+        except ValueError:
+            out.append(f"robot_ip must be an IPv4 address, got '{self.robot_ip}'")
+        for name in ("robot_port", "local_port"):
+            if not 1 <= getattr(self, name) <= 65535:
+                out.append(f"{name} must be in 1..65535, got {getattr(self, name)}")
+        if not self.foot_force_scale > 0.0:
+            out.append(f"foot_force_scale must be > 0, got {self.foot_force_scale}")
+        return out
+
+
+def _check_port_free(port: int) -> None:
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        probe.bind(("", port))
+    except OSError as err:
+        raise TransportOpenError(f"local UDP port {port} cannot be bound ({err.strerror}): is another bridge or "
+                                 "SDK program running?") from err
+    finally:
+        probe.close()
+
+
+class SdkUdpTransport:
+    """LowCmd out, LowState in, through `robot_interface.UDP` in non-blocking mode."""
+
+    def __init__(self, config: UdpConfig) -> None:
+        problems = config.problems()
+        if problems:
+            raise ConfigError("; ".join(problems))
+        try:
+            from unitree_legged_sdk import robot_interface as sdk
+        except ImportError as err:
+            raise TransportOpenError(
+                f"the Go1 SDK binding is not installed ({err}); pip install unitree-legged-sdk==3.8.20231105"
+            ) from err
+        _check_port_free(config.local_port)
+        self.config = config
+        self.counters: Counter[str] = Counter()
+        self._udp = sdk.UDP(LEVEL_LOW, config.local_port, config.robot_ip, config.robot_port)
+        self._cmd = sdk.LowCmd()
+        self._state = sdk.LowState()
+        self._udp.InitCmdData(self._cmd)
+        # pybind returns references into the C++ arrays: writing a field of these writes the command.
+        self._motors = self._cmd.motorCmd[:N]
+        self._last_tick: int | None = None
+        self._older_in_a_row = 0
+
+    def receive(self, now: float) -> RobotState | None:
+        code = self._udp.Recv()
+        if code == RECV_NOTHING:
+            self.counters["cycles_without_state"] += 1
+            return None
+        if code == RECV_CRC:
+            raise BadCrcError("LowState failed its CRC (corrupted or truncated datagram)")
+        if code != RECV_OK:
+            raise ProtocolError(f"UDP.Recv() returned {code}")
+        self._udp.GetRecv(self._state)
+        s = self._state
+        motors = s.motorState[:N]
+        imu = s.imu
+        state = RobotState(
+            stamp=now,
+            q=np.array([m.q for m in motors]),
+            dq=np.array([m.dq for m in motors]),
+            tau_est=np.array([m.tauEst for m in motors]),
+            temperature=np.array([m.temperature for m in motors], dtype=np.float64),
+            quaternion=np.array(imu.quaternion, dtype=np.float64),
+            gyro=np.array(imu.gyroscope, dtype=np.float64),
+            acc=np.array(imu.accelerometer, dtype=np.float64),
+            foot_force=np.maximum(np.array(s.footForce, dtype=np.float64) * self.config.foot_force_scale, 0.0),
+            tick=int(s.tick),
+        )
+        problem = state.problem()
+        if problem is not None:
+            raise InvalidStateError(f"LowState rejected: {problem}")
+        self._check_order(state.tick)
+        return state
+
+    def _check_order(self, tick: int) -> None:
+        last = self._last_tick
+        if last is not None and ((tick - last) & 0xFFFFFFFF) > 0x7FFFFFFF:
+            self._older_in_a_row += 1
+            if self._older_in_a_row < TICK_RESYNC:
+                raise StaleStateError(f"LowState tick {tick} is older than {last} (delayed or reordered)")
+            self.counters["tick_resyncs"] += 1
+        self._older_in_a_row = 0
+        self._last_tick = tick
+
+    def send(self, targets: JointTargets) -> None:
+        q, dq, kp, kd, tau = (v.tolist() for v in (targets.q, targets.dq, targets.kp, targets.kd, targets.tau))
+        for i, m in enumerate(self._motors):
+            m.mode = MODE_SERVO
+            m.q, m.dq, m.Kp, m.Kd, m.tau = q[i], dq[i], kp[i], kd[i], tau[i]
+        self._udp.SetSend(self._cmd)
+        if self._udp.Send() < 0:
+            raise SendError("UDP.Send() failed")
+
+    def close(self) -> None:
+        # The binding closes its socket when the object goes.
+        del self._udp
