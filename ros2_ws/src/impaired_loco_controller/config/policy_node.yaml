@@ -18,7 +18,7 @@ policy_node:
     align_to_state: true
     # Torch threads for inference; batch-1 inference is fastest on one and leaves the cores to others.
     torch_threads: 1
-    # SCHED_FIFO priority of the control thread (needs CAP_SYS_NICE or an rtprio limit); 0 = off.
+    # SCHED_FIFO priority of all the node's threads (needs CAP_SYS_NICE or an rtprio limit); 0 = off.
     realtime_priority: 0
     # s between /diagnostics messages.
     diagnostics_period: 1.0

@@ -49,7 +49,7 @@ class ControllerConfig:
     stand_duration: float = 2.0  # s, stand-up ramp from the measured pose to the default pose
     align_to_state: bool = True  # nudge the 50 Hz grid to run just after a joint state arrives (less latency)
     torch_threads: int = 1  # batch-1 inference is fastest on one thread and leaves the other cores alone
-    realtime_priority: int = 0  # SCHED_FIFO priority of the control thread; 0 = normal scheduling
+    realtime_priority: int = 0  # SCHED_FIFO priority of all the node's threads; 0 = normal scheduling
     diagnostics_period: float = 1.0  # s between /diagnostics messages
     timing_log: str = ""  # CSV of every step's timing, written at exit ("" = off; benchmarks set it)
 

@@ -190,6 +190,7 @@ class PolicyNode(Node):
 
     # --- control loop -----------------------------------------------------------------------------------
     def start(self) -> None:
+        self._set_realtime_priority()
         self._thread.start()
 
     def stop(self) -> None:
@@ -199,18 +200,23 @@ class PolicyNode(Node):
         self._write_timing_log()
 
     def _set_realtime_priority(self) -> None:
+        """SCHED_FIFO for every thread of the process, not only the control thread: a control thread that
+        outranks the executor thread would still wait for the GIL whenever the executor holds it and is
+        preempted by a normal process (priority inversion). Threads created later inherit the policy."""
         priority = self.config.realtime_priority
         if priority == 0:
             return
         try:
-            # On Linux, pid 0 applies the policy to the calling thread only.
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-            self.get_logger().info(f"control thread runs SCHED_FIFO priority {priority}")
-        except (PermissionError, OSError) as exc:
-            self.get_logger().warning(f"cannot set SCHED_FIFO priority {priority} ({exc}); normal scheduling")
+            for task in os.listdir("/proc/self/task"):
+                os.sched_setscheduler(int(task), os.SCHED_FIFO, os.sched_param(priority))
+            self.get_logger().info(f"all threads run SCHED_FIFO priority {priority}")
+        except OSError as exc:
+            self.get_logger().warning(
+                f"cannot set SCHED_FIFO priority {priority} ({exc}); normal scheduling "
+                "(needs CAP_SYS_NICE or an rtprio limit, e.g. in /etc/security/limits.conf)"
+            )
 
     def _control_loop(self) -> None:
-        self._set_realtime_priority()
         loop = DeadlineLoop(spec.CONTROL_DT)
         aligner = PhaseAligner() if self.config.align_to_state else None
         previous_woke: float | None = None
