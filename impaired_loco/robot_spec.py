@@ -72,7 +72,7 @@ STAND_KD: float = 3.0
 DAMPING_KD: float = 5.0
 # A locked (jammed) joint is modelled as a stiff hold at the lock angle.
 LOCK_KP: float = 300.0
-LOCK_KD: float = 3.0
+LOCK_KD: float = 2.0  # kd dt / I stays below 1.3 on the lightest folded joint (explicit PD is stable below 2)
 LOCK_TORQUE_LIMIT: float = 200.0  # N m: a jammed gearbox holds far more than the motor can push
 
 # Timing: physics at 250 Hz, policy at 50 Hz, the hardware low-level loop at 500 Hz.
