@@ -152,7 +152,7 @@ class MitMotorEmulator:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--interface", default="socketcan", help="python-can interface (socketcan, virtual, ...)")
     ap.add_argument("--channel", default="vcan0", help="bus channel")
     ap.add_argument("--bitrate", type=int, default=1_000_000)
@@ -162,9 +162,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--zero-silence", type=float, default=1.0, help="s without replies after set-zero")
     ap.add_argument("--can-timeout", type=float, default=0.0, help="s without commands before zeroing them; 0 = off")
     ap.add_argument("--duration", type=float, default=0.0, help="s to run; 0 = until Ctrl-C")
-    for field in ("p", "v", "kp", "kd", "t"):
-        default = getattr(MitRanges(), f"{field}_max")
-        ap.add_argument(f"--{field}-max", type=float, default=default, help=f"{field} full scale (min = -max, 0 for gains)")
+    for name in ("p", "v", "kp", "kd", "t"):
+        default = getattr(MitRanges(), f"{name}_max")
+        ap.add_argument(f"--{name}-max", type=float, default=default, help=f"{name} full scale (min -max; 0 for gains)")
     args = ap.parse_args(argv)
     ranges = MitRanges(
         p_min=-args.p_max, p_max=args.p_max, v_min=-args.v_max, v_max=args.v_max, kp_max=args.kp_max,

@@ -164,7 +164,8 @@ class SafetyLayer:
     def _tilt(self, state: RobotState) -> Trip | None:
         tilt = state.tilt()
         if tilt is not None and tilt > self._tilt_limit:
-            return Trip("tilt", f"tilt {math.degrees(tilt):.0f} deg over the {self.config.tilt_limit_deg:.0f} deg limit")
+            limit = self.config.tilt_limit_deg
+            return Trip("tilt", f"tilt {math.degrees(tilt):.0f} deg over the {limit:.0f} deg limit")
         return None
 
     def _clip(self, counter: str, value: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:

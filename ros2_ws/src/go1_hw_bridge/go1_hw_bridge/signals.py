@@ -55,9 +55,6 @@ class JointTargets:
                 return f"{name}[{spec.JOINT_SHORT_NAMES[bad]}] is negative ({value[bad]})"
         return None
 
-    def is_damping(self) -> bool:
-        return bool(np.all(self.kp == 0.0) and np.all(self.kd == spec.DAMPING_KD) and np.all(self.tau == 0.0))
-
 
 @dataclass(frozen=True)
 class RobotState:

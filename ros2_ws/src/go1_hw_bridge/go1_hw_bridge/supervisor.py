@@ -7,7 +7,8 @@ Modes (the bridge starts in DAMPING and only an explicit request leaves it):
     DAMPING --enable_commands--> COMMAND      (a policy that ramps the robot up itself)
 
 `enable_commands` hands over only when the latest /joint_commands is fresh and its position targets are within
-`handover_max_error` of the measured joints, so that switching never makes the robot jump.
+`handover_max_error` of the measured joints, so that switching never makes the robot jump; from HOLD the command
+must also be stiff on every joint (a passive or damping command would drop the standing robot).
 
 Everything that goes wrong ends in DAMPING (kp 0, kd DAMPING_KD, tau 0), is counted, and is kept as the last
 event: no command for `command_timeout` while in COMMAND; no robot state for `state_timeout` (any mode); a
@@ -62,6 +63,9 @@ class SupervisorConfig:
             for name in ("command_timeout", "state_timeout", "stand_up_duration", "lie_down_duration",
                          "handover_max_error")
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0.0)
+        ] + [
+            f"{name} must be at least 5 ms (a few loop cycles), got {getattr(self, name)}"
+            for name in ("command_timeout", "state_timeout") if 0.0 < getattr(self, name) < 0.005
         ]
 
 
@@ -95,12 +99,16 @@ class CycleOutput:
 class Supervisor:
     """Thread-safe: ROS callbacks submit commands, faults and requests; the loop thread calls `step`."""
 
-    def __init__(self, config: SupervisorConfig, safety: SafetyLayer) -> None:
+    def __init__(self, config: SupervisorConfig, safety: SafetyLayer, cycle_period: float = spec.LOWLEVEL_DT) -> None:
+        """`cycle_period`: how often `step` runs. A watchdog trips on the last cycle before its timeout runs
+        out, so that damping is in force when the timeout has passed, not up to a cycle later."""
         problems = config.problems()
         if problems:
             raise ValueError("; ".join(problems))
         self.config = config
         self.safety = safety
+        self._command_limit = config.command_timeout - cycle_period
+        self._state_limit = config.state_timeout - cycle_period
         self._lock = threading.Lock()
         self.mode = Mode.DAMPING
         self.estopped = False
@@ -213,6 +221,9 @@ class Supervisor:
         if self._command is None or age > self.config.command_timeout:
             return f"no fresh /joint_commands (last {age:.2f} s ago)" if self._command else "no /joint_commands yet"
         stiff = self._command.kp > 0.0
+        if self.mode is Mode.HOLD and not stiff.all():
+            limp = spec.JOINT_SHORT_NAMES[int(np.argmin(stiff))]
+            return f"/joint_commands has kp 0 on {limp}: switching from hold would drop the robot"
         error = np.where(stiff, np.abs(self._command.q - self.state.q), 0.0)
         worst = int(np.argmax(error))
         if error[worst] > self.config.handover_max_error:
@@ -236,18 +247,19 @@ class Supervisor:
                 self._to_damping(result.trip.message)
                 raw, seq = self._damping(), None
                 result = self.safety.filter(raw, None)  # static clamps only: PowerProtect counted this cycle
-            return CycleOutput(result.targets, self.mode, seq, self._command_time if seq is not None else None, result.power)
+            command_time = self._command_time if seq is not None else None
+            return CycleOutput(result.targets, self.mode, seq, command_time, result.power)
 
     def _watch(self, now: float) -> None:
         age = math.inf if self.state is None else now - self.state.stamp
-        ok = age <= self.config.state_timeout
+        ok = age <= self._state_limit
         if self.state_ok and not ok:
             self.counters["state_timeouts"] += 1
             self._to_damping(f"no robot state for {age * 1e3:.0f} ms")
         elif ok and not self.state_ok:
             self._event("robot state received")
         self.state_ok = ok
-        if self.mode is Mode.COMMAND and now - self._command_time > self.config.command_timeout:
+        if self.mode is Mode.COMMAND and now - self._command_time > self._command_limit:
             self.counters["command_timeouts"] += 1
             self._to_damping(f"no /joint_commands for {(now - self._command_time) * 1e3:.0f} ms")
 

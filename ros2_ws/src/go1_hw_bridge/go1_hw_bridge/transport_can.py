@@ -90,12 +90,14 @@ class CanConfig:
         if not self.channels:
             out.append("channels must name at least one bus")
         if any(not 0 <= b < len(self.channels) for b in self.joint_bus):
-            out.append(f"joint_bus entries must index channels (0..{len(self.channels) - 1}), got {list(self.joint_bus)}")
+            out.append(f"joint_bus entries must index channels (0..{len(self.channels) - 1}), "
+                       f"got {list(self.joint_bus)}")
         if any(not 0 < i <= 0x7FF or i == self.master_id for i in self.motor_ids):
-            out.append(f"motor_ids must be 11-bit ids other than master_id {self.master_id}, got {list(self.motor_ids)}")
+            out.append(f"motor_ids must be 11-bit ids other than master_id {self.master_id}, "
+                       f"got {list(self.motor_ids)}")
         pairs = list(zip(self.joint_bus, self.motor_ids))
         if len(set(pairs)) != N:
-            out.append(f"two joints share a bus and id: {pairs}")
+            out.append(f"joint_bus and motor_ids: two joints share a bus and id: {pairs}")
         if any(d not in (-1.0, 1.0) for d in self.direction):
             out.append(f"direction entries must be 1.0 or -1.0, got {list(self.direction)}")
         if not self.send_timeout >= 0.0:

@@ -108,6 +108,18 @@ def test_enable_commands_refuses_a_jump_and_a_stale_command(sup):
     assert sup.request("enable_commands", 0.05)[0]
 
 
+def test_enable_commands_from_hold_refuses_a_limp_command(sup):
+    sup.step(0.0, robot(0.0))
+    sup.request("stand_up", 0.0)
+    sup.step(2.0, robot(2.0))
+    assert sup.mode is Mode.HOLD
+    sup.submit_command(JointTargets.damping(spec.DEFAULT_JOINT_POS), 2.0)
+    ok, msg = sup.request("enable_commands", 2.0)
+    assert not ok and "drop the robot" in msg
+    sup.submit_command(policy(), 2.01)
+    assert sup.request("enable_commands", 2.01)[0]
+
+
 def test_command_mode_follows_commands_through_the_safety_layer(sup):
     commanding(sup)
     cmd = policy(q=spec.DEFAULT_JOINT_POS + 0.1)
@@ -117,10 +129,11 @@ def test_command_mode_follows_commands_through_the_safety_layer(sup):
     np.testing.assert_allclose(out.targets.q, np.clip(cmd.q, spec.SAFE_POSITION_LOWER, spec.SAFE_POSITION_UPPER))
 
 
-def test_command_watchdog_damps_after_100_ms_and_does_not_resume(sup):
+def test_command_watchdog_damps_by_100_ms_and_does_not_resume(sup):
     commanding(sup)
-    assert sup.step(0.099, robot(0.099)).mode is Mode.COMMAND
-    out = sup.step(0.101, robot(0.101))
+    # Cycles every 2 ms: the watchdog trips on the last cycle before 100 ms, so damping is in force at 100 ms.
+    assert sup.step(0.097, robot(0.097)).mode is Mode.COMMAND
+    out = sup.step(0.0985, robot(0.0985))
     assert out.mode is Mode.DAMPING and is_damping(out.targets)
     assert sup.counters["command_timeouts"] == 1 and "no /joint_commands" in sup.last_event
     sup.submit_command(policy(), 0.2)  # the publisher comes back: still damping until asked
@@ -129,9 +142,9 @@ def test_command_watchdog_damps_after_100_ms_and_does_not_resume(sup):
 
 def test_state_watchdog_damps_in_any_mode(sup):
     commanding(sup)
-    sup.submit_command(policy(), 0.04)
-    assert sup.step(0.04, None).mode is Mode.COMMAND  # state 40 ms old
-    out = sup.step(0.06, None)  # 60 ms > state_timeout 50 ms
+    sup.submit_command(policy(), 0.045)
+    assert sup.step(0.047, None).mode is Mode.COMMAND  # state 47 ms old
+    out = sup.step(0.0485, None)  # one more 2 ms cycle would pass state_timeout (50 ms)
     assert out.mode is Mode.DAMPING and is_damping(out.targets)
     assert sup.counters["state_timeouts"] == 1 and not sup.state_ok
     sup.step(0.07, robot(0.07))
