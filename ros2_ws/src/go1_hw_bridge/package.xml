@@ -18,6 +18,8 @@
   <exec_depend>impaired_loco_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <!-- transport can; the Go1 SDK binding (transport udp) comes from pip: unitree-legged-sdk==3.8.20231105 -->
+  <exec_depend>python3-can</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -20,8 +20,14 @@ setup(
     zip_safe=True,
     maintainer="impaired_loco maintainers",
     maintainer_email="maintainers@impaired-loco.example.org",
-    description="ROS 2 bridge to the real Unitree Go1 over the low-level UDP interface (SDK v3.8).",
+    description="ROS 2 bridge to the real Unitree Go1 (low-level UDP, SDK v3.8) or MIT-mode CAN motors, with a "
+    "safety layer, and emulators of both.",
     license="BSD-3-Clause",
-    # Console scripts are added by the engineers who write the nodes.
-    entry_points={"console_scripts": []},
+    entry_points={
+        "console_scripts": [
+            "hw_bridge_node = go1_hw_bridge.hw_bridge_node:main",
+            "go1_emulator = go1_hw_bridge.go1_emulator:main",
+            "can_motor_emulator = go1_hw_bridge.can_motor_emulator:main",
+        ]
+    },
 )

@@ -1,0 +1,87 @@
+# Parameters of hw_bridge_node (go1_hw_bridge). The node declares the same names and defaults
+# (go1_hw_bridge/settings.py and the config classes it groups); a test keeps the two equal. All are read at
+# start-up. Write floats with a decimal point: ROS refuses an integer where a double was declared.
+# Use: hw_bridge_node --ros-args --params-file config/hw_bridge.yaml -p transport:=udp
+hw_bridge:
+  ros__parameters:
+    # "udp": the Go1's low-level UDP interface through Unitree's SDK binding; "can": MIT-mode motors via python-can.
+    transport: udp
+
+    udp:
+      # The Go1 motor-control board (SDK UDP_SERVER_IP_BASIC); 127.0.0.1 for go1_emulator.
+      robot_ip: 192.168.123.10
+      # Its low-level port (UDP_SERVER_PORT).
+      robot_port: 8007
+      # Our port (the SDK's UDP_CLIENT_PORT); must be free.
+      local_port: 8080
+      # Newtons per raw footForce unit. The Go1 reports raw sensor counts: calibrate on the robot. The emulator sends N.
+      foot_force_scale: 1.0
+
+    can:
+      # python-can interface: socketcan (Linux, `ip link set can0 up type can bitrate 1000000`), pcan, kvaser, virtual...
+      interface: socketcan
+      # One bus per leg: at 1 Mbit/s and 500 Hz a bus carries at most ~8 motors (command + reply per cycle).
+      channels: [can0, can1, can2, can3]
+      # bit/s, for interfaces that set it themselves (socketcan's is set with `ip link`).
+      bitrate: 1000000
+      # Per joint, robot order (FR hip thigh calf, FL, RR, RL): index into channels,
+      joint_bus: [0, 0, 0, 1, 1, 1, 2, 2, 2, 3, 3, 3]
+      # the motor's CAN id on that bus,
+      motor_ids: [1, 2, 3, 1, 2, 3, 1, 2, 3, 1, 2, 3]
+      # +1.0 or -1.0 (q_joint = direction * p_motor + zero_offset),
+      direction: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
+      # and the joint angle (rad) at motor position 0.
+      zero_offset: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+      # CAN id the motors reply to (CAN_MASTER).
+      master_id: 0
+      # s a frame may wait for room in the transmit queue; 0 = never block the 500 Hz loop (a full queue is counted).
+      send_timeout: 0.0
+      # MIT full-scale ranges of the motor firmware (mit_can_motor.md 2.5): rad, rad/s, N m/rad, N m s/rad, N m.
+      # These are the Mini Cheetah defaults; AK70-10 e.g. has v +-50, t +-25.
+      p_min: -12.5
+      p_max: 12.5
+      v_min: -65.0
+      v_max: 65.0
+      kp_min: 0.0
+      kp_max: 500.0
+      kd_min: 0.0
+      kd_max: 5.0
+      t_min: -18.0
+      t_max: 18.0
+
+    safety:
+      # Clamp position targets into robot_spec SAFE_POSITION_LOWER/UPPER (inside both the URDF and the SDK limits).
+      clamp_positions: true
+      # rad kept clear of those limits.
+      position_margin: 0.0
+      # Fraction of robot_spec.TORQUE_LIMIT (23.7 / 23.7 / 35.55 N m) allowed per joint, (0, 1]. Start low on a new robot.
+      torque_limit_scale: 1.0
+      # Gain caps (N m/rad, N m s/rad). kp 300 = robot_spec.LOCK_KP, so that a locked-joint fault can be emulated.
+      kp_max: 300.0
+      kd_max: 10.0
+      # SDK PowerProtect: trip when sum |tauEst * dq| exceeds 100 W x factor for 6 cycles; 1..10, 0 = off.
+      # The SDK examples use 1; walk-these-ways runs the Go1 with 9.
+      power_protect_factor: 9
+      # Trunk tilt from vertical (deg) that trips to damping (robot_spec.FALL_TILT); 0 = off.
+      tilt_limit_deg: 60.0
+
+    supervisor:
+      # s without /joint_commands (while following them) before damping. The command is never held.
+      command_timeout: 0.1
+      # s without a valid robot state (LowState / all motor replies) before damping.
+      state_timeout: 0.05
+      # s of the stand-up ramp (measured pose -> robot_spec.DEFAULT_JOINT_POS, STAND_KP/KD) and the lie-down ramp.
+      stand_up_duration: 2.0
+      lie_down_duration: 2.0
+      # rad between /joint_commands targets and the measured joints beyond which enable_commands refuses to switch.
+      handover_max_error: 0.3
+
+    loop:
+      # Low-level loop rate (1 / robot_spec.LOWLEVEL_DT).
+      rate_hz: 500.0
+      # s busy-waited before each deadline to take out the sleep's wake-up latency; 0 = sleep only (less CPU).
+      spin_s: 0.0002
+      # Send a new /joint_commands message at once instead of at the next deadline.
+      send_on_command: true
+      # Cycles in the timing statistics on /diagnostics (5 s at 500 Hz).
+      stats_window: 2500

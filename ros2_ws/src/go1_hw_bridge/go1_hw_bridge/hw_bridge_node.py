@@ -1,0 +1,291 @@
+"""hw_bridge_node: the real Go1 (or MIT motors) behind the same topics as the sim bridge (docs/INTERFACES.md).
+
+Thin ROS wiring: the 500 Hz loop (go1_hw_bridge.loop) runs on its own thread and publishes the robot state after
+each send; ROS callbacks only hand commands, faults and requests to the supervisor.
+
+Subscribes /joint_commands (JointCommand, sensor QoS), /faults (FaultState, transient local).
+Publishes /joint_states, /imu/data, /foot_contacts (each state received), /diagnostics (1 Hz).
+Services (std_srvs/Trigger): /estop, /estop_reset; ~/stand_up, ~/lie_down, ~/damp, ~/enable_commands;
+transport can only: ~/enter_motor_mode, ~/exit_motor_mode, ~/set_zero (in damping only).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections import Counter
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from impaired_loco_interfaces.msg import FaultState, FootContacts, JointCommand
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Imu, JointState
+from std_srvs.srv import Trigger
+
+from impaired_loco import robot_spec as spec
+
+from go1_hw_bridge import settings
+from go1_hw_bridge.errors import BridgeError
+from go1_hw_bridge.loop import LoopConfig, LowLevelLoop, Transport
+from go1_hw_bridge.safety import SafetyLayer
+from go1_hw_bridge.signals import JointTargets, RobotState
+from go1_hw_bridge.supervisor import REQUESTS, CycleOutput, Mode, Supervisor
+from go1_hw_bridge.transport_can import SPECIAL_REQUESTS, MitCanTransport, bus_load
+from go1_hw_bridge.transport_udp import SdkUdpTransport
+
+# QoS of docs/INTERFACES.md.
+SENSOR_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT,
+    durability=DurabilityPolicy.VOLATILE,
+)
+FAULTS_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+DIAGNOSTICS_DEPTH = 10
+DIAGNOSTICS_PERIOD = 1.0  # s
+ERROR_LOG_PERIOD = 5.0  # s between repeated loop-error log lines
+JITTER_TARGET = 0.0005  # s, period jitter p99 above which /diagnostics warns
+BUS_LOAD_WARN = 0.8  # fraction of a CAN bus's bandwidth
+IMU_FRAME = "imu"
+# Counters that grow in normal operation (an express cycle often runs before the robot's reply is in).
+NORMAL_COUNTERS = frozenset({"cycles_without_state", "cycles", "express_cycles"})
+UNITLESS_TIMING = frozenset({"rate_hz", "overruns", "skipped_cycles", "cpu_fraction"})  # the rest are seconds
+
+
+def make_transport(config: settings.HwBridgeConfig) -> Transport:
+    if config.transport == "udp":
+        return SdkUdpTransport(config.udp)
+    return MitCanTransport(config.can)
+
+
+class HwBridgeNode(Node):
+    def __init__(self, **node_kwargs) -> None:
+        """`node_kwargs` go to rclpy's Node (context, parameter_overrides: tests run the node in-process)."""
+        super().__init__("hw_bridge", **node_kwargs)
+        # The one place parameters are declared: names, types and defaults come from go1_hw_bridge.settings.
+        read_only = ParameterDescriptor(read_only=True)
+        for name, default in settings.defaults().items():
+            self.declare_parameter(name, default, read_only)
+        self.config = settings.from_parameters({n: self.get_parameter(n).value for n in settings.defaults()})
+        self.transport = make_transport(self.config)
+        self.supervisor = Supervisor(self.config.supervisor, SafetyLayer(self.config.safety),
+                                     cycle_period=1.0 / self.config.loop.rate_hz)
+
+        self._joint_pub = self.create_publisher(JointState, "/joint_states", SENSOR_QOS)
+        self._imu_pub = self.create_publisher(Imu, "/imu/data", SENSOR_QOS)
+        self._feet_pub = self.create_publisher(FootContacts, "/foot_contacts", SENSOR_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_DEPTH)
+        self.create_subscription(JointCommand, "/joint_commands", self._on_command, SENSOR_QOS)
+        self.create_subscription(FaultState, "/faults", self._on_faults, FAULTS_QOS)
+        self.create_service(Trigger, "/estop", self._service("estop"))
+        self.create_service(Trigger, "/estop_reset", self._service("estop_reset"))
+        for name in REQUESTS:
+            if not name.startswith("estop"):
+                self.create_service(Trigger, f"~/{name}", self._service(name))
+        if isinstance(self.transport, MitCanTransport):
+            for name in SPECIAL_REQUESTS:
+                self.create_service(Trigger, f"~/{name}", self._motor_service(name))
+            self._warn_bus_load(self.config.loop)
+        self._init_messages()
+
+        self._last_counts: Counter[str] = Counter()
+        self._last_error_log = -math.inf
+        wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics, clock=wall)
+        self.loop = LowLevelLoop(self.transport, self.supervisor, self._publish_state, self.config.loop,
+                                 on_error=self._on_loop_error)
+        self.loop.start()
+        where = (f"{self.config.udp.robot_ip}:{self.config.udp.robot_port} from port {self.config.udp.local_port}"
+                 if self.config.transport == "udp" else f"{self.config.can.interface} {list(self.config.can.channels)}")
+        self.get_logger().info(
+            f"{self.config.transport} transport to {where}, loop {self.config.loop.rate_hz:g} Hz; in DAMPING. "
+            f"~/stand_up, then ~/enable_commands to follow /joint_commands; /estop latches damping"
+        )
+
+    def _warn_bus_load(self, loop: LoopConfig) -> None:
+        rate = loop.rate_hz * (1.2 if loop.send_on_command else 1.0)  # express cycles: ~50 Hz more
+        for channel, load in zip(self.config.can.channels, bus_load(self.config.can, rate)):
+            if load > BUS_LOAD_WARN:
+                self.get_logger().warning(
+                    f"CAN bus {channel} would be {load:.0%} loaded at {rate:g} Hz: fewer motors per bus, a lower "
+                    "loop.rate_hz or a faster bus"
+                )
+
+    # --- inputs (executor thread) -------------------------------------------------------------------------
+    def _on_command(self, msg: JointCommand) -> None:
+        received = time.monotonic()
+        targets = JointTargets.from_arrays(msg.q, msg.dq, msg.kp, msg.kd, msg.tau)
+        if self.supervisor.submit_command(targets, received) is None:
+            self.loop.wake()
+
+    def _on_faults(self, msg: FaultState) -> None:
+        now_ros = self.get_clock().now().nanoseconds * 1e-9
+        onset = np.array([t.sec + t.nanosec * 1e-9 for t in msg.onset])
+        elapsed = np.where(np.asarray(msg.mode) != 0, now_ros - onset, 0.0)
+        self.supervisor.set_faults(
+            np.array(msg.mode), np.array(msg.lock_position), np.array(msg.duration), elapsed, time.monotonic()
+        )
+
+    def _service(self, name: str):
+        def handle(request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+            response.success, response.message = self.supervisor.request(name, time.monotonic())
+            self._log_request(name, response)
+            return response
+
+        return handle
+
+    def _motor_service(self, name: str):
+        def handle(request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+            if self.supervisor.mode is not Mode.DAMPING:
+                response.success, response.message = False, f"{name} only in damping (now {self.supervisor.mode.value})"
+            else:
+                response.success, response.message = self.transport.request_special(name)
+            self._log_request(name, response)
+            return response
+
+        return handle
+
+    def _log_request(self, name: str, response: Trigger.Response) -> None:
+        # One call site per severity: rclpy refuses a call site that changes severity between calls.
+        if response.success:
+            self.get_logger().info(f"{name}: {response.message}")
+        else:
+            self.get_logger().warning(f"{name} refused: {response.message}")
+
+    # --- outputs (loop thread) ------------------------------------------------------------------------------
+    def _init_messages(self) -> None:
+        # Reused at 500 Hz from the loop thread only; publish() serializes them at once.
+        self._joint_msg = JointState()
+        self._joint_msg.name = list(spec.JOINT_NAMES)
+        self._imu_msg = Imu()
+        self._imu_msg.header.frame_id = IMU_FRAME
+        self._feet_msg = FootContacts()
+
+    def _publish_state(self, state: RobotState, out: CycleOutput) -> None:
+        try:
+            self._publish(state)
+        except Exception:
+            if self.context.ok():
+                raise
+            # Ctrl-C shut the context down under the running loop; close() is about to stop it.
+
+    def _publish(self, state: RobotState) -> None:
+        stamp = self.get_clock().now().to_msg()
+        j = self._joint_msg
+        j.header.stamp = stamp
+        j.position, j.velocity, j.effort = state.q.tolist(), state.dq.tolist(), state.tau_est.tolist()
+        self._joint_pub.publish(j)
+        if state.quaternion is not None:
+            imu = self._imu_msg
+            imu.header.stamp = stamp
+            o, av, la = imu.orientation, imu.angular_velocity, imu.linear_acceleration
+            o.w, o.x, o.y, o.z = state.quaternion.tolist()
+            av.x, av.y, av.z = state.gyro.tolist()
+            la.x, la.y, la.z = state.acc.tolist()
+            self._imu_pub.publish(imu)
+        if state.foot_force is not None:
+            feet = self._feet_msg
+            feet.header.stamp = stamp
+            feet.force = state.foot_force
+            feet.contact = (state.foot_force > spec.FOOT_CONTACT_FORCE).tolist()
+            self._feet_pub.publish(feet)
+
+    def _on_loop_error(self, text: str) -> None:
+        now = time.monotonic()
+        if now - self._last_error_log >= ERROR_LOG_PERIOD:
+            self._last_error_log = now
+            self.get_logger().error(f"low-level loop error (answered with damping; repeats are counted):\n{text}")
+
+    # --- diagnostics (executor thread) ----------------------------------------------------------------------
+    def _publish_diagnostics(self) -> None:
+        for event in self.supervisor.drain_events():
+            self.get_logger().info(event)
+        now = time.monotonic()
+        sup = self.supervisor.status(now)
+        timing = self.loop.stats()
+        counts: Counter[str] = Counter(sup["counters"])
+        counts.update(self.transport.counters)
+        counts.update(self.loop.counters)
+        counts.update({f"safety_{k}": v for k, v in self.supervisor.safety.counters.items()})
+        grew = sorted(k for k in counts if counts[k] > self._last_counts[k] and k not in NORMAL_COUNTERS)
+        self._last_counts = counts
+
+        level, problems = DiagnosticStatus.OK, []
+        if sup["estop"]:
+            problems.append("E-STOP latched")
+        if not sup["state_ok"]:
+            problems.append(f"no robot state ({sup['state_age']:.2f} s)")
+        if not self.loop.alive:
+            problems.append("low-level loop stopped")
+        if "internal_errors" in grew:
+            problems.append(f"loop errors: {self.loop.last_error}")
+        if problems:
+            level = DiagnosticStatus.ERROR
+        else:
+            if grew:
+                problems.append("new: " + ", ".join(f"{k} +{counts[k]}" for k in grew))
+            if timing["period_jitter_p99"] > JITTER_TARGET:
+                problems.append(f"period jitter p99 {timing['period_jitter_p99'] * 1e3:.2f} ms")
+            level = DiagnosticStatus.WARN if problems else DiagnosticStatus.OK
+        message = f"{sup['mode']}; " + ("; ".join(problems) + "; " if problems else "") + f"last: {sup['last_event']}"
+
+        values = {
+            "transport": self.config.transport,
+            "mode": sup["mode"],
+            "estop": str(sup["estop"]).lower(),
+            "state_age_s": f"{sup['state_age']:.4f}",
+            "command_age_s": f"{sup['command_age']:.4f}",
+            "active_faults": sup["faults"],
+            "last_event": sup["last_event"],
+            "power_protect_count": str(sup["power_count"]),
+        }
+        for k, v in timing.items():
+            if k in UNITLESS_TIMING:
+                values[k] = f"{v:.3f}"
+            else:
+                values[f"{k}_ms"] = f"{v * 1e3:.3f}"
+        values.update({k: str(v) for k, v in sorted(counts.items())})
+        if isinstance(self.transport, MitCanTransport):
+            values["motor_mode"] = str(self.transport.motor_mode).lower()
+            values["last_bus_error"] = self.transport.last_error
+        status = DiagnosticStatus(level=level, name="hw_bridge", message=message, hardware_id="go1")
+        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(array)
+
+    def close(self) -> None:
+        """Stop the loop (it sends damping as it goes), then the transport."""
+        self.loop.stop()
+        self.transport.close()
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = HwBridgeNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except BridgeError as err:
+        rclpy.logging.get_logger("hw_bridge").fatal(str(err))
+        code = 1
+    finally:
+        if node is not None:
+            node.close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

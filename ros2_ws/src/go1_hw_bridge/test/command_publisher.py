@@ -1,0 +1,52 @@
+"""A stand-in for the policy node: publishes /joint_commands at a fixed rate until killed.
+
+    python command_publisher.py [--rate 50] [--kp 35] [--nan-after N]
+Holds robot_spec.DEFAULT_JOINT_POS with kp/kd; with --nan-after N the N-th and later messages carry a NaN.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import rclpy
+from impaired_loco_interfaces.msg import JointCommand
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from impaired_loco import robot_spec as spec
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--rate", type=float, default=50.0)
+    ap.add_argument("--kp", type=float, default=spec.POLICY_KP)
+    ap.add_argument("--nan-after", type=int, default=0)
+    args = ap.parse_args()
+    rclpy.init()
+    node = rclpy.create_node("command_publisher")
+    qos = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST, depth=10)
+    pub = node.create_publisher(JointCommand, "/joint_commands", qos)
+    msg = JointCommand()
+    msg.q = spec.DEFAULT_JOINT_POS.copy()
+    msg.kp[:] = args.kp
+    msg.kd[:] = spec.POLICY_KD
+    period, sent = 1.0 / args.rate, 0
+    deadline = time.monotonic()
+    print("publishing", flush=True)
+    try:
+        while rclpy.ok():
+            sent += 1
+            if args.nan_after and sent >= args.nan_after:
+                msg.q[5] = float("nan")
+            msg.header.stamp = node.get_clock().now().to_msg()
+            pub.publish(msg)
+            deadline += period
+            time.sleep(max(0.0, deadline - time.monotonic()))
+    except KeyboardInterrupt:
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,283 @@
+"""hw_bridge_node as a process, through the official SDK, against a fake Go1 that records every LowCmd.
+
+Topics and services of docs/INTERFACES.md, starting in damping, stand-up, handover, the command watchdog when
+the command publisher is SIGKILLed, e-stop latch, NaN commands, bad and missing LowStates, faults, power
+protection. The CAN transport runs the same node in-process over python-can's virtual bus.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import threading
+import time
+
+import can
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticStatus
+from impaired_loco_interfaces.msg import FaultState, FootContacts
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Imu, JointState
+
+from hw_bridge_rig import (
+    FakeGo1,
+    Probe,
+    is_damping,
+    random_domain,
+    start_bridge,
+    start_publisher,
+    stop,
+)
+from impaired_loco import robot_spec as spec
+from impaired_loco.faults import FaultMode
+
+from go1_hw_bridge import go1_protocol as p
+from go1_hw_bridge.can_motor_emulator import MitMotorEmulator
+
+pytestmark = [pytest.mark.integration, pytest.mark.slow]
+N = spec.NUM_JOINTS
+FL_CALF = spec.resolve_joint("FL_calf").index
+
+
+@pytest.fixture
+def rig(udp_ports):
+    """A fake Go1, a probe node, and `launch(*params)` for the bridge process; all cleaned up."""
+    robot_port, local_port = udp_ports
+    domain = random_domain()
+    fake = FakeGo1(robot_port)
+    fake.start()
+    probe = Probe(domain)
+    procs = []
+
+    def launch(*params: str):
+        proc = start_bridge(robot_port, local_port, domain, *params)
+        procs.append(proc)
+        fake.wait_for_commands()
+        return proc
+
+    def publisher(*args: str):
+        proc = start_publisher(domain, *args)
+        procs.append(proc)
+        return proc
+
+    yield fake, probe, launch, publisher
+    outputs = [stop(proc) for proc in reversed(procs)]
+    probe.close()
+    fake.close()
+    for out in outputs:
+        assert "Traceback" not in out, out
+
+
+def stand(probe, fake) -> None:
+    assert probe.call("/hw_bridge/stand_up").success
+    deadline = time.monotonic() + 10.0
+    while probe.bridge_status()[2]["mode"] != "hold":
+        assert time.monotonic() < deadline, "stand-up did not finish"
+
+
+def enable(probe) -> None:
+    deadline = time.monotonic() + 10.0
+    while True:  # the publisher's first messages need discovery first
+        response = probe.call("/hw_bridge/enable_commands")
+        if response.success:
+            return
+        assert time.monotonic() < deadline, response.message
+        time.sleep(0.2)
+
+
+def test_publishes_the_robot_state_and_starts_in_damping(rig):
+    fake, probe, launch, _ = rig
+    probe.count(JointState, "/joint_states")
+    probe.count(Imu, "/imu/data")
+    probe.count(FootContacts, "/foot_contacts")
+    launch()
+    deadline = time.monotonic() + 10.0
+    while probe.counts["/joint_states"] == 0:  # discovery
+        assert time.monotonic() < deadline, "no /joint_states"
+        time.sleep(0.1)
+    before = dict(probe.counts)
+    time.sleep(1.0)
+    rate = probe.counts["/joint_states"] - before.get("/joint_states", 0)
+    assert rate > 250, f"{rate} JointState messages in 1 s (500 expected; the machine is loaded)"
+    assert probe.counts["/imu/data"] > 250 and probe.counts["/foot_contacts"] > 250
+    js = probe.latest["/joint_states"]
+    assert tuple(js.name) == spec.JOINT_NAMES
+    np.testing.assert_allclose(js.position, spec.DEFAULT_JOINT_POS, rtol=1e-6)
+    feet = probe.latest["/foot_contacts"]
+    assert list(feet.force) == [31.0] * 4 and list(feet.contact) == [True] * 4
+    assert probe.latest["/imu/data"].header.frame_id == "imu"
+    level, message, values = probe.bridge_status()
+    # OK, or WARN for period jitter alone: this machine shares its two cores with a training run.
+    assert values["mode"] == "damping", message
+    assert level == DiagnosticStatus.OK or message.startswith("damping; period"), message
+    assert float(values["rate_hz"]) > 400.0
+    assert all(is_damping(c) for _, c in list(fake.commands))
+
+
+def test_stand_up_then_follow_commands_and_sigkill_of_the_publisher_damps_within_100_ms(rig):
+    fake, probe, launch, publisher = rig
+    launch()
+    assert not probe.call("/hw_bridge/enable_commands").success  # nothing to follow yet
+    stand(probe, fake)
+    assert fake.commands[-1][1].kp[0] == spec.STAND_KP
+    pub = publisher("--rate", "50")
+    enable(probe)
+    time.sleep(0.5)
+    assert fake.commands[-1][1].kp[0] == spec.POLICY_KP
+    t_kill = time.monotonic()
+    os.kill(pub.pid, signal.SIGKILL)
+    time.sleep(0.5)
+    after = fake.since(t_kill)
+    last_policy = max(t for t, c in after if c.kp[0] == spec.POLICY_KP) if any(
+        c.kp[0] == spec.POLICY_KP for _, c in after) else t_kill
+    t_damp = next(t for t, c in after if is_damping(c))
+    print(f"damping {1e3 * (t_damp - t_kill):.1f} ms after SIGKILL")
+    # The watchdog counts 100 ms from the last message received, which left the publisher before the kill, and
+    # trips a cycle early to be in force by then; allowance: the loop's wake-up lateness on this loaded machine.
+    assert t_damp - t_kill <= 0.100 + 0.005
+    assert all(is_damping(c) for t, c in after if t > t_damp)  # never back to the held command
+    assert last_policy < t_damp
+    _, message, values = probe.bridge_status()
+    assert values["mode"] == "damping" and int(values["command_timeouts"]) == 1 and "no /joint_commands" in message
+
+
+def test_estop_latches_damping_until_reset(rig):
+    fake, probe, launch, _ = rig
+    launch()
+    stand(probe, fake)
+    assert probe.call("/estop").success
+    t0 = time.monotonic()  # the bridge answered: the latch is set
+    time.sleep(0.1)
+    assert all(is_damping(c) for t, c in fake.since(t0 + 0.005))
+    refused = probe.call("/hw_bridge/stand_up")
+    assert not refused.success and "estop_reset" in refused.message
+    level, message, values = probe.bridge_status()
+    assert level == DiagnosticStatus.ERROR and "E-STOP" in message and values["estop"] == "true"
+    assert probe.call("/estop_reset").success
+    time.sleep(0.1)
+    assert is_damping(fake.commands[-1][1])  # reset does not stand the robot up
+    assert probe.call("/hw_bridge/stand_up").success
+
+
+def test_nan_command_is_rejected_and_damps(rig):
+    fake, probe, launch, publisher = rig
+    launch()
+    stand(probe, fake)
+    publisher("--rate", "50", "--nan-after", "100")  # two clean seconds, then NaN in FL_calf's q
+    enable(probe)
+    deadline = time.monotonic() + 10.0
+    while True:
+        level, message, values = probe.bridge_status()
+        if values["mode"] == "damping":
+            break
+        assert time.monotonic() < deadline
+    assert int(values["invalid_commands"]) >= 1 and "FL_calf" in values["last_event"]
+    assert is_damping(fake.commands[-1][1])
+
+
+def test_bad_and_missing_low_states_are_counted_and_end_in_damping(rig):
+    fake, probe, launch, _ = rig
+    launch()
+    stand(probe, fake)
+    good = fake.state_packet()
+    corrupted = bytearray(good)
+    corrupted[400] ^= 0x04
+    old = bytearray(good)  # tick 0: older than any the bridge has seen
+    old[755:759] = (0).to_bytes(4, "little")
+    old[803:807] = p.packet_crc(bytes(old)).to_bytes(4, "little")
+    nan = bytearray(good)
+    nan[75 + 1: 75 + 5] = np.float32(np.nan).tobytes()
+    nan[803:807] = p.packet_crc(bytes(nan)).to_bytes(4, "little")
+    for packet in (bytes(corrupted), good[:700], good + bytes(100), bytes(old), bytes(nan)) * 3:
+        fake.inject.append(packet)
+    time.sleep(0.3)
+    level, message, values = probe.bridge_status()
+    assert int(values["bad_crc"]) == 6 and int(values["stale_state"]) == 3 and int(values["invalid_state"]) == 3
+    assert level == DiagnosticStatus.WARN and values["mode"] == "hold", message  # a few bad packets: carry on
+    fake.replying = False  # the robot goes quiet
+    time.sleep(0.3)
+    level, message, values = probe.bridge_status()
+    assert level == DiagnosticStatus.ERROR and "no robot state" in message and values["mode"] == "damping"
+    assert int(values["state_timeouts"]) == 1
+    assert is_damping(fake.commands[-1][1])
+    fake.replying = True
+    time.sleep(0.3)
+    assert probe.bridge_status()[0] != DiagnosticStatus.ERROR
+    assert probe.call("/hw_bridge/stand_up").success
+
+
+def test_faults_from_the_topic_are_enforced(rig):
+    fake, probe, launch, _ = rig
+    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    faults = probe.node.create_publisher(FaultState, "/faults", qos)
+    msg = FaultState()
+    msg.mode[FL_CALF] = FaultMode.ZERO_TORQUE
+    msg.lock_position[:] = math.nan
+    msg.header.stamp = msg.onset[FL_CALF] = probe.node.get_clock().now().to_msg()
+    faults.publish(msg)  # before the bridge exists: transient local delivers it on discovery
+    launch()
+    stand(probe, fake)
+    cmd = fake.commands[-1][1]
+    assert cmd.kp[FL_CALF] == 0.0 and cmd.kd[FL_CALF] == 0.0
+    assert np.all(np.delete(cmd.kp[:N], FL_CALF) == spec.STAND_KP)
+    assert probe.bridge_status()[2]["active_faults"] == "FL_calf zero_torque"
+
+
+def test_power_protection_trips_to_damping(rig):
+    fake, probe, launch, _ = rig
+    launch()
+    stand(probe, fake)
+    fake.dq[:], fake.tau_est[:] = 3.0, 30.0  # 12 x 90 W = 1080 W > 900 W (factor 9)
+    time.sleep(0.2)
+    level, message, values = probe.bridge_status()
+    assert values["mode"] == "damping" and int(values["power_protect_trips"]) == 1 and "power" in message
+    assert is_damping(fake.commands[-1][1])
+
+
+def test_can_transport_node_in_process():
+    """The same node over the MIT CAN transport; motors emulated on a virtual bus in this process."""
+    channel = f"hw_bridge_node_test_{os.getpid()}"
+    domain = random_domain()
+    probe = Probe(domain)
+    bus = can.Bus(interface="virtual", channel=channel)
+    emulator = MitMotorEmulator(bus, range(1, N + 1))
+    stop_emulator = threading.Event()
+    threading.Thread(target=emulator.run, args=(stop_emulator,), daemon=True).start()
+    overrides = [
+        Parameter("transport", value="can"), Parameter("can.interface", value="virtual"),
+        Parameter("can.channels", value=[channel]), Parameter("can.joint_bus", value=[0] * N),
+        Parameter("can.motor_ids", value=list(range(1, N + 1))),
+    ]
+    from go1_hw_bridge.hw_bridge_node import HwBridgeNode
+
+    node = HwBridgeNode(context=probe.context, parameter_overrides=overrides)
+    executor = SingleThreadedExecutor(context=probe.context)
+    executor.add_node(node)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    probe.count(JointState, "/joint_states")
+    try:
+        time.sleep(0.5)
+        assert probe.counts["/joint_states"] > 50 and "/imu/data" not in probe.counts  # no IMU on a CAN bus
+        assert not any(m.motor_mode for m in emulator.motors.values())  # never implicit
+        assert probe.call("/hw_bridge/enter_motor_mode").success
+        assert probe.call("/hw_bridge/stand_up").success
+        time.sleep(2.5)
+        q = np.array(probe.latest["/joint_states"].position)
+        np.testing.assert_allclose(q, spec.DEFAULT_JOINT_POS, atol=0.1)  # the motors followed the ramp
+        refused = probe.call("/hw_bridge/set_zero")
+        assert not refused.success and "damping" in refused.message
+        level, message, values = probe.bridge_status()
+        assert values["mode"] == "hold" and values["motor_mode"] == "true", message
+    finally:
+        executor.shutdown()
+        node.close()
+        node.destroy_node()
+        stop_emulator.set()
+        bus.shutdown()
+        probe.close()
