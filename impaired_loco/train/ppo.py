@@ -167,7 +167,7 @@ class PPO:
                 updates += 1
         stats = {k: v / updates for k, v in stats.items()}
         stats["policy/learning_rate"] = self.learning_rate
-        stats["policy/action_std"] = float(ac.log_std.exp().mean())
+        stats["policy/action_std"] = ac.log_std.detach().exp().mean().item()
         if ac.student is not None:
             stats.update(self.update_student(flat(batch.history), priv, flat(batch.status)))
         return stats

@@ -36,7 +36,7 @@ class TrainConfig:
     checkpoint_interval: int = 50
     log_dir: str = "runs"
     # Reward per second, averaged over the level, needed to add the next joint type (Algorithm 1).
-    curriculum_thresholds: tuple[float, ...] = (1.6, 1.3, 1.2)
+    curriculum_thresholds: tuple[float, ...] = (1.4, 1.2, 1.1)
     curriculum_min_iterations: int = 100
     env: EnvConfig = field(default_factory=EnvConfig)
     ppo: PPOConfig = field(default_factory=PPOConfig)
