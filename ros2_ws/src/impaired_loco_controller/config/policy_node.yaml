@@ -5,9 +5,12 @@ policy_node:
   ros__parameters:
     # Policy bundle: a name under policies/ or a directory path. Read at start-up only.
     policy: go1_fault_aware
-    # true: stand up as soon as joint state arrives, then walk once the stand-up ramp is done.
+    # true: stand up once the state is steady (autostart_settle), then walk once the stand-up ramp is done.
     # After any forced damping (stale state, fall) it stays damped: recovery needs ~/stand, ~/walk.
     autostart: false
+    # s of continuously fresh joint state, IMU and foot contacts before autostart stands up (a graph that
+    # is still discovering its nodes can stall a bridge for tens of ms right after start-up).
+    autostart_settle: 1.0
     # s without /cmd_vel before the command falls back to zero (a teleop that died stops the robot).
     cmd_vel_timeout: 0.5
     # s without joint state (in walk also IMU and foot contacts) before the node damps. At most 0.1.

@@ -43,7 +43,8 @@ class ControllerConfig:
     """Every parameter of the policy node, with its default; config/policy_node.yaml carries the same values."""
 
     policy: str = "go1_fault_aware"  # bundle name under policies/ or a directory path; read at start-up only
-    autostart: bool = False  # stand up as soon as joint state arrives, then walk once the ramp is done
+    autostart: bool = False  # stand up once the state has settled, then walk once the ramp is done
+    autostart_settle: float = 1.0  # s of continuously fresh state before autostart stands up
     cmd_vel_timeout: float = 0.5  # s without /cmd_vel -> zero command
     state_timeout: float = 0.05  # s without joint state (and, in walk, IMU / foot contacts) -> damping
     stand_duration: float = 2.0  # s, stand-up ramp from the measured pose to the default pose
@@ -54,14 +55,14 @@ class ControllerConfig:
     timing_log: str = ""  # CSV of every step's timing, written at exit ("" = off; benchmarks set it)
 
     # Parameters read at start-up only; the node refuses a later change.
-    STARTUP_ONLY = ("policy", "autostart", "torch_threads", "realtime_priority", "diagnostics_period", "timing_log")
+    STARTUP_ONLY = ("policy", "autostart", "autostart_settle", "torch_threads", "realtime_priority", "diagnostics_period", "timing_log")
 
     def problems(self) -> list[str]:
         """What is wrong with these values, empty when they are valid."""
         out = []
         if not self.policy.strip():
             out.append("policy must name a bundle under policies/ or a directory")
-        for name in ("cmd_vel_timeout", "state_timeout", "stand_duration", "diagnostics_period"):
+        for name in ("cmd_vel_timeout", "state_timeout", "stand_duration", "diagnostics_period", "autostart_settle"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 out.append(f"{name} must be a positive number of seconds, got {value}")
@@ -290,6 +291,7 @@ class Controller:
         self.commands = VelocityCommandFilter(actor.command_ranges, config.cmd_vel_timeout)
         self.mode = Mode.PASSIVE
         self._autostart_pending = config.autostart
+        self._fresh_since: float | None = None  # since when every input has been fresh, for autostart
         self._ramp: StandUpRamp | None = None
         self._mode_since = 0.0
         self._pending_events: list[Event] = []
@@ -382,8 +384,16 @@ class Controller:
                             unsafe=True)
 
         if self._autostart_pending:
-            if self.mode is Mode.PASSIVE and self._fresh(sensors.joints, now):
-                self._enter(Mode.STAND_UP, now, sensors, "autostart: joint state arrived")
+            # Wait for a steady stream, not the first message: right after start-up the graph is still
+            # discovering its nodes, and a bridge can stall for tens of ms while it does.
+            if self._stale_inputs(sensors, now, Mode.WALK):
+                self._fresh_since = None
+            elif self._fresh_since is None:
+                self._fresh_since = now
+            settled = self._fresh_since is not None and now - self._fresh_since >= self.config.autostart_settle
+            if self.mode is Mode.PASSIVE and settled:
+                self._enter(Mode.STAND_UP, now, sensors,
+                            f"autostart: state steady for {self.config.autostart_settle:.1f} s")
             elif self.standing(now) and not self._stale_inputs(sensors, now, Mode.WALK):
                 self._autostart_pending = False
                 self._enter(Mode.WALK, now, sensors, "autostart: stand-up ramp done")

@@ -91,14 +91,20 @@ class PhaseAligner:
 
     With a sensor stream at period P and the grid at an arbitrary phase, the state a step uses is up to P
     old (4-5 ms for a 200-250 Hz sim bridge). The aligner nudges the grid so that the median age of the
-    state at the start of a step settles at `target_age`. The median over a few steps ignores single late
-    messages; each correction is at most `max_shift`, so no period changes by more than that. From any
-    starting phase the grid slides earlier until it sits `target_age` behind the arrivals: ages above the
-    target always mean "earlier", and one period of sliding covers every phase.
+    state at the start of a step stays within `target_age` +- `deadband`. The median over a few steps
+    ignores single late messages; each correction is at most `max_shift`, so no period changes by more.
+    From any starting phase the grid slides earlier until it sits behind the arrivals: an age above the band
+    always means "earlier", and one period of sliding covers every phase.
+
+    The band must lie above the smallest age the node can reach (the executor still handling the IMU and
+    foot messages that follow each joint state, ~0.5 ms on a loaded machine): aiming below it makes the grid
+    slide on past the arrivals, and the age jumps up by a whole sensor period.
     """
 
-    def __init__(self, target_age: float = 5e-4, gain: float = 0.2, max_shift: float = 5e-5, window: int = 9) -> None:
+    def __init__(self, target_age: float = 7e-4, deadband: float = 2e-4, gain: float = 0.2, max_shift: float = 5e-5,
+                 window: int = 9) -> None:
         self.target_age = target_age
+        self.deadband = deadband
         self.gain = gain
         self.max_shift = max_shift
         self._ages: deque[float] = deque(maxlen=window)
@@ -109,7 +115,10 @@ class PhaseAligner:
             return 0.0
         self._ages.append(state_age)
         error = float(np.median(self._ages)) - self.target_age
-        return float(np.clip(-self.gain * error, -self.max_shift, self.max_shift))
+        if abs(error) <= self.deadband:
+            return 0.0
+        outside = error - math.copysign(self.deadband, error)
+        return float(np.clip(-self.gain * outside, -self.max_shift, self.max_shift))
 
 
 class RollingStats:

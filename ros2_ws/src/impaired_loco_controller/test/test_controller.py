@@ -325,12 +325,16 @@ def test_non_finite_action_damps():
     np.testing.assert_array_equal(result.command.kp, 0.0)
 
 
-def test_autostart_stands_then_walks():
-    ctl = make(autostart=True, stand_duration=0.5)
+def test_autostart_waits_for_steady_state_then_stands_then_walks():
+    ctl = make(autostart=True, stand_duration=0.5, autostart_settle=0.2)
     assert ctl.step(Sensors(), 0.0).mode is Mode.PASSIVE  # nothing to stand from yet
-    t = 0.02
-    result = ctl.step(sensors(t), t)
-    assert result.mode is Mode.STAND_UP and "autostart" in result.events[0].text
+    assert ctl.step(sensors(0.02), 0.02).mode is Mode.PASSIVE  # first state: not steady yet
+    assert ctl.step(sensors(0.1), 0.2).mode is Mode.PASSIVE  # a 100 ms gap restarts the wait
+    t = 0.2
+    while (result := ctl.step(sensors(t), t)).mode is Mode.PASSIVE:
+        t += DT
+    assert t == pytest.approx(0.4) and "autostart: state steady" in result.events[0].text
+    assert result.mode is Mode.STAND_UP
     modes = []
     while t < 1.0:
         t += DT
@@ -341,8 +345,7 @@ def test_autostart_stands_then_walks():
 
 
 def test_a_request_cancels_autostart():
-    ctl = make(autostart=True, stand_duration=0.1)
-    ctl.step(sensors(0.0), 0.0)
+    ctl = make(autostart=True, stand_duration=0.1, autostart_settle=0.1)
     ctl.request("damp", sensors(0.0), 0.0)
     for i in range(20):
         assert ctl.step(sensors(i * DT), i * DT).mode is Mode.DAMPING

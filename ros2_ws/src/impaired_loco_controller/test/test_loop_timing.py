@@ -92,8 +92,15 @@ def test_phase_aligner_brings_the_grid_just_behind_a_250_hz_state_stream():
         shifts.append(shift)
         deadline += PERIOD + shift
     assert max(abs(s) for s in shifts) <= aligner.max_shift + 1e-12
-    assert ages[-1] == pytest.approx(aligner.target_age, abs=2e-5)
-    assert max(ages[-50:]) < 1e-3
+    band = (aligner.target_age - aligner.deadband, aligner.target_age + aligner.deadband)
+    assert all(band[0] - 1e-9 <= a <= band[1] + 1e-9 for a in ages[-50:])
+
+
+def test_phase_aligner_holds_still_inside_its_band():
+    """An age floor just above the band's lower edge must not make the grid slide on past the arrivals."""
+    aligner = PhaseAligner()
+    floor = aligner.target_age - aligner.deadband + 1e-4
+    assert all(aligner.correction(floor) == 0.0 for _ in range(100))
 
 
 def test_phase_aligner_ignores_a_single_late_message():

@@ -1,0 +1,198 @@
+"""A small ROS client for scripts: call services, publish, record topics, from plain (non-callback) code.
+
+The project CLI, the demo, the integration tests and the benchmark talk to the running nodes through it.
+It owns its rclpy context (so a test can use a private ROS_DOMAIN_ID without touching the process's
+default context) and spins it on a background thread; every method can be called from the main thread.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_srvs.srv import Trigger
+
+# docs/INTERFACES.md
+SENSOR_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST, depth=10)
+RELIABLE_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=10)
+LATCHED_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=1,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+POLICY_NODE = "/policy_node"
+
+
+class GraphError(RuntimeError):
+    """A service is not there or did not answer in time; the message names it."""
+
+
+@dataclass
+class Recording:
+    """Messages of one topic with their receipt times (time.perf_counter), appended by the spin thread."""
+
+    messages: list[tuple[float, Any]] = field(default_factory=list)
+    lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def snapshot(self) -> list[tuple[float, Any]]:
+        with self.lock:
+            return list(self.messages)
+
+    def latest(self) -> Any | None:
+        with self.lock:
+            return self.messages[-1][1] if self.messages else None
+
+    def clear(self) -> None:
+        with self.lock:
+            self.messages.clear()
+
+
+class GraphClient:
+    def __init__(self, name: str = "il_client", domain_id: int | None = None) -> None:
+        self.context = Context()
+        domain = domain_id if domain_id is not None else int(os.environ.get("ROS_DOMAIN_ID", "0"))
+        # No signal handlers: the caller owns Ctrl-C (it must stop its child processes in order).
+        rclpy.init(context=self.context, domain_id=domain, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+        self.node = Node(name, context=self.context)
+        self._executor = SingleThreadedExecutor(context=self.context)
+        self._executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, name=f"{name}_spin", daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        try:
+            self._executor.spin()
+        except ExternalShutdownException:
+            pass
+
+    def close(self) -> None:
+        self._executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+        self._thread.join(timeout=2.0)
+
+    def __enter__(self) -> "GraphClient":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def other_nodes(self, settle: float = 1.0) -> list[str]:
+        """Nodes of other processes visible on this domain after `settle` s of discovery."""
+        time.sleep(settle)
+        own = self.node.get_name()
+        return sorted(f"{ns.rstrip('/')}/{name}" for name, ns in self.node.get_node_names_and_namespaces() if name != own)
+
+    def wait_for_nodes(self, names: list[str], timeout: float) -> list[str]:
+        """Wait until nodes with these names are discovered; returns the ones still missing."""
+        def missing() -> list[str]:
+            present = {name for name, _ in self.node.get_node_names_and_namespaces()}
+            return [n for n in names if n not in present]
+
+        wait_until(lambda: not missing(), timeout)
+        return missing()
+
+    @classmethod
+    def on_free_domain(cls, name: str, attempts: int = 5) -> "GraphClient":
+        """A client on a random ROS_DOMAIN_ID that no other process on this host uses right now.
+
+        Concurrent test runs and demos on one machine each pick a random domain; with only ~100 usable ids
+        two of them can meet, and then one run's nodes answer the other's. Checking the graph first makes
+        that unlikely (it does not make it impossible: the other run may start right after the check).
+        """
+        import random
+
+        for _ in range(attempts):
+            client = cls(name, domain_id=random.randint(1, 100))
+            if not client.other_nodes():
+                return client
+            client.close()
+        raise GraphError(f"no free ROS_DOMAIN_ID found in {attempts} tries; too many ROS graphs on this machine")
+
+    @property
+    def domain_id(self) -> int:
+        return self.context.get_domain_id()
+
+    # --- topics -------------------------------------------------------------------------------------------
+    def record(self, msg_type: type, topic: str, qos: QoSProfile = SENSOR_QOS) -> Recording:
+        rec = Recording()
+
+        def store(msg: Any) -> None:
+            stamp = time.perf_counter()
+            with rec.lock:
+                rec.messages.append((stamp, msg))
+
+        self.node.create_subscription(msg_type, topic, store, qos)
+        return rec
+
+    def publisher(self, msg_type: type, topic: str, qos: QoSProfile = RELIABLE_QOS):
+        return self.node.create_publisher(msg_type, topic, qos)
+
+    def wait_for_subscribers(self, publisher, count: int = 1, timeout: float = 10.0) -> bool:
+        deadline = time.monotonic() + timeout
+        while publisher.get_subscription_count() < count:
+            if time.monotonic() > deadline:
+                return False
+            time.sleep(0.05)
+        return True
+
+    # --- services -----------------------------------------------------------------------------------------
+    def call(self, srv_type: type, name: str, request: Any, timeout: float = 10.0) -> Any:
+        """Call a service and wait for the answer.
+
+        Raises:
+            GraphError: when the service does not appear or answer within `timeout` s.
+        """
+        client = self.node.create_client(srv_type, name)
+        try:
+            if not client.wait_for_service(timeout_sec=timeout):
+                raise GraphError(f"service {name} is not available (is the node running, in this ROS_DOMAIN_ID?)")
+            future = client.call_async(request)
+            done = threading.Event()
+            future.add_done_callback(lambda _f: done.set())
+            if not done.wait(timeout):
+                raise GraphError(f"service {name} did not answer within {timeout:.0f} s")
+            return future.result()
+        finally:
+            self.node.destroy_client(client)
+
+    def trigger(self, name: str, timeout: float = 10.0) -> tuple[bool, str]:
+        response = self.call(Trigger, name, Trigger.Request(), timeout)
+        return response.success, response.message
+
+    def policy_state(self, request: str, timeout: float = 10.0) -> tuple[bool, str]:
+        """~/passive, ~/stand, ~/walk or ~/damp of the policy node."""
+        return self.trigger(f"{POLICY_NODE}/{request}", timeout)
+
+
+def wait_until(predicate: Callable[[], bool], timeout: float, period: float = 0.05) -> bool:
+    """Poll `predicate` until it is true (True) or `timeout` s pass (False)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(period)
+    return predicate()
+
+
+def diagnostic_values(array: Any, name_prefix: str) -> dict[str, str] | None:
+    """key -> value of the first status in a DiagnosticArray whose name starts with `name_prefix`."""
+    for status in array.status:
+        if status.name.startswith(name_prefix):
+            return {kv.key: kv.value for kv in status.values}
+    return None
+
+
+def latest_diagnostics(recording: Recording, name_prefix: str) -> dict[str, str] | None:
+    """The newest values one node published on a recorded /diagnostics, which every node shares."""
+    for _, array in reversed(recording.snapshot()):
+        values = diagnostic_values(array, name_prefix)
+        if values is not None:
+            return values
+    return None

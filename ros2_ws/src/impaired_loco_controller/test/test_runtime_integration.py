@@ -1,0 +1,290 @@
+"""Integration tests of the runtime: the real executables as processes on a private ROS graph.
+
+Each test starts what it needs (sim_bridge_node, policy_node, fault_manager) with a random ROS_DOMAIN_ID and
+LOCALHOST discovery, talks to them through GraphClient, and stops every process on the way out.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Twist
+from impaired_loco_interfaces.msg import JointCommand, JointStatusEstimate
+from impaired_loco_interfaces.srv import InjectFault
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import JointState
+
+from impaired_loco import robot_spec as spec
+from impaired_loco.policy_bundle import POLICIES_DIR
+from impaired_loco.train.export import export_random_bundle
+from impaired_loco_controller.graph_client import RELIABLE_QOS, GraphClient, latest_diagnostics, wait_until
+from impaired_loco_controller.processes import (
+    REALTIME_PRIORITY,
+    NodeSpec,
+    ProcessGroup,
+    isolated_env,
+    log_tail,
+    realtime_available,
+)
+
+pytestmark = pytest.mark.integration
+
+TRAINED = POLICIES_DIR / "go1_fault_aware"
+STAND_S = 1.0  # short stand-up ramp: the tests are about what comes after
+# The sim bridge and the policy node run SCHED_FIFO where allowed, as on a robot: the test machine may be busy
+# training, and a physics or policy thread that waits 50+ ms for a core looks like a dead sensor.
+RT = REALTIME_PRIORITY if realtime_available() else 0
+# Tests about something other than staleness allow the longest state gap the node accepts (0.1 s), so
+# that a loaded machine without real-time rights does not trip them.
+TOLERANT = {"state_timeout": 0.1}
+
+
+@pytest.fixture(scope="module")
+def random_bundle(tmp_path_factory) -> Path:
+    return export_random_bundle(tmp_path_factory.mktemp("bundles") / "random_fault_aware")
+
+
+class Stack:
+    """Processes of one test plus a client on their private graph."""
+
+    def __init__(self, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+        # The client in this process must discover like the children: this host only, on their domain.
+        monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        self.client = GraphClient.on_free_domain("test_client")
+        self.group = ProcessGroup(env=isolated_env(self.client.domain_id), log_dir=tmp_path / "logs")
+
+    def sim(self, **params):
+        return self.group.start(NodeSpec("go1_sim_bridge", "sim_bridge_node", "sim_bridge.yaml", params,
+                                         realtime_priority=RT))
+
+    def policy(self, policy: Path | str, **params):
+        params = {"policy": str(policy), "stand_duration": STAND_S, "realtime_priority": RT, **params}
+        return self.group.start(NodeSpec("impaired_loco_controller", "policy_node", "policy_node.yaml", params))
+
+    def fault_manager(self):
+        return self.group.start(NodeSpec("impaired_loco_controller", "fault_manager", "fault_manager.yaml"))
+
+    def logs(self) -> str:
+        return "\n".join(f"--- {r.spec_name} (exit {r.process.poll()}):\n{log_tail(r, 30)}" for r in self.group.running)
+
+    def close(self) -> None:
+        self.client.close()
+        self.group.stop()
+
+
+@pytest.fixture
+def stack(tmp_path, monkeypatch):
+    s = Stack(tmp_path, monkeypatch)
+    try:
+        yield s
+    finally:
+        s.close()
+
+
+def wait_walking(stack: Stack, diagnostics, timeout: float = 30.0) -> None:
+    """Until /diagnostics of the policy node says walk."""
+    def walking() -> bool:
+        values = latest_diagnostics(diagnostics, "policy_node")
+        return values is not None and values.get("state") == "walk"
+
+    assert wait_until(walking, timeout), f"policy node not walking after {timeout:.0f} s\n{stack.logs()}"
+
+
+def policy_diagnostics(stack: Stack):
+    return stack.client.record(DiagnosticArray, "/diagnostics", RELIABLE_QOS)
+
+
+def is_damping(msg: JointCommand) -> bool:
+    return bool(np.all(np.asarray(msg.kp) == 0.0) and np.allclose(msg.kd, spec.DAMPING_KD) and np.all(np.asarray(msg.tau) == 0.0))
+
+
+def test_policy_loop_runs_at_50_hz_with_the_sim_bridge(stack, random_bundle):
+    commands = stack.client.record(JointCommand, "/joint_commands")
+    status = stack.client.record(JointStatusEstimate, "/joint_status", RELIABLE_QOS)
+    diagnostics = policy_diagnostics(stack)
+    stack.sim()
+    stack.policy(random_bundle, autostart=True, **TOLERANT)
+    wait_walking(stack, diagnostics)
+    commands.clear()
+    time.sleep(5.0)
+    stamps = np.array([t for t, _ in commands.snapshot()])
+    rate = (len(stamps) - 1) / (stamps[-1] - stamps[0])
+    assert rate >= 49.0, f"/joint_commands at {rate:.2f} Hz\n{stack.logs()}"
+    last = commands.latest()
+    np.testing.assert_allclose(last.kp, spec.POLICY_KP)  # the bundle's walking gains
+    np.testing.assert_array_equal(last.dq, 0.0)
+    estimate = status.latest()
+    assert estimate is not None and len(estimate.probability) == 13 and len(estimate.latent) == 8
+    assert abs(sum(estimate.probability) - 1.0) < 1e-4
+    assert estimate.confidence == pytest.approx(max(estimate.probability))
+
+
+def test_stale_state_damps_within_100_ms_and_stays_damped(stack, random_bundle):
+    states = stack.client.record(JointState, "/joint_states")
+    commands = stack.client.record(JointCommand, "/joint_commands")
+    diagnostics = policy_diagnostics(stack)
+    sim = stack.sim()
+    stack.policy(random_bundle, autostart=True)
+    wait_walking(stack, diagnostics)
+    time.sleep(0.5)
+    os.kill(sim.process.pid, signal.SIGSTOP)  # the state source freezes: no more /joint_states
+    try:
+        time.sleep(0.5)
+        last_state = states.snapshot()[-1][0]
+        after = [(t, m) for t, m in commands.snapshot() if t > last_state]
+        first_damping = next((t for t, m in after if is_damping(m)), None)
+        assert first_damping is not None, f"no damping command after the state stopped\n{stack.logs()}"
+        assert first_damping - last_state <= 0.1, f"damping {1e3 * (first_damping - last_state):.0f} ms after the last state"
+        assert not any(is_damping(m) for t, m in commands.snapshot() if t < last_state), "damped before the state stopped"
+    finally:
+        os.kill(sim.process.pid, signal.SIGCONT)
+    # State is back, autostart is on: the node must still not stand up by itself.
+    assert wait_until(lambda: states.snapshot()[-1][0] > time.perf_counter() - 0.05, 5.0)
+    commands.clear()
+    time.sleep(1.0)
+    assert commands.snapshot() and all(is_damping(m) for _, m in commands.snapshot())
+    assert "stale input (joint state" in stack.logs()
+
+
+def test_non_finite_cmd_vel_is_rejected_as_zero(stack, random_bundle):
+    diagnostics = policy_diagnostics(stack)
+    stack.sim()
+    policy = stack.policy(random_bundle, autostart=True, **TOLERANT)
+    wait_walking(stack, diagnostics)
+    pub = stack.client.publisher(Twist, "/cmd_vel")
+    assert stack.client.wait_for_subscribers(pub)
+
+    def command_shown(expected: list[float]):
+        def check() -> bool:
+            values = latest_diagnostics(diagnostics, "policy_node")
+            return values is not None and np.allclose(json.loads(values["command"]), expected)
+        return check
+
+    def send(vx: float, seconds: float) -> None:
+        for _ in range(int(seconds * 10)):
+            msg = Twist()
+            msg.linear.x = vx
+            pub.publish(msg)
+            time.sleep(0.1)
+
+    send(0.7, 1.5)
+    assert command_shown([0.7, 0.0, 0.0])()
+    send(math.nan, 2.5)
+    assert command_shown([0.0, 0.0, 0.0])(), "NaN /cmd_vel did not zero the command"
+    values = latest_diagnostics(diagnostics, "policy_node")
+    assert values["state"] == "walk" and policy.process.poll() is None
+    assert "rejected /cmd_vel (nan, 0.0, 0.0): not finite" in log_tail(policy, 100)
+    assert "Traceback" not in log_tail(policy, 200)
+
+
+def test_invalid_state_transitions_are_refused(stack, random_bundle):
+    diagnostics = policy_diagnostics(stack)
+    stack.sim()
+    stack.policy(random_bundle, **TOLERANT)  # no autostart: the operator drives every transition
+
+    def policy_has_state() -> bool:
+        values = latest_diagnostics(diagnostics, "policy_node")
+        return values is not None and float(values["state_age_ms"]) < 100.0
+
+    assert wait_until(policy_has_state, 30.0), stack.logs()
+    c = stack.client
+    ok, msg = c.policy_state("walk", timeout=20.0)
+    assert not ok and "~/stand first" in msg
+    ok, msg = c.policy_state("stand")
+    assert ok, msg
+    ok, msg = c.policy_state("walk")
+    assert not ok and "standing" in msg  # the ramp has not finished
+    time.sleep(STAND_S + 0.3)
+    ok, msg = c.policy_state("walk")
+    assert ok, msg
+    ok, msg = c.policy_state("passive")
+    assert not ok and "~/damp first" in msg
+    assert c.policy_state("damp")[0]
+    assert c.policy_state("passive")[0]
+
+
+def test_missing_bundle_exits_with_a_clear_message(tmp_path):
+    env = isolated_env()
+    cmd = NodeSpec("impaired_loco_controller", "policy_node", params={"policy": str(tmp_path / "nothing")}).command()
+    result = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=60)
+    assert result.returncode != 0
+    assert "no policy bundle at" in result.stderr and "Traceback" not in result.stderr + result.stdout
+
+
+def test_mismatched_bundle_exits_with_a_clear_message(tmp_path, random_bundle):
+    import shutil
+
+    bad = tmp_path / "mismatched"
+    shutil.copytree(random_bundle, bad)
+    meta = json.loads((bad / "metadata.json").read_text())
+    meta["joint_names"] = list(reversed(meta["joint_names"]))
+    (bad / "metadata.json").write_text(json.dumps(meta))
+    cmd = NodeSpec("impaired_loco_controller", "policy_node", params={"policy": str(bad)}).command()
+    result = subprocess.run(cmd, env=isolated_env(), capture_output=True, text=True, timeout=60)
+    assert result.returncode != 0
+    assert "mismatched: joint_names" in result.stderr and "Traceback" not in result.stderr + result.stdout
+
+
+@pytest.mark.skipif(not TRAINED.is_dir(), reason=f"no trained bundle at {TRAINED} yet (make train); not faked")
+def test_trained_bundle_tracks_1_mps_and_survives_a_calf_failure(stack):
+    odom = stack.client.record(Odometry, "/odom")
+    diagnostics = policy_diagnostics(stack)
+    stack.sim()
+    stack.fault_manager()
+    stack.policy(TRAINED, autostart=True, **TOLERANT)
+    wait_walking(stack, diagnostics)
+    pub = stack.client.publisher(Twist, "/cmd_vel")
+    assert stack.client.wait_for_subscribers(pub)
+
+    def drive(seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            msg = Twist()
+            msg.linear.x = 1.0
+            pub.publish(msg)
+            time.sleep(0.1)
+
+    drive(2.0)  # accelerate
+    start = time.perf_counter()
+    drive(4.0)
+    window = [m for t, m in odom.snapshot() if t >= start]
+    speed = np.mean([m.twist.twist.linear.x for m in window])
+    assert speed >= 0.8, f"mean forward speed {speed:.2f} m/s on a 1.0 m/s command"
+
+    request = InjectFault.Request(joint="FL_calf", mode="zero_torque")
+    response = stack.client.call(InjectFault, "/inject_fault", request)
+    assert response.success, response.message
+    fault_at = time.perf_counter()
+    drive(6.0)
+    after = [m for t, m in odom.snapshot() if t >= fault_at]
+    heights = np.array([m.pose.pose.position.z for m in after])
+    assert heights.min() > spec.FALL_HEIGHT, f"trunk fell to {heights.min():.3f} m after the fault"
+    values = latest_diagnostics(diagnostics, "policy_node")
+    assert values["state"] == "walk", f"not walking after the fault: {values}"
+    moved = after[-1].pose.pose.position.x - after[0].pose.pose.position.x
+    assert moved > 0.5, f"only {moved:.2f} m forward in 6 s after the fault"
+
+
+def test_demo_runs_end_to_end(tmp_path, random_bundle):
+    """The demo with a random bundle (plumbing: it falls, but every step must run and the report come out)."""
+    policy = TRAINED if TRAINED.is_dir() else random_bundle
+    cmd = [sys.executable, "-m", "impaired_loco_controller.demo", "--policy", str(policy), "--duration", "12",
+           "--out", str(tmp_path / "demo")]
+    result = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    out = result.stdout + result.stderr
+    assert result.returncode == 0, out
+    assert "distance" in out and "RMSE before" in out and "estimator says" in out
+    bags = list((tmp_path / "demo").glob("*/metadata.yaml"))
+    assert len(bags) == 1, out
+    assert list((tmp_path / "demo").glob("*.png")), out
+    assert "Traceback" not in out
