@@ -35,6 +35,7 @@ from impaired_loco_controller.processes import (
     LaunchError,
     NodeSpec,
     ProcessGroup,
+    interrupt_on_signals,
     isolated_env,
     log_tail,
     realtime_available,
@@ -186,6 +187,7 @@ def run_demo(args: argparse.Namespace, fault: FaultSpec | None) -> int:
               "    python -m impaired_loco.train.export /tmp/random_bundle && make demo ARGS='--policy /tmp/random_bundle'\n"
               "  (an untrained policy falls: the run shows the pipeline, not the walking)", file=sys.stderr)
         return 2
+    interrupt_on_signals()
     out = args.out / datetime.datetime.now().strftime("%Y%m%d_%H%M%S")
     bag = out / "bag"
     rt = REALTIME_PRIORITY if args.realtime and realtime_available() else 0
@@ -264,6 +266,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if not args.scenario_only:
         return run_demo(args, fault)
+    interrupt_on_signals()
     with GraphClient("demo_scenario") as client:
         try:
             run_scenario(client, Timeline(args.speed, args.duration, args.fault_after), fault, None)

@@ -8,10 +8,12 @@ timeout, to the process group of every child, so that no process outlives the ru
 
 from __future__ import annotations
 
+import contextlib
 import os
 import random
 import signal
 import subprocess
+import threading
 import time
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
@@ -153,6 +155,14 @@ class ProcessGroup:
         Returns name -> exit code (negative: killed by that signal).
         """
         chosen = self.running if names is None else [r for n in names for r in self.running if r.spec_name == n]
+        with _signals_held():
+            self._stop(chosen)
+        codes = {r.spec_name: r.process.returncode for r in chosen}
+        self.running = [r for r in self.running if r not in chosen]
+        return codes
+
+    @staticmethod
+    def _stop(chosen: list[Running]) -> None:
         for sig, timeout in ((signal.SIGINT, SIGINT_TIMEOUT), (signal.SIGTERM, SIGTERM_TIMEOUT), (signal.SIGKILL, None)):
             alive = [r for r in chosen if r.process.poll() is None]
             if not alive:
@@ -168,15 +178,38 @@ class ProcessGroup:
         for r in chosen:
             # The group may still hold a grandchild after the leader exited: make sure it is gone too.
             _signal_group(r.process, signal.SIGKILL)
-        codes = {r.spec_name: r.process.returncode for r in chosen}
-        self.running = [r for r in self.running if r not in chosen]
-        return codes
 
     def __enter__(self) -> "ProcessGroup":
         return self
 
     def __exit__(self, *exc) -> None:
         self.stop()
+
+
+@contextlib.contextmanager
+def _signals_held():
+    """Ignore SIGINT/SIGTERM while children are being stopped: a second Ctrl-C must not abandon them (the
+    stop itself escalates to SIGKILL within SIGINT_TIMEOUT + SIGTERM_TIMEOUT)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    saved = {sig: signal.signal(sig, signal.SIG_IGN) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, handler in saved.items():
+            signal.signal(sig, handler)
+
+
+def interrupt_on_signals() -> None:
+    """Make SIGINT and SIGTERM raise KeyboardInterrupt in the main thread, so that a script that started
+    children always reaches the code that stops them: whether it was started from a terminal, in the
+    background of a shell (which starts it with SIGINT ignored) or by a supervisor that sends SIGTERM."""
+    def interrupt(signum: int, frame) -> None:
+        raise KeyboardInterrupt(signal.Signals(signum).name)
+
+    signal.signal(signal.SIGINT, interrupt)
+    signal.signal(signal.SIGTERM, interrupt)
 
 
 def _signal_group(proc: subprocess.Popen, sig: signal.Signals) -> None:

@@ -1,0 +1,48 @@
+"""The demo on a full ROS 2 install: bringup with autostart, then the demo timeline, then shut down.
+
+    ros2 launch impaired_loco_controller demo.launch.py [policy:=go1_fault_aware]
+        [fault:=FL_calf:zero_torque] [duration:=15] [output_dir:=bags/demo]
+    ros2 run impaired_loco_controller trial_report bags/demo        # the report, once it has stopped
+
+The timeline (wait for walk, 1.0 m/s forward, the fault after 5 s, stop) is impaired_loco_controller.demo
+with --scenario-only; in the pip world `python -m impaired_loco_controller.demo` (make demo) does all of it,
+the report included.
+"""
+
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument, EmitEvent, ExecuteProcess, IncludeLaunchDescription, RegisterEventHandler
+from launch.event_handlers import OnProcessExit
+from launch.events import Shutdown
+from launch.launch_description_sources import PythonLaunchDescriptionSource
+from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
+from launch_ros.substitutions import FindPackageShare
+
+
+def generate_launch_description() -> LaunchDescription:
+    policy = LaunchConfiguration("policy")
+    fault = LaunchConfiguration("fault")
+    duration = LaunchConfiguration("duration")
+    output_dir = LaunchConfiguration("output_dir")
+    bringup = IncludeLaunchDescription(
+        PythonLaunchDescriptionSource(
+            PathJoinSubstitution([FindPackageShare("impaired_loco_controller"), "launch", "bringup.launch.py"])
+        ),
+        launch_arguments={"policy": policy, "autostart": "true", "record": "true", "output_dir": output_dir}.items(),
+    )
+    scenario = ExecuteProcess(
+        cmd=["python3", "-m", "impaired_loco_controller.demo", "--scenario-only", "--fault", fault,
+             "--duration", duration],
+        output="screen",
+    )
+    return LaunchDescription([
+        DeclareLaunchArgument("policy", default_value="go1_fault_aware",
+                              description="policy bundle: a name under policies/ or a directory"),
+        DeclareLaunchArgument("fault", default_value="FL_calf:zero_torque", description="JOINT:MODE, or none"),
+        DeclareLaunchArgument("duration", default_value="15.0", description="s of walking in all"),
+        DeclareLaunchArgument("output_dir", default_value="bags/demo", description="bag directory (must not exist)"),
+        bringup,
+        scenario,
+        # When the timeline is done, stop every node (the recorder closes the bag on the way out).
+        RegisterEventHandler(OnProcessExit(target_action=scenario,
+                                           on_exit=[EmitEvent(event=Shutdown(reason="demo timeline finished"))])),
+    ])
