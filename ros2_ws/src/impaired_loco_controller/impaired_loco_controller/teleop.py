@@ -50,8 +50,8 @@ class TeleopState:
             index, direction = KEY_STEPS[key]
             step = self.config.yaw_step if index == 2 else self.config.linear_step
             limit = self.config.max_yaw if index == 2 else self.config.max_linear
-            # Round to the step grid so repeated presses land on 0.0 exactly, not on 1e-17.
-            value = round((self.command[index] + direction * step) / step) * step
+            # Round to the step grid so repeated presses land on 0.0 exactly, not on 1e-17, and 0.3 on 0.3.
+            value = round(round((self.command[index] + direction * step) / step) * step, 9)
             self.command[index] = float(np.clip(value, -limit, limit))
 
     def status_line(self) -> str:

@@ -1,7 +1,7 @@
 """teleop_keyboard: drive the robot from a terminal; publishes /cmd_vel (geometry_msgs/Twist) at 10 Hz.
 
 The terminal is put into non-canonical, no-echo mode with termios (one key at a time, no Enter) and is
-restored on every way out: x, Ctrl-C, Ctrl-D, SIGTERM, or an error.
+restored on every way out: x, Ctrl-C, Ctrl-D, SIGTERM, or an error; each of them sends a zero command last.
 """
 
 from __future__ import annotations
@@ -15,10 +15,11 @@ import time
 
 import rclpy
 from geometry_msgs.msg import Twist
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
+from impaired_loco_controller.processes import interrupt_on_signals
 from impaired_loco_controller.teleop import TeleopConfig, TeleopState
 
 CMD_VEL_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=10)
@@ -73,18 +74,20 @@ def run(node: TeleopNode, terminal: RawTerminal) -> None:
     period = 1.0 / node.config.rate
     next_publish = time.monotonic()
     out = sys.stdout
-    out.write(node.state.status_line())
+    shown = node.state.status_line()
+    out.write(shown)
     out.flush()
-    while not node.state.quit and rclpy.ok():
+    while not node.state.quit:
         for key in terminal.read_keys(next_publish - time.monotonic()):
             node.state.press(key)
         if time.monotonic() >= next_publish:
             node.publish()
             next_publish += period
-        out.write("\r\x1b[K" + node.state.status_line())
-        out.flush()
-    if rclpy.ok():
-        node.publish()  # zero after x: the robot stops now, not when the policy node's timeout runs out
+        line = node.state.status_line()
+        if line != shown:  # redraw the one status line only when it changes
+            out.write("\r\x1b[K" + line)
+            out.flush()
+            shown = line
 
 
 def main(args: list[str] | None = None) -> int:
@@ -93,7 +96,10 @@ def main(args: list[str] | None = None) -> int:
               "(to send a fixed command from a script: python -m impaired_loco_controller.cli cmd VX VY YAW)",
               file=sys.stderr)
         return 2
-    rclpy.init(args=args)
+    # Our own handlers, not rclpy's: rclpy's shut the context down at once, and the zero command that stops
+    # the robot could no longer go out. Ctrl-C and SIGTERM raise KeyboardInterrupt into the loop instead.
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    interrupt_on_signals()
     node: TeleopNode | None = None
     code = 0
     try:
@@ -103,11 +109,13 @@ def main(args: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"teleop_keyboard: {exc}", file=sys.stderr)
         code = 1
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except KeyboardInterrupt:
         pass
     finally:
         sys.stdout.write("\n")
         if node is not None:
+            node.state.press("x")
+            node.publish()  # zero on every way out: the robot stops now, not after the policy node's timeout
             node.destroy_node()
         rclpy.try_shutdown()
     return code

@@ -9,9 +9,12 @@ from __future__ import annotations
 import json
 import math
 import os
+import pty
+import select
 import signal
 import subprocess
 import sys
+import termios
 import time
 from pathlib import Path
 
@@ -32,6 +35,7 @@ from impaired_loco_controller.processes import (
     REALTIME_PRIORITY,
     NodeSpec,
     ProcessGroup,
+    executable_path,
     isolated_env,
     log_tail,
     realtime_available,
@@ -125,6 +129,9 @@ def test_policy_loop_runs_at_50_hz_with_the_sim_bridge(stack, random_bundle):
     np.testing.assert_array_equal(last.dq, 0.0)
     estimate = status.latest()
     assert estimate is not None and len(estimate.probability) == 13 and len(estimate.latent) == 8
+    # The node must estimate the joint status, never read the true faults.
+    readers = {info.node_name for info in stack.client.node.get_subscriptions_info_by_topic("/faults")}
+    assert "policy_node" not in readers and "sim_bridge" in readers
     assert abs(sum(estimate.probability) - 1.0) < 1e-4
     assert estimate.confidence == pytest.approx(max(estimate.probability))
 
@@ -288,3 +295,60 @@ def test_demo_runs_end_to_end(tmp_path, random_bundle):
     assert len(bags) == 1, out
     assert list((tmp_path / "demo").glob("*.png")), out
     assert "Traceback" not in out
+
+
+def _read_pty(fd: int, seconds: float) -> bytes:
+    out, end = b"", time.monotonic() + seconds
+    while time.monotonic() < end:
+        ready, _, _ = select.select([fd], [], [], 0.05)
+        if ready:
+            try:
+                out += os.read(fd, 4096)
+            except OSError:  # the child closed the terminal
+                break
+    return out
+
+
+@pytest.mark.parametrize("stop", ["x", "SIGTERM"])
+def test_teleop_keyboard_in_a_terminal(stack, stop):
+    cmd_vel = stack.client.record(Twist, "/cmd_vel", RELIABLE_QOS)
+    exe = str(executable_path("impaired_loco_controller", "teleop_keyboard"))
+    pid, fd = pty.fork()
+    if pid == 0:  # the child: teleop on the pty, on the test's private domain
+        os.execve(exe, [exe], stack.group.env)
+    try:
+        assert wait_until(lambda: cmd_vel.snapshot(), 20.0), "teleop published nothing"
+        mode = termios.tcgetattr(fd)[3]
+        assert not mode & termios.ICANON and not mode & termios.ECHO, "terminal not in raw mode"
+        for key in b"wwwaq":
+            os.write(fd, bytes([key]))
+        screen = _read_pty(fd, 1.5).decode(errors="replace")
+        last = cmd_vel.latest()
+        assert (last.linear.x, last.linear.y, last.angular.z) == (0.3, 0.1, 0.1)
+        assert "vx +0.30 m/s  vy +0.10 m/s  yaw +0.10 rad/s" in screen
+        stamps = [t for t, _ in cmd_vel.snapshot()]
+        rate = (len(stamps) - 1) / (stamps[-1] - stamps[0])
+        assert 8.0 <= rate <= 12.0, f"/cmd_vel at {rate:.1f} Hz"
+        if stop == "x":
+            os.write(fd, b"x")
+        else:
+            os.kill(pid, signal.SIGTERM)
+        _read_pty(fd, 2.0)
+        _, status = os.waitpid(pid, 0)
+        assert os.waitstatus_to_exitcode(status) == 0
+        mode = termios.tcgetattr(fd)[3]
+        assert mode & termios.ICANON and mode & termios.ECHO, "terminal not restored"
+        assert wait_until(lambda: cmd_vel.latest().linear.x == 0.0, 2.0), "no zero command on the way out"
+    finally:
+        try:
+            os.kill(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)
+        except (ProcessLookupError, ChildProcessError):
+            pass
+        os.close(fd)
+
+
+def test_teleop_keyboard_refuses_a_non_terminal():
+    exe = str(executable_path("impaired_loco_controller", "teleop_keyboard"))
+    result = subprocess.run([exe], stdin=subprocess.DEVNULL, capture_output=True, text=True, env=isolated_env(), timeout=60)
+    assert result.returncode == 2 and "stdin is not a terminal" in result.stderr

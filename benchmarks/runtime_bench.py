@@ -1,0 +1,192 @@
+"""Benchmark of the runtime: sim bridge + policy node + trial recorder running together, the policy walking.
+
+Not a test: it measures and reports. For each configuration it starts sim_bridge_node, trial_recorder and
+policy_node (autostart, a bundle of the shipped shape) as processes on a private ROS graph, waits until the
+policy walks, commands 1.0 m/s through /cmd_vel for `--seconds`, and stops everything. Measured:
+
+* inference time (estimator + policy, one `PolicyBundle.act` call) p50/p99, from the policy node's per-step
+  timing log (parameter `timing_log`: every step's wake-up, period, state age, inference, latency);
+* 50 Hz loop period jitter |period - 20 ms| p99, and missed deadlines;
+* latency from the receipt of the joint state a step used to the publication of that step's command, p99;
+* the sim's real-time factor: sim time advanced / wall time, from the sim bridge's /diagnostics over the
+  walking window.
+Targets: inference p99 <= 1 ms, jitter p99 <= 0.5 ms, latency p99 <= 2 ms, RTF >= 0.99.
+
+Configurations: `sched_fifo` (sim bridge and policy node SCHED_FIFO, as on a robot; needs root or
+CAP_SYS_NICE, else skipped and said so) and `normal` (default scheduling). The timing depends on the
+network's shape, not its weights, so an untrained bundle of the shipped shape is the default.
+
+    python benchmarks/runtime_bench.py [--seconds 30] [--configs sched_fifo,normal] [--policy PATH]
+Writes benchmarks/runtime.json and prints a table. Run inside scripts/env.sh (make setup first).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Twist
+
+from impaired_loco import robot_spec as spec
+from impaired_loco.train.export import export_random_bundle
+from impaired_loco_controller.graph_client import RELIABLE_QOS, GraphClient, diagnostic_values, latest_diagnostics
+from impaired_loco_controller.processes import (
+    REALTIME_PRIORITY,
+    NodeSpec,
+    ProcessGroup,
+    interrupt_on_signals,
+    isolated_env,
+    log_tail,
+    realtime_available,
+)
+
+OUT = Path(__file__).resolve().parent / "runtime.json"
+TARGETS = {"inference_p99_ms": 1.0, "jitter_p99_ms": 0.5, "latency_p99_ms": 2.0, "rtf": 0.99}
+WALK_TIMEOUT = 90.0  # s for start-up, stand-up and the first walk step
+
+
+def timing_summary(csv_path: Path) -> dict:
+    """Percentiles of the policy node's per-step timing log over its walking steps."""
+    with csv_path.open() as fh:
+        rows = [r for r in csv.DictReader(fh) if r["mode"] == "walk"]
+    if len(rows) < 2:
+        raise RuntimeError(f"only {len(rows)} walking steps in {csv_path}")
+
+    def col(name: str) -> np.ndarray:
+        values = np.array([float(r[name]) for r in rows])
+        return values[np.isfinite(values)]
+
+    jitter = np.abs(col("period")[1:] - spec.CONTROL_DT)  # the first walk step's period spans the switch
+
+    def ms(values: np.ndarray, q: float) -> float:
+        return round(float(np.percentile(values, q)) * 1e3, 3)
+
+    woke = col("woke")
+    return {
+        "walk_steps": len(rows),
+        "loop_rate_hz": round((len(woke) - 1) / (woke[-1] - woke[0]), 3),
+        "inference_p50_ms": ms(col("inference"), 50), "inference_p99_ms": ms(col("inference"), 99),
+        "jitter_p50_ms": ms(jitter, 50), "jitter_p99_ms": ms(jitter, 99), "jitter_max_ms": ms(jitter, 100),
+        "latency_p50_ms": ms(col("latency"), 50), "latency_p99_ms": ms(col("latency"), 99),
+        "state_age_p50_ms": ms(col("state_age"), 50), "state_age_p99_ms": ms(col("state_age"), 99),
+        "missed_deadlines": int(col("missed").sum()),
+    }
+
+
+def run_config(name: str, rt: int, policy: Path, seconds: float, work: Path) -> dict:
+    """One configuration; a run that fails (the policy never walks, a node dies) is reported, not raised."""
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    client = GraphClient.on_free_domain("runtime_bench")
+    group = ProcessGroup(env=isolated_env(client.domain_id), log_dir=work / name / "logs")
+    timing = work / name / "timing.csv"
+    diagnostics = client.record(DiagnosticArray, "/diagnostics", RELIABLE_QOS)
+    result: dict = {"config": name, "realtime_priority": rt, "seconds": seconds,
+                    "load_average_1min_before": round(os.getloadavg()[0], 2)}
+    sim: list[tuple[float, float]] = []
+    try:
+        group.start(NodeSpec("go1_sim_bridge", "sim_bridge_node", "sim_bridge.yaml", realtime_priority=rt))
+        group.start(NodeSpec("impaired_loco_controller", "trial_recorder", "trial_recorder.yaml",
+                             {"output_dir": str(work / name / "bag")}))
+        if missing := client.wait_for_nodes(["sim_bridge", "trial_recorder"], 30.0):
+            raise RuntimeError(f"{missing} did not start")
+        group.start(NodeSpec("impaired_loco_controller", "policy_node", "policy_node.yaml",
+                             {"policy": str(policy), "autostart": True, "realtime_priority": rt,
+                              "timing_log": str(timing)}))
+        deadline = time.monotonic() + WALK_TIMEOUT
+        while (state := (latest_diagnostics(diagnostics, "policy_node") or {}).get("state")) != "walk":
+            if state == "damping" or time.monotonic() > deadline or group.exited():
+                policy_log = next((log_tail(r, 5) for r in group.running if r.spec_name == "policy_node"), "")
+                raise RuntimeError(f"the policy node did not walk (state {state}):\n{policy_log}")
+            time.sleep(0.1)
+        cmd = client.publisher(Twist, "/cmd_vel")
+        msg = Twist()
+        msg.linear.x = 1.0
+        start = time.perf_counter()
+        while time.perf_counter() - start < seconds:
+            cmd.publish(msg)
+            time.sleep(0.1)
+        end = time.perf_counter()
+        values = [(t, diagnostic_values(m, "sim_bridge")) for t, m in diagnostics.snapshot()]
+        sim = [(t, float(v["sim_time"])) for t, v in values if v is not None and start <= t <= end]
+        result["final_state"] = (latest_diagnostics(diagnostics, "policy_node") or {}).get("state")
+    except RuntimeError as exc:
+        result["error"] = str(exc)
+    finally:
+        client.close()
+        group.stop(["policy_node"])  # SIGINT: the node writes its timing log on the way out
+        group.stop()
+    result["load_average_1min_after"] = round(os.getloadavg()[0], 2)
+    if len(sim) >= 2:
+        (t0, s0), (t1, s1) = sim[0], sim[-1]
+        result["rtf"] = round((s1 - s0) / (t1 - t0), 4)
+    try:
+        result.update(timing_summary(timing))
+    except (OSError, RuntimeError) as exc:
+        result.setdefault("error", str(exc))
+    result["meets"] = {k: (None if k not in result else result[k] >= v if k == "rtf" else result[k] <= v)
+                       for k, v in TARGETS.items()}
+    return result
+
+
+def table(results: list[dict]) -> str:
+    keys = ["loop_rate_hz", "inference_p50_ms", "inference_p99_ms", "jitter_p99_ms", "jitter_max_ms",
+            "latency_p50_ms", "latency_p99_ms", "state_age_p50_ms", "missed_deadlines", "rtf"]
+    width = max(len(k) for k in keys) + 2
+    lines = ["".ljust(width) + "".join(r["config"].rjust(14) for r in results) + "   target"]
+    for k in keys:
+        target = TARGETS.get(k)
+        row = k.ljust(width) + "".join(str(r.get(k, "failed")).rjust(14) for r in results)
+        lines.append(row + (f"   {'>=' if k == 'rtf' else '<='} {target}" if target is not None else ""))
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--seconds", type=float, default=30.0, help="walking time measured per configuration")
+    parser.add_argument("--configs", default="sched_fifo,normal", help="comma list of sched_fifo, normal")
+    parser.add_argument("--policy", type=Path, help="bundle (default: an untrained one of the shipped shape)")
+    parser.add_argument("--out", type=Path, default=OUT)
+    args = parser.parse_args(argv)
+    interrupt_on_signals()
+    rt_ok = realtime_available()
+    results, skipped = [], []
+    with tempfile.TemporaryDirectory(prefix="runtime_bench_") as tmp:
+        work = Path(tmp)
+        policy = args.policy or export_random_bundle(work / "bundle")
+        for name in args.configs.split(","):
+            if name == "sched_fifo" and not rt_ok:
+                skipped.append("sched_fifo: no permission for SCHED_FIFO here (needs root or CAP_SYS_NICE)")
+                continue
+            print(f"runtime_bench: {name}, {args.seconds:.0f} s of walking ...", flush=True)
+            results.append(run_config(name, REALTIME_PRIORITY if name == "sched_fifo" else 0, policy,
+                                      args.seconds, work))
+    report = {
+        "machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
+                    "note": "2 cores shared with a running training job unless stated otherwise; see load averages"},
+        "targets": TARGETS,
+        "policy": "untrained bundle of the shipped shape" if args.policy is None else str(args.policy),
+        "results": results,
+        "skipped": skipped,
+    }
+    args.out.write_text(json.dumps(report, indent=2) + "\n")
+    print(table(results))
+    for r in results:
+        if "error" in r:
+            print(f"{r['config']}: {r['error']}")
+    for s in skipped:
+        print(f"skipped {s}")
+    print(f"written to {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
