@@ -291,9 +291,9 @@ def test_demo_runs_end_to_end(tmp_path, random_bundle):
     out = result.stdout + result.stderr
     assert result.returncode == 0, out
     assert "distance" in out and "RMSE before" in out and "estimator says" in out
-    bags = list((tmp_path / "demo").glob("*/metadata.yaml"))
+    bags = list((tmp_path / "demo").glob("*/bag/metadata.yaml"))
     assert len(bags) == 1, out
-    assert list((tmp_path / "demo").glob("*.png")), out
+    assert list((tmp_path / "demo").glob("*/report.png")), out
     assert "Traceback" not in out
 
 
