@@ -25,5 +25,6 @@ policy_node:
     realtime_priority: 0
     # s between /diagnostics messages.
     diagnostics_period: 1.0
-    # Path of a CSV with every step's timing, written at exit; empty = off (benchmarks set it).
+    # Path of a CSV with every step's timing, written at exit; empty = off. Kept in memory until then
+    # (about 40 MB per hour): for benchmarks and trials, not for a robot that runs all day.
     timing_log: ""

@@ -88,8 +88,9 @@ class PolicyNode(Node):
             + (", autostart on" if self.config.autostart else "")
         )
 
-        # Lock order: only `_lock` guards the controller (services, /cmd_vel and the control step); sensor
-        # callbacks replace the immutable `_sensors` snapshot, an atomic assignment read by the loop.
+        # Threads: the executor (callbacks, services, diagnostics) and the control loop. `_lock` guards the
+        # controller; sensor callbacks only replace the immutable `_sensors` snapshot (an atomic assignment
+        # the loop reads), so a state update never waits for a policy step.
         self._lock = threading.Lock()
         self._sensors = Sensors()
         self._joint_index_cache: dict[tuple[str, ...], np.ndarray] = {}
@@ -98,7 +99,7 @@ class PolicyNode(Node):
         self._latency = RollingStats(STATS_WINDOW)
         self._jitter = RollingStats(STATS_WINDOW)
         self._rate = RateMeter(time.perf_counter())
-        self._missed_total = 0
+        self._loop = DeadlineLoop(spec.CONTROL_DT)
         self._timing_rows: list[tuple] = []
 
         self._cmd_pub = self.create_publisher(JointCommand, "/joint_commands", SENSOR_QOS)
@@ -217,7 +218,7 @@ class PolicyNode(Node):
             )
 
     def _control_loop(self) -> None:
-        loop = DeadlineLoop(spec.CONTROL_DT)
+        loop = self._loop
         aligner = PhaseAligner() if self.config.align_to_state else None
         previous_woke: float | None = None
         loop.start()
@@ -257,7 +258,6 @@ class PolicyNode(Node):
                 state_age: float, latency: float) -> None:
         with self._stats_lock:
             self._rate.tick()
-            self._missed_total += missed
             if math.isfinite(period):
                 self._jitter.add(abs(period - spec.CONTROL_DT))
             if result.inference_time is not None:
@@ -297,7 +297,7 @@ class PolicyNode(Node):
                 "inference_p99_ms": self._inference.percentile(99) * 1e3,
                 "latency_p99_ms": self._latency.percentile(99) * 1e3,
                 "jitter_p99_ms": self._jitter.percentile(99) * 1e3,
-                "missed_deadlines": self._missed_total,
+                "missed_deadlines": self._loop.missed_total,
             }
         with self._lock:
             mode = self.controller.mode

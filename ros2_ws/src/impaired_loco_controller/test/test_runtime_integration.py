@@ -220,6 +220,27 @@ def test_invalid_state_transitions_are_refused(stack, random_bundle):
     assert c.policy_state("passive")[0]
 
 
+def test_parameter_changes_are_validated(stack, random_bundle):
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    stack.policy(random_bundle)
+
+    def set_param(name: str, value: float | str):
+        if isinstance(value, str):
+            v = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value)
+        else:
+            v = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
+        request = SetParameters.Request(parameters=[Parameter(name=name, value=v)])
+        return stack.client.call(SetParameters, "/policy_node/set_parameters", request, timeout=30.0).results[0]
+
+    refused = set_param("state_timeout", 0.5)
+    assert not refused.successful and "state_timeout must be <= 0.1" in refused.reason
+    refused = set_param("policy", "other")
+    assert not refused.successful and "start-up only" in refused.reason
+    assert set_param("stand_duration", 1.5).successful
+
+
 def test_missing_bundle_exits_with_a_clear_message(tmp_path):
     env = isolated_env()
     cmd = NodeSpec("impaired_loco_controller", "policy_node", params={"policy": str(tmp_path / "nothing")}).command()
