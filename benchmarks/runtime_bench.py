@@ -27,6 +27,7 @@ import csv
 import json
 import os
 import platform
+import subprocess
 import sys
 import tempfile
 import time
@@ -137,6 +138,12 @@ def run_config(name: str, rt: int, policy: Path, seconds: float, work: Path) -> 
     return result
 
 
+def busiest_processes(count: int = 6) -> list[str]:
+    """What else is using the CPU (`ps`, %CPU and command line), to read the numbers against."""
+    out = subprocess.run(["ps", "-eo", "pcpu,args", "--sort=-pcpu"], capture_output=True, text=True).stdout
+    return [line.strip()[:140] for line in out.splitlines()[1:count + 1]]
+
+
 def table(results: list[dict]) -> str:
     keys = ["loop_rate_hz", "inference_p50_ms", "inference_p99_ms", "jitter_p99_ms", "jitter_max_ms",
             "latency_p50_ms", "latency_p99_ms", "state_age_p50_ms", "missed_deadlines", "rtf"]
@@ -158,6 +165,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     interrupt_on_signals()
     rt_ok = realtime_available()
+    busiest = busiest_processes()
     results, skipped = [], []
     with tempfile.TemporaryDirectory(prefix="runtime_bench_") as tmp:
         work = Path(tmp)
@@ -171,7 +179,8 @@ def main(argv: list[str] | None = None) -> int:
                                       args.seconds, work))
     report = {
         "machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
-                    "note": "2 cores shared with a running training job unless stated otherwise; see load averages"},
+                    "note": "shared with whatever else runs: see load averages and busiest_processes_at_start",
+                    "busiest_processes_at_start": busiest},
         "targets": TARGETS,
         "policy": "untrained bundle of the shipped shape" if args.policy is None else str(args.policy),
         "results": results,
