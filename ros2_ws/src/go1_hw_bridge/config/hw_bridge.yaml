@@ -85,3 +85,9 @@ hw_bridge:
       send_on_command: true
       # Cycles in the timing statistics on /diagnostics (5 s at 500 Hz).
       stats_window: 2500
+      # SCHED_FIFO priority for all the node's threads (the SDK's InitEnvironment uses 95); 0 = normal scheduling.
+      # On the robot's computer set 80 (docs/real_go1.md): on a loaded machine it is the difference between ~0.6 ms
+      # and ~4 ms period jitter (benchmarks/hw_bridge.json). Off by default: on a shared development machine the
+      # bridge would preempt the emulator and the policy node it is tested with. Needs root, CAP_SYS_NICE or an
+      # rtprio limit (`ulimit -r`); without, the node warns and runs normally.
+      realtime_priority: 0

@@ -5,7 +5,7 @@ head (FE EF), level (FF) and CRC, and answers every valid one at once with an 80
 the sender, as the motor board does. Bad datagrams are counted and dropped.
 
 Physics: `impaired_loco.model.load_model(variant)` with its actuators as plain torque motors, stepped in real
-time at `--timestep` (default LOWLEVEL_DT, 2 ms). Every step applies, per motor, the board's law to the last
+time at `--timestep` (default 1 ms, PHYSICS_STEP). Every step applies, per motor, the board's law to the last
 command received: tau = kp (q* - q) + kd (dq* - dq) + tau_ff clamped to TORQUE_LIMIT (model.pd_torque), with
 the wire's fixed-point quantization since it decodes the real packet. Assumptions where the firmware is
 undocumented: q* = PosStopF drops the kp term, dq* = VelStopF drops the kd term, a motor in mode 0x00
@@ -52,6 +52,9 @@ N = spec.NUM_JOINTS
 STARTS: tuple[str, ...] = ("lying", "standing")
 MAX_DATAGRAM: int = 4096  # read whole oversized datagrams, so that their size is seen and counted
 RESYNC_STEPS: int = 50  # steps behind real time after which the emulator stops catching up
+# The board's PD is explicit here: stable while dt * kd / I < 2. The lightest Go1 joint (I ~ 0.006 kg m^2 with a
+# folded leg) at the safety layer's kd cap of 10 needs dt <= ~1 ms; the real board runs its loop far faster.
+PHYSICS_STEP: float = 0.001  # s
 MOTOR_TEMPERATURE: int = 30  # deg C reported
 
 
@@ -91,7 +94,7 @@ def quat_to_rpy(w: float, x: float, y: float, z: float) -> np.ndarray:
 class Go1Board:
     """The MuJoCo Go1 and its 12 motor boards."""
 
-    def __init__(self, variant: str = "training", start: str = "lying", timestep: float = spec.LOWLEVEL_DT) -> None:
+    def __init__(self, variant: str = "full", start: str = "lying", timestep: float = PHYSICS_STEP) -> None:
         if start not in STARTS:
             raise ValueError(f"start must be one of {', '.join(STARTS)}, got '{start}'")
         self.model = go1.load_model(variant)
@@ -242,9 +245,10 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--host", default="127.0.0.1", help="address to listen on (the robot's 192.168.123.10)")
     ap.add_argument("--port", type=int, default=8007, help="UDP port for LowCmd (UDP_SERVER_PORT)")
-    ap.add_argument("--model", default="training", choices=go1.VARIANTS, help="impaired_loco model variant")
+    ap.add_argument("--model", default="full", choices=go1.VARIANTS,
+                    help="impaired_loco model variant; 'training' chatters when the trunk lies on the floor")
     ap.add_argument("--start", default="lying", choices=STARTS)
-    ap.add_argument("--timestep", type=float, default=spec.LOWLEVEL_DT, help="physics step, s")
+    ap.add_argument("--timestep", type=float, default=PHYSICS_STEP, help="physics step, s")
     ap.add_argument("--duration", type=float, default=0.0, help="s to run; 0 = until SIGINT/SIGTERM")
     ap.add_argument("--summary", type=Path, help="write a JSON summary here at exit")
     args = ap.parse_args(argv)

@@ -32,7 +32,7 @@ from impaired_loco import robot_spec as spec
 
 from go1_hw_bridge import settings
 from go1_hw_bridge.errors import BridgeError
-from go1_hw_bridge.loop import LoopConfig, LowLevelLoop, Transport
+from go1_hw_bridge.loop import LoopConfig, LowLevelLoop, Transport, set_realtime_priority
 from go1_hw_bridge.safety import SafetyLayer
 from go1_hw_bridge.signals import JointTargets, RobotState
 from go1_hw_bridge.supervisor import REQUESTS, CycleOutput, Mode, Supervisor
@@ -54,6 +54,7 @@ ERROR_LOG_PERIOD = 5.0  # s between repeated loop-error log lines
 JITTER_TARGET = 0.0005  # s, period jitter p99 above which /diagnostics warns
 BUS_LOAD_WARN = 0.8  # fraction of a CAN bus's bandwidth
 IMU_FRAME = "imu"
+GIL_SWITCH_INTERVAL = 0.0005  # s
 # Counters that grow in normal operation (an express cycle often runs before the robot's reply is in).
 NORMAL_COUNTERS = frozenset({"cycles_without_state", "cycles", "express_cycles"})
 UNITLESS_TIMING = frozenset({"rate_hz", "overruns", "skipped_cycles", "cpu_fraction"})  # the rest are seconds
@@ -102,6 +103,16 @@ class HwBridgeNode(Node):
         self.loop = LowLevelLoop(self.transport, self.supervisor, self._publish_state, self.config.loop,
                                  on_error=self._on_loop_error)
         self.loop.start()
+        priority = self.config.loop.realtime_priority
+        self._realtime = "off"
+        if priority:
+            problem = set_realtime_priority(priority)
+            if problem is None:
+                self._realtime = f"SCHED_FIFO {priority}"
+                self.get_logger().info(f"all threads run SCHED_FIFO priority {priority}")
+            else:
+                self._realtime = f"off ({problem})"
+                self.get_logger().warning(f"cannot set SCHED_FIFO priority {priority} ({problem}): normal scheduling")
         where = (f"{self.config.udp.robot_ip}:{self.config.udp.robot_port} from port {self.config.udp.local_port}"
                  if self.config.transport == "udp" else f"{self.config.can.interface} {list(self.config.can.channels)}")
         self.get_logger().info(
@@ -122,8 +133,8 @@ class HwBridgeNode(Node):
     def _on_command(self, msg: JointCommand) -> None:
         received = time.monotonic()
         targets = JointTargets.from_arrays(msg.q, msg.dq, msg.kp, msg.kd, msg.tau)
-        if self.supervisor.submit_command(targets, received) is None:
-            self.loop.wake()
+        if self.supervisor.submit_command(targets, received) is None and self.supervisor.mode is Mode.COMMAND:
+            self.loop.wake()  # express cycle: only a command that will be sent is worth one
 
     def _on_faults(self, msg: FaultState) -> None:
         now_ros = self.get_clock().now().nanoseconds * 1e-9
@@ -242,9 +253,11 @@ class HwBridgeNode(Node):
             "estop": str(sup["estop"]).lower(),
             "state_age_s": f"{sup['state_age']:.4f}",
             "command_age_s": f"{sup['command_age']:.4f}",
+            "commands_received": str(sup["commands_received"]),
             "active_faults": sup["faults"],
             "last_event": sup["last_event"],
             "power_protect_count": str(sup["power_count"]),
+            "realtime": self._realtime,
         }
         for k, v in timing.items():
             if k in UNITLESS_TIMING:
@@ -268,6 +281,9 @@ class HwBridgeNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
+    # A thread holding the GIL keeps it up to the switch interval (5 ms by default) while the loop thread waits
+    # to run its cycle; 0.5 ms bounds that wait to a quarter of a period.
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL)
     rclpy.init(args=args)
     node = None
     code = 0

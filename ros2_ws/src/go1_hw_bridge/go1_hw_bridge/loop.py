@@ -18,6 +18,7 @@ in a cycle is counted, reported and answered with damping: the loop thread never
 from __future__ import annotations
 
 import math
+import os
 import threading
 import time
 import traceback
@@ -58,6 +59,7 @@ class LoopConfig:
     spin_s: float = 0.0002  # s busy-waited before each deadline; 0 = sleep only
     send_on_command: bool = True  # express cycle when a /joint_commands message arrives
     stats_window: int = 2500  # cycles in the timing statistics (5 s at 500 Hz)
+    realtime_priority: int = 0  # SCHED_FIFO priority of every thread of the process; 0 = normal scheduling
 
     def problems(self) -> list[str]:
         out = []
@@ -67,7 +69,23 @@ class LoopConfig:
             out.append(f"spin_s must be in [0, half a period), got {self.spin_s}")
         if self.stats_window < 10:
             out.append(f"stats_window must be >= 10, got {self.stats_window}")
+        if not 0 <= self.realtime_priority <= 99:
+            out.append(f"realtime_priority must be 0 (off) .. 99, got {self.realtime_priority}")
         return out
+
+
+def set_realtime_priority(priority: int) -> str | None:
+    """SCHED_FIFO `priority` for every thread of this process; None on success, else why not.
+
+    Every thread, not only the loop's: a real-time loop thread waiting for the GIL held by a normal thread that
+    the kernel has preempted would gain nothing (priority inversion). Needs CAP_SYS_NICE or an rtprio limit.
+    """
+    try:
+        for task in os.listdir("/proc/self/task"):
+            os.sched_setscheduler(int(task), os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, AttributeError) as err:
+        return str(err)
+    return None
 
 
 class Ring:

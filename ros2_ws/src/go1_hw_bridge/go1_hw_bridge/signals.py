@@ -73,10 +73,13 @@ class RobotState:
 
     def problem(self) -> str | None:
         """None when every value present is finite (and the quaternion has a length), else why not."""
-        for name in ("q", "dq", "tau_est", "quaternion", "gyro", "acc", "foot_force"):
-            value = getattr(self, name)
-            if value is not None and not np.all(np.isfinite(value)):
-                return f"{name} contains NaN or inf"
+        present = [v for v in (self.q, self.dq, self.tau_est, self.quaternion, self.gyro, self.acc, self.foot_force)
+                   if v is not None]
+        if not np.isfinite(np.concatenate(present)).all():  # one check per cycle; the name only when it fails
+            for name in ("q", "dq", "tau_est", "quaternion", "gyro", "acc", "foot_force"):
+                value = getattr(self, name)
+                if value is not None and not np.all(np.isfinite(value)):
+                    return f"{name} contains NaN or inf"
         if self.quaternion is not None and not np.linalg.norm(self.quaternion) > 0.5:
             return f"quaternion {self.quaternion.tolist()} is not a rotation"
         return None

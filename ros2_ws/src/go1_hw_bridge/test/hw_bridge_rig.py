@@ -141,7 +141,7 @@ class Probe:
 
         self.node.create_subscription(msg_type, topic, store, qos_profile_sensor_data)
 
-    def call(self, service: str, timeout: float = 10.0) -> Trigger.Response:
+    def call(self, service: str, timeout: float = 30.0) -> Trigger.Response:
         client = self._clients.get(service)
         if client is None:
             client = self._clients[service] = self.node.create_client(Trigger, service)
@@ -177,10 +177,15 @@ class Probe:
         self._thread.join(2.0)
 
 
+# The robot-state watchdog's 50 ms is tested in test_supervisor.py and by the robot going quiet; processes that
+# share two cores with a training run can stall that long, which is not what these tests are about.
+LOADED_MACHINE_STATE_TIMEOUT = "supervisor.state_timeout:=0.25"
+
+
 def start_bridge(robot_port: int, local_port: int, domain: int, *params: str) -> subprocess.Popen:
     args = [sys.executable, "-m", "go1_hw_bridge.hw_bridge_node", "--ros-args",
             "-p", "udp.robot_ip:=127.0.0.1", "-p", f"udp.robot_port:={robot_port}",
-            "-p", f"udp.local_port:={local_port}"]
+            "-p", f"udp.local_port:={local_port}", "-p", LOADED_MACHINE_STATE_TIMEOUT]
     for param in params:
         args += ["-p", param]
     return subprocess.Popen(args, env=ros_env(domain), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)

@@ -80,7 +80,7 @@ def stand(probe, fake) -> None:
 
 
 def enable(probe) -> None:
-    deadline = time.monotonic() + 10.0
+    deadline = time.monotonic() + 30.0  # discovery of a new publisher takes seconds on a loaded machine
     while True:  # the publisher's first messages need discovery first
         response = probe.call("/hw_bridge/enable_commands")
         if response.success:
@@ -199,7 +199,7 @@ def test_bad_and_missing_low_states_are_counted_and_end_in_damping(rig):
     assert int(values["bad_crc"]) == 6 and int(values["stale_state"]) == 3 and int(values["invalid_state"]) == 3
     assert level == DiagnosticStatus.WARN and values["mode"] == "hold", message  # a few bad packets: carry on
     fake.replying = False  # the robot goes quiet
-    time.sleep(0.3)
+    time.sleep(0.5)
     level, message, values = probe.bridge_status()
     assert level == DiagnosticStatus.ERROR and "no robot state" in message and values["mode"] == "damping"
     assert int(values["state_timeouts"]) == 1
@@ -252,6 +252,7 @@ def test_can_transport_node_in_process():
         Parameter("transport", value="can"), Parameter("can.interface", value="virtual"),
         Parameter("can.channels", value=[channel]), Parameter("can.joint_bus", value=[0] * N),
         Parameter("can.motor_ids", value=list(range(1, N + 1))),
+        Parameter("supervisor.state_timeout", value=0.25),  # everything shares this process's GIL here
     ]
     from go1_hw_bridge.hw_bridge_node import HwBridgeNode
 
@@ -276,6 +277,7 @@ def test_can_transport_node_in_process():
         assert values["mode"] == "hold" and values["motor_mode"] == "true", message
     finally:
         executor.shutdown()
+        spinner.join(5.0)
         node.close()
         node.destroy_node()
         stop_emulator.set()
