@@ -1,0 +1,156 @@
+"""go1_emulator + hw_bridge_node + policy_node, as on the robot: three processes over UDP and ROS.
+
+Sequence an operator follows (docs/real_go1.md): the bridge starts in damping, ~/stand_up, policy_node ~/stand
+(its ramp starts where the robot stands), bridge ~/enable_commands, policy_node ~/walk with /cmd_vel. With a
+random bundle this checks the plumbing; walking is checked only with the trained bundle policies/go1_fault_aware.
+Also: SIGKILL of the real policy node against the recording fake Go1 damps within 100 ms.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import Twist
+
+from hw_bridge_rig import FakeGo1, Probe, is_damping, random_domain, ros_env, start_bridge, stop
+from impaired_loco import robot_spec as spec
+from impaired_loco.policy_bundle import POLICIES_DIR
+
+pytestmark = [pytest.mark.integration, pytest.mark.slow]
+TRAINED = POLICIES_DIR / "go1_fault_aware"
+WALK_SPEED = 0.5  # m/s asked on /cmd_vel
+WALK_TIME = 8.0  # s
+
+
+@pytest.fixture(scope="module")
+def random_bundle(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("bundle") / "random"
+    subprocess.run([sys.executable, "-m", "impaired_loco.train.export", str(out)], check=True, capture_output=True)
+    return out
+
+
+def start_policy_node(bundle: Path, domain: int) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "impaired_loco_controller.policy_node", "--ros-args", "-p", f"policy:={bundle}",
+         "-p", "autostart:=false", "-p", "stand_duration:=1.0",
+         "-p", "state_timeout:=0.1"],  # its maximum: this machine is shared with a training run
+        env=ros_env(domain), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+    )
+
+
+def wait_for(probe: Probe, service: str, timeout: float = 60.0) -> None:
+    """Call `service` until it succeeds (the policy node needs a while to load torch and see the state)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        response = probe.call(service, timeout=timeout)
+        if response.success:
+            return
+        assert time.monotonic() < deadline, f"{service}: {response.message}"
+        time.sleep(0.3)
+
+
+def drive(probe: Probe) -> None:
+    """Stand with the bridge, hand over to the policy node, walk."""
+    assert probe.call("/hw_bridge/stand_up").success
+    while probe.bridge_status()[2]["mode"] != "hold":
+        pass
+    wait_for(probe, "/policy_node/stand")
+    time.sleep(1.5)  # the policy node's stand ramp (1 s) from where the robot already stands
+    wait_for(probe, "/hw_bridge/enable_commands", timeout=30.0)
+    wait_for(probe, "/policy_node/walk", timeout=30.0)
+
+
+def run_stack(bundle: Path, udp_ports, tmp_path: Path) -> tuple[dict, dict[str, str], list[str]]:
+    robot_port, local_port = udp_ports
+    domain = random_domain()
+    summary = tmp_path / "emulator.json"
+    emulator = subprocess.Popen(
+        [sys.executable, "-m", "go1_hw_bridge.go1_emulator", "--port", str(robot_port), "--summary", str(summary)],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+    )
+    assert "LowCmd on" in emulator.stdout.readline()
+    probe = Probe(domain)
+    procs = [emulator, start_bridge(robot_port, local_port, domain), start_policy_node(bundle, domain)]
+    try:
+        cmd_vel = probe.node.create_publisher(Twist, "/cmd_vel", 10)
+        drive(probe)
+        twist = Twist()
+        twist.linear.x = WALK_SPEED
+        start = time.monotonic()
+        while time.monotonic() - start < WALK_TIME:
+            cmd_vel.publish(twist)
+            time.sleep(0.05)
+        _, message, values = probe.bridge_status()
+    finally:
+        outputs = [stop(proc) for proc in reversed(procs)]
+        probe.close()
+    return json.loads(summary.read_text()), values, outputs
+
+
+def test_plumbing_with_a_random_bundle(random_bundle, udp_ports, tmp_path):
+    result, values, outputs = run_stack(random_bundle, udp_ports, tmp_path)
+    (tmp_path / "outputs.txt").write_text("\n=====\n".join(outputs))
+    for out in outputs:
+        assert "Traceback" not in out, out
+    # The bridge followed the policy node: hundreds of commands (timing: benchmarks/hw_bridge_bench.py).
+    assert int(values["commands_received"]) > 200
+    assert np.isfinite(float(values["command_latency_p50_ms"]))
+    # A random policy need not walk; the bridge either still follows it or went to damping through a counted trip
+    # (a fall, power, or the policy node stalling for 100 ms on this loaded machine), never an error.
+    trips = sum(int(values.get(k, 0)) for k in ("tilt_trips", "power_protect_trips", "command_timeouts"))
+    assert values["mode"] == "command" or trips == 1, values["last_event"]
+    assert int(values.get("internal_errors", 0)) == 0
+    assert result["counters"]["commands"] > 1000
+
+
+@pytest.mark.skipif(not (TRAINED / "metadata.json").is_file(),
+                    reason=f"no trained bundle at {TRAINED}: walking is checked only with the trained policy")
+def test_trained_policy_walks_on_the_emulator(udp_ports, tmp_path):
+    result, values, _ = run_stack(TRAINED, udp_ports, tmp_path)
+    assert values["mode"] == "command", values["last_event"]
+    assert result["max_tilt_deg"] < 45.0 and result["end_height"] > spec.FALL_HEIGHT
+    # Asked 0.5 m/s for 8 s: at least a third of it, allowing for the turn-in and the sim-to-"real" gap.
+    assert result["displacement_xy"] > WALK_SPEED * WALK_TIME / 3, result
+
+
+def test_sigkill_of_the_policy_node_damps_within_100_ms(random_bundle, udp_ports):
+    robot_port, local_port = udp_ports
+    domain = random_domain()
+    fake = FakeGo1(robot_port)
+    fake.start()
+    probe = Probe(domain)
+    bridge = start_bridge(robot_port, local_port, domain)
+    policy = start_policy_node(random_bundle, domain)
+    try:
+        fake.wait_for_commands()
+        assert probe.call("/hw_bridge/stand_up").success
+        while probe.bridge_status()[2]["mode"] != "hold":
+            pass
+        wait_for(probe, "/policy_node/stand")
+        time.sleep(1.5)
+        wait_for(probe, "/hw_bridge/enable_commands", timeout=30.0)
+        time.sleep(0.5)
+        assert not is_damping(fake.commands[-1][1])
+        t_kill = time.monotonic()
+        os.kill(policy.pid, signal.SIGKILL)
+        time.sleep(0.5)
+        t_damp = next(t for t, c in fake.since(t_kill) if is_damping(c))
+        print(f"damping {1e3 * (t_damp - t_kill):.1f} ms after SIGKILL of policy_node")
+        assert t_damp - t_kill <= 0.100 + 0.005  # allowance: loop lateness on this loaded machine
+        assert all(is_damping(c) for t, c in fake.since(t_damp))
+        assert np.all(np.isfinite(fake.commands[-1][1].q[: spec.NUM_JOINTS]))
+    finally:
+        stop(bridge)
+        if policy.poll() is None:  # the test failed before killing it
+            policy.kill()
+        policy.wait(5)
+        probe.close()
+        fake.close()
