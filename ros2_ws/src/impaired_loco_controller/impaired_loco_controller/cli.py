@@ -133,7 +133,8 @@ def cmd_cmd(args: argparse.Namespace) -> int:
             print("cmd: nobody subscribes to /cmd_vel yet (is the policy node running?); publishing anyway",
                   file=sys.stderr)
         until = "Ctrl-C" if args.duration <= 0 else f"{args.duration:.1f} s"
-        print(f"cmd: /cmd_vel vx {args.vx} m/s, vy {args.vy} m/s, yaw {args.yaw} rad/s at {CMD_RATE:.0f} Hz until {until}")
+        print(f"cmd: /cmd_vel vx {args.vx} m/s, vy {args.vy} m/s, yaw {args.yaw} rad/s "
+              f"at {CMD_RATE:.0f} Hz until {until}")
         end = time.monotonic() + args.duration if args.duration > 0 else math.inf
         try:
             while time.monotonic() < end:

@@ -55,7 +55,10 @@ class ControllerConfig:
     timing_log: str = ""  # CSV of every step's timing, written at exit ("" = off; benchmarks set it)
 
     # Parameters read at start-up only; the node refuses a later change.
-    STARTUP_ONLY = ("policy", "autostart", "autostart_settle", "torch_threads", "realtime_priority", "diagnostics_period", "timing_log")
+    STARTUP_ONLY = (
+        "policy", "autostart", "autostart_settle", "torch_threads", "realtime_priority", "diagnostics_period",
+        "timing_log",
+    )
 
     def problems(self) -> list[str]:
         """What is wrong with these values, empty when they are valid."""
@@ -242,7 +245,9 @@ def joint_state_to_robot_order(
     return q, dq
 
 
-def imu_reading(quat_xyzw: tuple[float, float, float, float], gyro: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray]:
+def imu_reading(
+    quat_xyzw: tuple[float, float, float, float], gyro: tuple[float, float, float]
+) -> tuple[np.ndarray, np.ndarray]:
     """(quat_wxyz normalised, gyro) from a ROS Imu's orientation (x, y, z, w) and angular velocity.
 
     Raises:

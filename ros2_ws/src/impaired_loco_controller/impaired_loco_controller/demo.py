@@ -184,7 +184,8 @@ def run_demo(args: argparse.Namespace, fault: FaultSpec | None) -> int:
         print(f"demo: {exc}\n"
               f"  The demo's bundle '{DEFAULT_POLICY}' is made by training (make train). To check the plumbing "
               "before that, export an untrained bundle and pass it:\n"
-              "    python -m impaired_loco.train.export /tmp/random_bundle && make demo ARGS='--policy /tmp/random_bundle'\n"
+              "    python -m impaired_loco.train.export /tmp/random_bundle\n"
+              "    make demo ARGS='--policy /tmp/random_bundle'\n"
               "  (an untrained policy falls: the run shows the pipeline, not the walking)", file=sys.stderr)
         return 2
     interrupt_on_signals()
@@ -208,7 +209,8 @@ def run_demo(args: argparse.Namespace, fault: FaultSpec | None) -> int:
         # tens of ms, which is better over before the robot stands up.
         missing = client.wait_for_nodes(["sim_bridge", "fault_manager", "trial_recorder"], WALK_TIMEOUT / 3)
         if missing:
-            raise RuntimeError(f"{', '.join(missing)} did not come up\n" + "\n".join(log_tail(r) for r in group.running))
+            logs = "\n".join(log_tail(r) for r in group.running)
+            raise RuntimeError(f"{', '.join(missing)} did not come up\n{logs}")
         group.start(NodeSpec("impaired_loco_controller", "policy_node", "policy_node.yaml",
                              {"policy": str(bundle), "autostart": True, "realtime_priority": rt}))
         run_scenario(client, Timeline(args.speed, args.duration, args.fault_after), fault, group)

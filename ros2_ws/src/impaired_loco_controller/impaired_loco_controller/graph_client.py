@@ -87,7 +87,8 @@ class GraphClient:
         """Nodes of other processes visible on this domain after `settle` s of discovery."""
         time.sleep(settle)
         own = self.node.get_name()
-        return sorted(f"{ns.rstrip('/')}/{name}" for name, ns in self.node.get_node_names_and_namespaces() if name != own)
+        graph = self.node.get_node_names_and_namespaces()
+        return sorted(f"{ns.rstrip('/')}/{name}" for name, ns in graph if name != own)
 
     def wait_for_nodes(self, names: list[str], timeout: float) -> list[str]:
         """Wait until nodes with these names are discovered; returns the ones still missing."""

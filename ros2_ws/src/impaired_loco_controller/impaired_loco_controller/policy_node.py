@@ -103,9 +103,9 @@ class PolicyNode(Node):
         self._timing_rows: list[tuple] = []
 
         self._cmd_pub = self.create_publisher(JointCommand, "/joint_commands", SENSOR_QOS)
-        self._status_pub = (
-            self.create_publisher(JointStatusEstimate, "/joint_status", RELIABLE_QOS) if self.bundle.has_estimator else None
-        )
+        self._status_pub = None
+        if self.bundle.has_estimator:
+            self._status_pub = self.create_publisher(JointStatusEstimate, "/joint_status", RELIABLE_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE_QOS)
         self.create_subscription(JointState, "/joint_states", self._on_joint_state, SENSOR_QOS)
         self.create_subscription(Imu, "/imu/data", self._on_imu, SENSOR_QOS)
@@ -120,12 +120,14 @@ class PolicyNode(Node):
 
     # --- parameters -----------------------------------------------------------------------------------
     def _candidate(self, params: list[Parameter]) -> ControllerConfig:
-        return dataclasses.replace(self.config, **{p.name: p.value for p in params if p.name in ControllerConfig.defaults()})
+        known = {p.name: p.value for p in params if p.name in ControllerConfig.defaults()}
+        return dataclasses.replace(self.config, **known)
 
     def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
         frozen = [p.name for p in params if p.name in ControllerConfig.STARTUP_ONLY]
         if frozen:
-            return SetParametersResult(successful=False, reason=f"{', '.join(frozen)}: read at start-up only; restart the node")
+            reason = f"{', '.join(frozen)}: read at start-up only; restart the node"
+            return SetParametersResult(successful=False, reason=reason)
         problems = self._candidate(params).problems()
         return SetParametersResult(successful=not problems, reason="; ".join(problems))
 
@@ -265,7 +267,8 @@ class PolicyNode(Node):
                 self._latency.add(latency)
             if self.config.timing_log:
                 inference = result.inference_time if result.inference_time is not None else math.nan
-                self._timing_rows.append((woke, result.mode.value, period, lateness, missed, state_age, inference, latency))
+                row = (woke, result.mode.value, period, lateness, missed, state_age, inference, latency)
+                self._timing_rows.append(row)
 
     def _command_msg(self, result: StepResult) -> JointCommand:
         msg = JointCommand()
@@ -316,7 +319,9 @@ class PolicyNode(Node):
             status.level, status.message = DiagnosticStatus.WARN, f"control loop at {rate:.1f} Hz"
         else:
             status.level, status.message = DiagnosticStatus.OK, mode.value
-        status.values = [KeyValue(key=k, value=f"{v:.3f}" if isinstance(v, float) else str(v)) for k, v in values.items()]
+        status.values = [
+            KeyValue(key=k, value=f"{v:.3f}" if isinstance(v, float) else str(v)) for k, v in values.items()
+        ]
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()
         self._diag_pub.publish(msg)

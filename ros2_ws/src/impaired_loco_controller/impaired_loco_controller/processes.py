@@ -163,7 +163,8 @@ class ProcessGroup:
 
     @staticmethod
     def _stop(chosen: list[Running]) -> None:
-        for sig, timeout in ((signal.SIGINT, SIGINT_TIMEOUT), (signal.SIGTERM, SIGTERM_TIMEOUT), (signal.SIGKILL, None)):
+        steps = ((signal.SIGINT, SIGINT_TIMEOUT), (signal.SIGTERM, SIGTERM_TIMEOUT), (signal.SIGKILL, None))
+        for sig, timeout in steps:
             alive = [r for r in chosen if r.process.poll() is None]
             if not alive:
                 break

@@ -28,8 +28,8 @@ class TeleopConfig:
     rate: float = 10.0  # Hz at which /cmd_vel is published (the policy node zeroes it after 0.5 s without)
 
     def problems(self) -> list[str]:
-        return [f"{name} must be > 0, got {getattr(self, name)}"
-                for name in ("linear_step", "yaw_step", "max_linear", "max_yaw", "rate") if not getattr(self, name) > 0.0]
+        names = ("linear_step", "yaw_step", "max_linear", "max_yaw", "rate")
+        return [f"{name} must be > 0, got {getattr(self, name)}" for name in names if not getattr(self, name) > 0.0]
 
 
 @dataclass

@@ -362,6 +362,7 @@ def test_real_bundle_walks_with_targets_inside_the_safe_limits(random_bundle):
     for _ in range(20):
         result = ctl.step(sensors(t, q=spec.DEFAULT_JOINT_POS), t)
         assert result.mode is Mode.WALK
-        assert np.all(result.command.q >= spec.SAFE_POSITION_LOWER) and np.all(result.command.q <= spec.SAFE_POSITION_UPPER)
+        assert np.all(result.command.q >= spec.SAFE_POSITION_LOWER)
+        assert np.all(result.command.q <= spec.SAFE_POSITION_UPPER)
         assert result.status_prob.shape == (13,) and abs(result.status_prob.sum() - 1.0) < 1e-5
         t += DT

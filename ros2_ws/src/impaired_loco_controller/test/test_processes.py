@@ -34,7 +34,8 @@ def alive(pid: int) -> bool:
 
 def test_a_child_that_exits_on_sigint_stops_at_once(tmp_path):
     group = ProcessGroup(log_dir=tmp_path)
-    group.start([PY, "-c", "import time\ntry:\n    time.sleep(60)\nexcept KeyboardInterrupt:\n    print('bye')"], "polite")
+    code = "import time\ntry:\n    time.sleep(60)\nexcept KeyboardInterrupt:\n    print('bye')"
+    group.start([PY, "-c", code], "polite")
     time.sleep(0.5)
     start = time.monotonic()
     codes = group.stop()

@@ -109,7 +109,8 @@ def policy_diagnostics(stack: Stack):
 
 
 def is_damping(msg: JointCommand) -> bool:
-    return bool(np.all(np.asarray(msg.kp) == 0.0) and np.allclose(msg.kd, spec.DAMPING_KD) and np.all(np.asarray(msg.tau) == 0.0))
+    kp, kd, tau = (np.asarray(v) for v in (msg.kp, msg.kd, msg.tau))
+    return bool(np.all(kp == 0.0) and np.allclose(kd, spec.DAMPING_KD) and np.all(tau == 0.0))
 
 
 def test_policy_loop_runs_at_50_hz_with_the_sim_bridge(stack, random_bundle):
@@ -151,8 +152,10 @@ def test_stale_state_damps_within_100_ms_and_stays_damped(stack, random_bundle):
         after = [(t, m) for t, m in commands.snapshot() if t > last_state]
         first_damping = next((t for t, m in after if is_damping(m)), None)
         assert first_damping is not None, f"no damping command after the state stopped\n{stack.logs()}"
-        assert first_damping - last_state <= 0.1, f"damping {1e3 * (first_damping - last_state):.0f} ms after the last state"
-        assert not any(is_damping(m) for t, m in commands.snapshot() if t < last_state), "damped before the state stopped"
+        delay = first_damping - last_state
+        assert delay <= 0.1, f"damping {1e3 * delay:.0f} ms after the last state"
+        early = [m for t, m in commands.snapshot() if t < last_state and is_damping(m)]
+        assert not early, "damped before the state stopped"
     finally:
         os.kill(sim.process.pid, signal.SIGCONT)
     # State is back, autostart is on: the node must still not stand up by itself.
@@ -371,5 +374,6 @@ def test_teleop_keyboard_in_a_terminal(stack, stop):
 
 def test_teleop_keyboard_refuses_a_non_terminal():
     exe = str(executable_path("impaired_loco_controller", "teleop_keyboard"))
-    result = subprocess.run([exe], stdin=subprocess.DEVNULL, capture_output=True, text=True, env=isolated_env(), timeout=60)
+    result = subprocess.run([exe], stdin=subprocess.DEVNULL, capture_output=True, text=True, env=isolated_env(),
+                            timeout=60)
     assert result.returncode == 2 and "stdin is not a terminal" in result.stderr
