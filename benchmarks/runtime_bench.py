@@ -39,7 +39,13 @@ from geometry_msgs.msg import Twist
 
 from impaired_loco import robot_spec as spec
 from impaired_loco.train.export import export_random_bundle
-from impaired_loco_controller.graph_client import RELIABLE_QOS, GraphClient, diagnostic_values, latest_diagnostics
+from impaired_loco_controller.graph_client import (
+    GraphClient,
+    GraphError,
+    diagnostic_values,
+    latest_diagnostics,
+    wait_for_walk,
+)
 from impaired_loco_controller.processes import (
     REALTIME_PRIORITY,
     NodeSpec,
@@ -49,6 +55,7 @@ from impaired_loco_controller.processes import (
     log_tail,
     realtime_available,
 )
+from impaired_loco_controller.qos import RELIABLE_QOS
 
 OUT = Path(__file__).resolve().parent / "runtime.json"
 TARGETS = {"inference_p99_ms": 1.0, "jitter_p99_ms": 0.5, "latency_p99_ms": 2.0, "rtf": 0.99}
@@ -102,12 +109,11 @@ def run_config(name: str, rt: int, policy: Path, seconds: float, work: Path) -> 
         group.start(NodeSpec("impaired_loco_controller", "policy_node", "policy_node.yaml",
                              {"policy": str(policy), "autostart": True, "realtime_priority": rt,
                               "timing_log": str(timing)}))
-        deadline = time.monotonic() + WALK_TIMEOUT
-        while (state := (latest_diagnostics(diagnostics, "policy_node") or {}).get("state")) != "walk":
-            if state == "damping" or time.monotonic() > deadline or group.exited():
-                policy_log = next((log_tail(r, 5) for r in group.running if r.spec_name == "policy_node"), "")
-                raise RuntimeError(f"the policy node did not walk (state {state}):\n{policy_log}")
-            time.sleep(0.1)
+        try:
+            wait_for_walk(diagnostics, WALK_TIMEOUT, group.failure)
+        except GraphError as exc:
+            policy_log = next((log_tail(r, 5) for r in group.running if r.spec_name == "policy_node"), "")
+            raise RuntimeError(f"{exc}\n{policy_log}") from None
         cmd = client.publisher(Twist, "/cmd_vel")
         msg = Twist()
         msg.linear.x = 1.0

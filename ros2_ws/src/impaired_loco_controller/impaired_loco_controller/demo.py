@@ -29,7 +29,7 @@ from nav_msgs.msg import Odometry
 
 from impaired_loco import robot_spec as spec
 from impaired_loco.policy_bundle import BundleError, resolve_bundle_path
-from impaired_loco_controller.graph_client import RELIABLE_QOS, GraphClient, GraphError, latest_diagnostics
+from impaired_loco_controller.graph_client import GraphClient, GraphError, latest_diagnostics, wait_for_walk
 from impaired_loco_controller.processes import (
     REALTIME_PRIORITY,
     LaunchError,
@@ -40,11 +40,11 @@ from impaired_loco_controller.processes import (
     log_tail,
     realtime_available,
 )
+from impaired_loco_controller.qos import RELIABLE_QOS
 
 DEFAULT_POLICY = "go1_fault_aware"
 CMD_RATE = 10.0  # Hz, like a teleop
 WALK_TIMEOUT = 90.0  # s for the nodes to start, the robot to stand up and the policy to walk
-STARTUP_GRACE = 3.0  # s in which a node that exits counts as a start-up failure
 
 
 @dataclass(frozen=True)
@@ -77,31 +77,6 @@ class Timeline:
     fault_after: float = 5.0  # s of walking before the fault
 
 
-def wait_walking(diagnostics, group: ProcessGroup | None, timeout: float) -> None:
-    """Until the policy node reports walk on /diagnostics.
-
-    Raises:
-        RuntimeError: when a node exited or the robot is not walking in time (with the reason).
-    """
-    deadline = time.monotonic() + timeout
-    announced = None
-    while time.monotonic() < deadline:
-        if group is not None and group.exited():
-            dead = group.exited()[0]
-            raise RuntimeError(f"{dead.spec_name} exited with code {dead.process.returncode}:\n{log_tail(dead)}")
-        values = latest_diagnostics(diagnostics, "policy_node") or {}
-        state = values.get("state")
-        if state == "walk":
-            return
-        if state == "damping":
-            raise RuntimeError(f"the policy node went to damping before walking: {values}")
-        if state != announced and state is not None:
-            print(f"demo: policy node {state}")
-            announced = state
-        time.sleep(0.1)
-    raise RuntimeError(f"the policy node is not walking after {timeout:.0f} s")
-
-
 def run_scenario(client: GraphClient, timeline: Timeline, fault: FaultSpec | None, group: ProcessGroup | None) -> None:
     """Command the walk, inject the fault, print a status line per second."""
     diagnostics = client.record(DiagnosticArray, "/diagnostics", RELIABLE_QOS)
@@ -109,7 +84,8 @@ def run_scenario(client: GraphClient, timeline: Timeline, fault: FaultSpec | Non
     status = client.record(JointStatusEstimate, "/joint_status", RELIABLE_QOS)
     cmd = client.publisher(Twist, "/cmd_vel")
     print("demo: waiting for the robot to stand up and walk")
-    wait_walking(diagnostics, group, WALK_TIMEOUT)
+    failure = group.failure if group is not None else lambda: None
+    wait_for_walk(diagnostics, WALK_TIMEOUT, failure, on_state=lambda state: print(f"demo: policy node {state}"))
     client.wait_for_subscribers(cmd)
     print(f"demo: walking; commanding {timeline.speed:.1f} m/s forward for {timeline.duration:.0f} s"
           + (f", {fault.joint} {fault.mode} after {timeline.fault_after:.0f} s" if fault else ""))
@@ -118,9 +94,8 @@ def run_scenario(client: GraphClient, timeline: Timeline, fault: FaultSpec | Non
     msg = Twist()
     msg.linear.x = timeline.speed
     while (elapsed := time.monotonic() - start) < timeline.duration:
-        if group is not None and group.exited():
-            dead = group.exited()[0]
-            raise RuntimeError(f"{dead.spec_name} exited with code {dead.process.returncode}:\n{log_tail(dead)}")
+        if reason := failure():
+            raise RuntimeError(reason)
         if fault is not None and not injected and elapsed >= timeline.fault_after:
             request = InjectFault.Request(joint=fault.joint, mode=fault.mode, lock_position=math.nan)
             response = client.call(InjectFault, "/inject_fault", request)

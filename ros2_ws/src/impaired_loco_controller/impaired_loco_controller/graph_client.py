@@ -18,14 +18,10 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile
 from std_srvs.srv import Trigger
 
-# docs/INTERFACES.md
-SENSOR_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST, depth=10)
-RELIABLE_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=10)
-LATCHED_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=1,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+from impaired_loco_controller.qos import RELIABLE_QOS, SENSOR_QOS
 POLICY_NODE = "/policy_node"
 
 
@@ -197,3 +193,36 @@ def latest_diagnostics(recording: Recording, name_prefix: str) -> dict[str, str]
         if values is not None:
             return values
     return None
+
+
+def wait_for_walk(
+    diagnostics: Recording,
+    timeout: float,
+    failure: Callable[[], str | None] = lambda: None,
+    on_state: Callable[[str], None] | None = None,
+) -> None:
+    """Until the policy node reports `walk` on a recorded /diagnostics.
+
+    Args:
+        failure: says why waiting is pointless (e.g. a node exited), or None.
+        on_state: called with each new state on the way (passive, stand_up).
+    Raises:
+        GraphError: when `failure()` gives a reason, the node damps before walking, or after `timeout` s.
+    """
+    deadline = time.monotonic() + timeout
+    shown = None
+    while True:
+        if reason := failure():
+            raise GraphError(reason)
+        values = latest_diagnostics(diagnostics, "policy_node") or {}
+        state = values.get("state")
+        if state == "walk":
+            return
+        if state == "damping":
+            raise GraphError(f"the policy node went to damping before walking (its diagnostics: {values})")
+        if state is not None and state != shown and on_state is not None:
+            on_state(state)
+            shown = state
+        if time.monotonic() > deadline:
+            raise GraphError(f"the policy node is not walking after {timeout:.0f} s (state {state})")
+        time.sleep(0.1)

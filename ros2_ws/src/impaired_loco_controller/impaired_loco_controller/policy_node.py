@@ -27,7 +27,6 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu, JointState
 from std_srvs.srv import Trigger
 
@@ -47,10 +46,8 @@ from impaired_loco_controller.controller import (
     warm_up,
 )
 from impaired_loco_controller.loop_timing import DeadlineLoop, PhaseAligner, RateMeter, RollingStats
+from impaired_loco_controller.qos import RELIABLE_QOS, SENSOR_QOS
 
-# docs/INTERFACES.md: sensor data = best effort, keep last 10; the rest reliable, keep last 10.
-SENSOR_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST, depth=10)
-RELIABLE_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=10)
 STATS_WINDOW = 500  # control steps (10 s) behind each percentile in /diagnostics
 WARN_THROTTLE_S = 1.0
 TIMING_COLUMNS = ("woke", "mode", "period", "lateness", "missed", "state_age", "inference", "latency")

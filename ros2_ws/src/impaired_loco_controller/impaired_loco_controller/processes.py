@@ -149,6 +149,13 @@ class ProcessGroup:
         """Children that have already exited (a node that died at start-up, say)."""
         return [r for r in self.running if r.process.poll() is not None]
 
+    def failure(self) -> str | None:
+        """The first child that exited, its code and last log lines; None while all of them run."""
+        dead = self.exited()
+        if not dead:
+            return None
+        return f"{dead[0].spec_name} exited with code {dead[0].process.returncode}:\n{log_tail(dead[0])}"
+
     def stop(self, names: Iterable[str] | None = None) -> dict[str, int]:
         """Stop children (all, or those named, in that order): SIGINT, then SIGTERM, then SIGKILL.
 

@@ -16,13 +16,11 @@ import time
 import rclpy
 from geometry_msgs.msg import Twist
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
 from impaired_loco_controller.processes import interrupt_on_signals
+from impaired_loco_controller.qos import RELIABLE_QOS
 from impaired_loco_controller.teleop import TeleopConfig, TeleopState
-
-CMD_VEL_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=10)
 
 
 class RawTerminal:
@@ -62,7 +60,7 @@ class TeleopNode(Node):
         if problems:
             raise ValueError("invalid parameters: " + "; ".join(problems))
         self.state = TeleopState(self.config)
-        self._pub = self.create_publisher(Twist, "/cmd_vel", CMD_VEL_QOS)
+        self._pub = self.create_publisher(Twist, "/cmd_vel", RELIABLE_QOS)
 
     def publish(self) -> None:
         msg = Twist()

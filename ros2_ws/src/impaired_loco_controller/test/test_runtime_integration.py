@@ -30,7 +30,7 @@ from sensor_msgs.msg import JointState
 from impaired_loco import robot_spec as spec
 from impaired_loco.policy_bundle import POLICIES_DIR
 from impaired_loco.train.export import export_random_bundle
-from impaired_loco_controller.graph_client import RELIABLE_QOS, GraphClient, latest_diagnostics, wait_until
+from impaired_loco_controller.graph_client import GraphClient, GraphError, latest_diagnostics, wait_for_walk, wait_until
 from impaired_loco_controller.processes import (
     REALTIME_PRIORITY,
     NodeSpec,
@@ -40,6 +40,7 @@ from impaired_loco_controller.processes import (
     log_tail,
     realtime_available,
 )
+from impaired_loco_controller.qos import RELIABLE_QOS
 
 pytestmark = pytest.mark.integration
 
@@ -97,11 +98,10 @@ def stack(tmp_path, monkeypatch):
 
 def wait_walking(stack: Stack, diagnostics, timeout: float = 30.0) -> None:
     """Until /diagnostics of the policy node says walk."""
-    def walking() -> bool:
-        values = latest_diagnostics(diagnostics, "policy_node")
-        return values is not None and values.get("state") == "walk"
-
-    assert wait_until(walking, timeout), f"policy node not walking after {timeout:.0f} s\n{stack.logs()}"
+    try:
+        wait_for_walk(diagnostics, timeout, stack.group.failure)
+    except GraphError as exc:
+        pytest.fail(f"{exc}\n{stack.logs()}")
 
 
 def policy_diagnostics(stack: Stack):
