@@ -35,7 +35,7 @@ from go1_hw_bridge.errors import BridgeError
 from go1_hw_bridge.loop import LoopConfig, LowLevelLoop, Transport, set_realtime_priority
 from go1_hw_bridge.safety import SafetyLayer
 from go1_hw_bridge.signals import JointTargets, RobotState
-from go1_hw_bridge.supervisor import REQUESTS, CycleOutput, Mode, Supervisor
+from go1_hw_bridge.supervisor import REQUESTS, Mode, Supervisor
 from go1_hw_bridge.transport_can import SPECIAL_REQUESTS, MitCanTransport, bus_load
 from go1_hw_bridge.transport_udp import SdkUdpTransport
 
@@ -54,7 +54,7 @@ ERROR_LOG_PERIOD = 5.0  # s between repeated loop-error log lines
 JITTER_TARGET = 0.0005  # s, period jitter p99 above which /diagnostics warns
 BUS_LOAD_WARN = 0.8  # fraction of a CAN bus's bandwidth
 IMU_FRAME = "imu"
-GIL_SWITCH_INTERVAL = 0.0005  # s
+GIL_SWITCH_INTERVAL = 0.0001  # s
 # Counters that grow in normal operation (an express cycle often runs before the robot's reply is in).
 NORMAL_COUNTERS = frozenset({"cycles_without_state", "cycles", "express_cycles"})
 UNITLESS_TIMING = frozenset({"rate_hz", "overruns", "skipped_cycles", "cpu_fraction"})  # the rest are seconds
@@ -179,7 +179,7 @@ class HwBridgeNode(Node):
         self._imu_msg.header.frame_id = IMU_FRAME
         self._feet_msg = FootContacts()
 
-    def _publish_state(self, state: RobotState, out: CycleOutput) -> None:
+    def _publish_state(self, state: RobotState) -> None:
         try:
             self._publish(state)
         except Exception:
@@ -282,7 +282,8 @@ class HwBridgeNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     # A thread holding the GIL keeps it up to the switch interval (5 ms by default) while the loop thread waits
-    # to run its cycle; 0.5 ms bounds that wait to a quarter of a period.
+    # to run its cycle: after each callback the executor thread rebuilds its wait set in Python for a few hundred
+    # microseconds. 0.1 ms bounds that wait to a twentieth of a period.
     sys.setswitchinterval(GIL_SWITCH_INTERVAL)
     rclpy.init(args=args)
     node = None

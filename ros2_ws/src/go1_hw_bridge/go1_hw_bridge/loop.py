@@ -10,8 +10,9 @@ Between deadlines the loop also wakes when a new /joint_commands message arrives
 ("express" cycle): the policy's command then reaches the robot within the wake-up latency instead of waiting up
 to a period. Express cycles keep the deadline schedule and are not in the period statistics.
 
-One cycle: receive the newest robot state, ask the supervisor for the targets (watchdogs, safety layer), send
-them, then publish the state. Transient transport errors are counted and the loop goes on; any other exception
+One cycle: receive the newest robot state and publish it (a few tens of microseconds, so that ROS sees the state
+at once), ask the supervisor for the targets (watchdogs, safety layer), send them. An express cycle only does
+the last two. Transient transport errors are counted and the loop goes on; any other exception
 in a cycle is counted, reported and answered with damping: the loop thread never dies while the bridge runs.
 """
 
@@ -33,7 +34,7 @@ from impaired_loco import robot_spec as spec
 
 from go1_hw_bridge.errors import TransientError
 from go1_hw_bridge.signals import JointTargets, RobotState
-from go1_hw_bridge.supervisor import CycleOutput, Supervisor
+from go1_hw_bridge.supervisor import Supervisor
 
 
 SHUTDOWN_DAMPING_CYCLES: int = 10  # damping commands sent when the loop stops
@@ -148,13 +149,13 @@ class DeadlineClock:
 
 
 class LowLevelLoop:
-    """Runs `transport` + `supervisor` at `config.rate_hz` on a thread; `publish(state, output)` after each send."""
+    """Runs `transport` + `supervisor` at `config.rate_hz` on a thread; `publish(state)` for each state read."""
 
     def __init__(
         self,
         transport: Transport,
         supervisor: Supervisor,
-        publish: Callable[[RobotState, CycleOutput], None],
+        publish: Callable[[RobotState], None],
         config: LoopConfig,
         on_error: Callable[[str], None] = lambda text: None,
         clock: Callable[[], float] = time.monotonic,
@@ -171,7 +172,6 @@ class LowLevelLoop:
         self.state_latency = Ring(config.stats_window)
         self.command_latency = Ring(config.stats_window)
         self.cycle_time = Ring(config.stats_window)
-        self.last_output: CycleOutput | None = None
         self.last_error = ""
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="go1_lowlevel_loop", daemon=True)
@@ -215,7 +215,7 @@ class LowLevelLoop:
                 continue  # woken for a command a deadline cycle has already sent
             else:
                 self.counters["express_cycles"] += 1
-            self._cycle(woke)
+            self._cycle(woke, on_deadline)
             if on_deadline:
                 self.cycle_time.add(self._clock() - woke)
                 self.clock.end_cycle()
@@ -225,20 +225,20 @@ class LowLevelLoop:
             self._send_damping()
             time.sleep(self.clock.period)
 
-    def _cycle(self, now: float) -> None:
+    def _cycle(self, now: float, on_deadline: bool) -> None:
         try:
-            state = self._receive(now)
-            t_read = self._clock()
-            out = self.supervisor.step(t_read, state)
-            self.last_output = out
+            state = None
+            if on_deadline:  # an express cycle only sends the new command; the next deadline reads the robot
+                state = self._receive(now)
+                if state is not None:
+                    t_read = self._clock()
+                    self._publish(state)
+                    self.state_latency.add(self._clock() - t_read)
+            out = self.supervisor.step(self._clock(), state)
             self._send(out.targets)
-            t_sent = self._clock()
             if out.command_seq is not None and out.command_seq != self._sent_seq:
                 self._sent_seq = out.command_seq
-                self.command_latency.add(t_sent - out.command_time)
-            if state is not None:
-                self._publish(state, out)
-                self.state_latency.add(self._clock() - t_read)
+                self.command_latency.add(self._clock() - out.command_time)
         except Exception as err:  # noqa: BLE001 - the loop must outlive any bug; damping is the answer
             self.counters["internal_errors"] += 1
             self.last_error = f"{type(err).__name__}: {err}"

@@ -45,7 +45,7 @@ class ScriptedTransport:
 def make_loop(transport, **config) -> tuple[LowLevelLoop, Supervisor, list]:
     sup = Supervisor(SupervisorConfig(), SafetyLayer(SafetyConfig()))
     published = []
-    loop = LowLevelLoop(transport, sup, lambda s, o: published.append(o), LoopConfig(**config))
+    loop = LowLevelLoop(transport, sup, published.append, LoopConfig(**config))
     return loop, sup, published
 
 
@@ -124,7 +124,7 @@ def test_transient_errors_are_counted_and_bugs_answered_with_damping():
     transport = ScriptedTransport(hook)
     errors = []
     sup = Supervisor(SupervisorConfig(), SafetyLayer(SafetyConfig()))
-    loop = LowLevelLoop(transport, sup, lambda s, o: None, LoopConfig(), on_error=errors.append)
+    loop = LowLevelLoop(transport, sup, lambda s: None, LoopConfig(), on_error=errors.append)
     loop.start()
     time.sleep(0.1)
     assert loop.alive
