@@ -121,7 +121,7 @@ class HwBridgeNode(Node):
         )
 
     def _warn_bus_load(self, loop: LoopConfig) -> None:
-        rate = loop.rate_hz * (1.2 if loop.send_on_command else 1.0)  # express cycles: ~50 Hz more
+        rate = loop.rate_hz + (1.0 / spec.CONTROL_DT if loop.send_on_command else 0.0)  # + the policy's express cycles
         for channel, load in zip(self.config.can.channels, bus_load(self.config.can, rate)):
             if load > BUS_LOAD_WARN:
                 self.get_logger().warning(
