@@ -98,13 +98,13 @@ class HwBridgeNode(Node):
 
         self._last_counts: Counter[str] = Counter()
         self._last_error_log = -math.inf
+        self._realtime = "off"
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics, clock=wall)
         self.loop = LowLevelLoop(self.transport, self.supervisor, self._publish_state, self.config.loop,
                                  on_error=self._on_loop_error)
         self.loop.start()
         priority = self.config.loop.realtime_priority
-        self._realtime = "off"
         if priority:
             problem = set_realtime_priority(priority)
             if problem is None:
