@@ -29,8 +29,10 @@ train: setup ## Train a policy: python -m impaired_loco.train.cli train $(ARGS)
 eval: setup ## Evaluate a policy: python -m impaired_loco.train.evaluate $(ARGS)
 	@$(ENV) python -m impaired_loco.train.evaluate $(ARGS)
 
-bench: setup ## Benchmarks: python -m impaired_loco.bench $(ARGS)
-	@$(ENV) python -m impaired_loco.bench $(ARGS)
+bench: setup ## Benchmarks (not tests): training throughput, runtime timing, hardware-bridge timing -> benchmarks/*.json
+	@$(ENV) python benchmarks/train_bench.py
+	@$(ENV) python benchmarks/runtime_bench.py
+	@$(ENV) python benchmarks/hw_bridge_bench.py
 
 lock: setup ## Rewrite requirements.lock from the current .venv (after changing requirements.txt)
 	@{ sed -n '/^#/p' requirements.lock; .venv/bin/python -m pip freeze --all --exclude-editable | grep -vi '^impaired[-_]loco=='; } > requirements.lock.new
