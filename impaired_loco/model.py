@@ -12,6 +12,9 @@ make batch simulation on two CPU cores affordable (Playground-style):
   tau = kp (q* - q) - kd dq (dq* = 0, tau_ff = 0, which is what the policy sends), clamped to the
   torque limit. The control input is then the joint target q*, which lets MuJoCo run the 5 physics
   substeps of one policy step in C.
+
+Runtimes that apply the motor-board law themselves (the sim bridge, the hardware emulator) undo the last point
+with `to_torque_motors`; `place_lying` is their lying-on-the-floor start.
 """
 
 from __future__ import annotations
@@ -123,6 +126,40 @@ def pd_torque(
     """The Go1 motor board's law, tau = kp (q* - q) + kd (dq* - dq) + tau_ff, clamped to the torque limit."""
     tau = kp * (q_target - q) + kd * (dq_target - dq) + tau_ff
     return np.clip(tau, -torque_limit, torque_limit)
+
+
+def to_torque_motors(model: mujoco.MjModel) -> None:
+    """Make the 12 actuators plain torque motors (ctrl = joint torque, N m), in place; undoes `set_pd_servos`.
+
+    MuJoCo's own control and force clamps are switched off: the caller clamps with `pd_torque`, whose limit is
+    LOCK_TORQUE_LIMIT on a locked joint, beyond the motor's range written in the model.
+    """
+    model.actuator_gaintype[:] = mujoco.mjtGain.mjGAIN_FIXED
+    model.actuator_biastype[:] = mujoco.mjtBias.mjBIAS_NONE
+    model.actuator_gainprm[:, :] = 0.0
+    model.actuator_gainprm[:, 0] = 1.0
+    model.actuator_biasprm[:, :] = 0.0
+    model.actuator_ctrllimited[:] = 0
+    model.actuator_forcelimited[:] = 0
+
+
+def place_lying(model: mujoco.MjModel, data: mujoco.MjData) -> None:
+    """Put the robot at rest in LYING_JOINT_POS, trunk level, 1 mm above the lowest height without contact.
+
+    The height is found by bisection (contacts only appear on penetration); the 1 mm clearance lets the robot
+    settle onto the floor in the first physics steps. Resets everything else in `data` (time, velocities).
+    """
+    qpos_joints = ModelIds.of(model).qpos_joints
+    mujoco.mj_resetData(model, data)
+    data.qpos[3:7] = (1.0, 0.0, 0.0, 0.0)
+    data.qpos[qpos_joints] = spec.LYING_JOINT_POS
+    low, high = 0.0, 2.0 * spec.DEFAULT_TRUNK_HEIGHT  # m: no contact at `high`, contact at `low`
+    for _ in range(30):  # 0.56 m / 2^30: well below a micrometre
+        data.qpos[2] = 0.5 * (low + high)
+        mujoco.mj_forward(model, data)
+        low, high = (low, data.qpos[2]) if data.ncon == 0 else (data.qpos[2], high)
+    data.qpos[2] = high + 1e-3
+    mujoco.mj_forward(model, data)
 
 
 def reset_to_home(model: mujoco.MjModel, data: mujoco.MjData) -> None:

@@ -71,10 +71,7 @@ def test_standing_under_pd_keeps_trunk_height(variant):
     if variant == "training":
         # The training variant carries its PD law in the actuators; drive it with the same law in Python
         # through plain motors to test the contact simplifications alone.
-        model.actuator_gaintype[:] = mujoco.mjtGain.mjGAIN_FIXED
-        model.actuator_biastype[:] = mujoco.mjtBias.mjBIAS_NONE
-        model.actuator_gainprm[:, 0] = 1.0
-        model.actuator_biasprm[:] = 0.0
+        go1.to_torque_motors(model)
     heights, _ = _simulate_pd(model, 11.0, spec.DEFAULT_JOINT_POS, spec.STAND_KP, spec.STAND_KD)
     settled = heights[int(1.0 / model.opt.timestep)]
     after = heights[int(1.0 / model.opt.timestep):]
@@ -97,10 +94,7 @@ def test_training_servo_matches_motor_board_law():
     servo = go1.load_model("training")
     motor = go1.load_model("full")
     go1.apply_training_simplifications(motor)
-    motor.actuator_gaintype[:] = mujoco.mjtGain.mjGAIN_FIXED
-    motor.actuator_biastype[:] = mujoco.mjtBias.mjBIAS_NONE
-    motor.actuator_gainprm[:, 0] = 1.0
-    motor.actuator_biasprm[:] = 0.0
+    go1.to_torque_motors(motor)
     ids = go1.ModelIds.of(servo)
     rng = np.random.default_rng(0)
     target = spec.DEFAULT_JOINT_POS + rng.uniform(-0.3, 0.3, spec.NUM_JOINTS)
@@ -117,3 +111,46 @@ def test_training_servo_matches_motor_board_law():
     mujoco.mj_forward(servo, d_servo)
     mujoco.mj_forward(motor, d_motor)
     np.testing.assert_allclose(d_servo.actuator_force, d_motor.actuator_force, atol=1e-9)
+
+
+@pytest.mark.parametrize("variant", go1.VARIANTS)
+def test_torque_motors_apply_ctrl_as_joint_torque_without_clamp(variant):
+    """After to_torque_motors, actuator force = ctrl exactly, whatever q and dq, also beyond the motor's range."""
+    model = go1.load_model(variant)
+    go1.to_torque_motors(model)
+    data = mujoco.MjData(model)
+    go1.reset_to_home(model, data)
+    ids = go1.ModelIds.of(model)
+    rng = np.random.default_rng(1)
+    data.qpos[ids.qpos_joints] += rng.uniform(-0.2, 0.2, spec.NUM_JOINTS)  # a servo's bias would show here
+    data.qvel[ids.qvel_joints] = rng.uniform(-3.0, 3.0, spec.NUM_JOINTS)
+    tau = spec.LOCK_TORQUE_LIMIT * np.where(np.arange(spec.NUM_JOINTS) % 2 == 0, 1.0, -1.0)  # beyond TORQUE_LIMIT
+    assert np.all(np.abs(tau) > spec.TORQUE_LIMIT)
+    data.ctrl[:] = tau
+    mujoco.mj_forward(model, data)
+    np.testing.assert_array_equal(data.actuator_force, tau)
+    np.testing.assert_allclose(data.qfrc_actuator[ids.qvel_joints], tau, rtol=1e-12)
+
+
+@pytest.mark.parametrize("variant", go1.VARIANTS)
+def test_place_lying_is_at_rest_one_millimetre_above_first_contact(variant):
+    model = go1.load_model(variant)
+    data = mujoco.MjData(model)
+    ids = go1.ModelIds.of(model)
+    go1.reset_to_home(model, data)
+    data.qvel[:] = 1.0
+    data.time = 3.0
+    go1.place_lying(model, data)
+    np.testing.assert_array_equal(data.qpos[ids.qpos_joints], spec.LYING_JOINT_POS)
+    np.testing.assert_array_equal(data.qpos[3:7], [1.0, 0.0, 0.0, 0.0])
+    assert not np.any(data.qvel) and data.time == 0.0
+    height = float(data.qpos[2])
+    assert 0.0 < height < spec.DEFAULT_TRUNK_HEIGHT
+    assert data.ncon == 0
+    # The lowest contact-free height is 1 mm below: 0.9 mm lower still has no contact, 1.1 mm lower has one.
+    probe = mujoco.MjData(model)
+    probe.qpos[:] = data.qpos
+    for drop, contact in ((0.9e-3, False), (1.1e-3, True)):
+        probe.qpos[2] = height - drop
+        mujoco.mj_forward(model, probe)
+        assert (probe.ncon > 0) == contact, f"{drop * 1e3} mm lower: ncon {probe.ncon}"

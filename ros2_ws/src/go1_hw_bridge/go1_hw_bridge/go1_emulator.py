@@ -4,13 +4,14 @@ Byte for byte what the SDK expects: it receives 614-byte LowCmd datagrams on `--
 head (FE EF), level (FF) and CRC, and answers every valid one at once with an 807-byte LowState (plain CRC) to
 the sender, as the motor board does. Bad datagrams are counted and dropped.
 
-Physics: `impaired_loco.model.load_model(variant)` with its actuators as plain torque motors, stepped in real
-time at `--timestep` (default 1 ms, PHYSICS_STEP). Every step applies, per motor, the board's law to the last
-command received: tau = kp (q* - q) + kd (dq* - dq) + tau_ff clamped to TORQUE_LIMIT (model.pd_torque), with
-the wire's fixed-point quantization since it decodes the real packet. Assumptions where the firmware is
-undocumented: q* = PosStopF drops the kp term, dq* = VelStopF drops the kd term, a motor in mode 0x00
-("damping") gets -DAMPING_KD dq, and before the first command the motors are off. Like the real board, the last
-command is held until the next one: the bridge's watchdog is what puts the robot in damping.
+Physics: `impaired_loco.model.load_model(variant)` with its actuators as plain torque motors
+(`impaired_loco.model.to_torque_motors`), stepped in real time at `--timestep` (default 1 ms, PHYSICS_STEP).
+Every step applies, per motor, the board's law to the last command received: tau = kp (q* - q) +
+kd (dq* - dq) + tau_ff clamped to TORQUE_LIMIT (model.pd_torque), with the wire's fixed-point quantization since
+it decodes the real packet. Assumptions where the firmware is undocumented: q* = PosStopF drops the kp term,
+dq* = VelStopF drops the kd term, a motor in mode 0x00 ("damping") gets -DAMPING_KD dq, and before the first
+command the motors are off. Like the real board, the last command is held until the next one: the bridge's
+watchdog is what puts the robot in damping.
 
 The robot starts lying on the floor (`--start lying`) or standing in the home pose (`--start standing`).
 `--summary FILE` writes, at exit, where the trunk went (for walking checks) and the counters.
@@ -58,31 +59,6 @@ PHYSICS_STEP: float = 0.001  # s
 MOTOR_TEMPERATURE: int = 30  # deg C reported
 
 
-def to_torque_motors(model: mujoco.MjModel) -> None:
-    """Actuators as plain torque motors (ctrl = N m), undoing the PD servos of the `training` variant."""
-    model.actuator_gaintype[:] = mujoco.mjtGain.mjGAIN_FIXED
-    model.actuator_biastype[:] = mujoco.mjtBias.mjBIAS_NONE
-    model.actuator_gainprm[:, :] = 0.0
-    model.actuator_gainprm[:, 0] = 1.0
-    model.actuator_biasprm[:, :] = 0.0
-    model.actuator_ctrllimited[:] = 0
-    model.actuator_forcelimited[:] = 0  # the board law clamps to TORQUE_LIMIT itself
-
-
-def place_lying(model: mujoco.MjModel, data: mujoco.MjData, ids: go1.ModelIds) -> None:
-    """LYING_JOINT_POS, trunk level, at the lowest height without contact (found by bisection)."""
-    mujoco.mj_resetData(model, data)
-    data.qpos[3:7] = (1.0, 0.0, 0.0, 0.0)
-    data.qpos[ids.qpos_joints] = spec.LYING_JOINT_POS
-    low, high = 0.0, 2.0 * spec.DEFAULT_TRUNK_HEIGHT
-    for _ in range(30):
-        data.qpos[2] = 0.5 * (low + high)
-        mujoco.mj_forward(model, data)
-        low, high = (low, data.qpos[2]) if data.ncon == 0 else (data.qpos[2], high)
-    data.qpos[2] = high + 1e-3
-    mujoco.mj_forward(model, data)
-
-
 def quat_to_rpy(w: float, x: float, y: float, z: float) -> np.ndarray:
     return np.array([
         math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)),
@@ -98,12 +74,12 @@ class Go1Board:
         if start not in STARTS:
             raise ValueError(f"start must be one of {', '.join(STARTS)}, got '{start}'")
         self.model = go1.load_model(variant)
-        to_torque_motors(self.model)
+        go1.to_torque_motors(self.model)
         self.model.opt.timestep = timestep
         self.data = mujoco.MjData(self.model)
         self.ids = go1.ModelIds.of(self.model)
         if start == "lying":
-            place_lying(self.model, self.data, self.ids)
+            go1.place_lying(self.model, self.data)
         else:
             go1.reset_to_home(self.model, self.data)
         self._gyro = self.ids.sensor["imu_gyro"]

@@ -9,8 +9,9 @@ What one physics step does (every 4 ms, spec.PHYSICS_DT), as the Go1 motor board
   3. tau = `impaired_loco.model.pd_torque(...)` with the measured q, dq of this step, clamped per joint;
   4. mj_step with tau on the 12 torque motors.
 The model's actuators are plain torque motors in both variants: `training` turns them into PD servos at load,
-which this module undoes (`to_torque_motors`), keeping the training contact and solver simplifications, so that
-the sim runs the same physics the policy was trained on while the PD law runs here, as on the robot.
+which this module undoes (`impaired_loco.model.to_torque_motors`), keeping the training contact and solver
+simplifications, so that the sim runs the same physics the policy was trained on while the PD law runs here, as
+on the robot.
 """
 
 from __future__ import annotations
@@ -39,37 +40,6 @@ DIVERGENCE_WARNINGS: tuple[int, ...] = (
     mujoco.mjtWarning.mjWARN_BADQVEL,
     mujoco.mjtWarning.mjWARN_BADQACC,
 )
-
-
-def to_torque_motors(model: mujoco.MjModel) -> None:
-    """Make the 12 actuators plain torque motors (ctrl = torque), undoing `set_pd_servos`.
-
-    MuJoCo's own control and force clamps are switched off: `pd_torque` clamps each joint to its limit, which is
-    LOCK_TORQUE_LIMIT on a locked joint, beyond the motor's range written in the model.
-    """
-    model.actuator_gaintype[:] = mujoco.mjtGain.mjGAIN_FIXED
-    model.actuator_biastype[:] = mujoco.mjtBias.mjBIAS_NONE
-    model.actuator_gainprm[:, :] = 0.0
-    model.actuator_gainprm[:, 0] = 1.0
-    model.actuator_biasprm[:, :] = 0.0
-    model.actuator_ctrllimited[:] = 0
-    model.actuator_forcelimited[:] = 0
-
-
-def place_lying(model: mujoco.MjModel, data: mujoco.MjData) -> None:
-    """Put the robot at rest in LYING_JOINT_POS with its trunk as low as it goes without touching the floor."""
-    ids = go1.ModelIds.of(model)
-    mujoco.mj_resetData(model, data)
-    data.qpos[3:7] = (1.0, 0.0, 0.0, 0.0)
-    data.qpos[ids.qpos_joints] = spec.LYING_JOINT_POS
-    # Bisect the trunk height for the lowest one without contact (contacts only appear on penetration).
-    low, high = 0.0, spec.DEFAULT_TRUNK_HEIGHT * 2.0
-    for _ in range(30):
-        data.qpos[2] = 0.5 * (low + high)
-        mujoco.mj_forward(model, data)
-        low, high = (low, data.qpos[2]) if data.ncon == 0 else (data.qpos[2], high)
-    data.qpos[2] = high + 1e-3  # 1 mm clearance: it settles onto the floor in the first steps
-    mujoco.mj_forward(model, data)
 
 
 @dataclass(frozen=True)
@@ -145,7 +115,7 @@ class Go1Simulator:
             raise ValueError(f"command_timeout must be a positive number of seconds, got {command_timeout}")
         self.model_variant = model_variant
         self.model = go1.load_model(model_variant)
-        to_torque_motors(self.model)
+        go1.to_torque_motors(self.model)
         self.model.opt.iterations = max(self.model.opt.iterations, min_solver_iterations)
         self.data = mujoco.MjData(self.model)
         self.ids = go1.ModelIds.of(self.model)
@@ -171,7 +141,7 @@ class Go1Simulator:
         if self.initial_pose == "standing":
             go1.reset_to_home(self.model, self.data)
         else:
-            place_lying(self.model, self.data)
+            go1.place_lying(self.model, self.data)
 
     def _divergence_count(self) -> int:
         # MuJoCo resets the state to qpos0 by itself when it diverges and counts the event in these warnings.
