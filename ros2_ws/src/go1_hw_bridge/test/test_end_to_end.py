@@ -90,7 +90,10 @@ def run_stack(bundle: Path, udp_ports, tmp_path: Path) -> tuple[dict, dict[str, 
             time.sleep(0.05)
         _, message, values = probe.bridge_status()
     finally:
-        outputs = [stop(proc) for proc in reversed(procs)]
+        # The emulator first, so that its summary is the robot as the walk left it: with the policy node stopped
+        # first, the bridge damps after its command timeout and the robot sinks for the second or so the other
+        # two take to exit (trained bundle: 0.29 m walking, 0.13 m at the emulator's exit).
+        outputs = [stop(proc) for proc in procs]
         probe.close()
     return json.loads(summary.read_text()), values, outputs
 
