@@ -146,8 +146,9 @@ def to_torque_motors(model: mujoco.MjModel) -> None:
 def place_lying(model: mujoco.MjModel, data: mujoco.MjData) -> None:
     """Put the robot at rest in LYING_JOINT_POS, trunk level, 1 mm above the lowest height without contact.
 
-    The height is found by bisection (contacts only appear on penetration); the 1 mm clearance lets the robot
-    settle onto the floor in the first physics steps. Resets everything else in `data` (time, velocities).
+    The height is found by bisection on `data.ncon`. MuJoCo reports a contact once geoms are within their margin
+    (1 mm in go1.xml), so the lowest point ends up 2 mm above the floor, and the robot settles onto it in the
+    first physics steps. Resets everything else in `data` (time, velocities).
     """
     qpos_joints = ModelIds.of(model).qpos_joints
     mujoco.mj_resetData(model, data)
