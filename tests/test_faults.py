@@ -167,8 +167,8 @@ def test_apply_faults_through_pd_torque():
     # Healthy hip: 35 (0.5 - 0) + 0.5 (1 - 0.2) + 2 = 19.9 N m.
     assert tau[0] == pytest.approx(19.9)
     assert tau[FL_CALF] == 0.0
-    # Locked hip: 300 (0.3 - 0) + 3 (0 - 0.2) = 89.4 N m, above the 23.7 N m motor limit, inside the lock limit.
-    assert tau[RR_HIP] == pytest.approx(89.4)
+    # Locked hip: 300 (0.3 - 0) + 2 (0 - 0.2) = 89.6 N m, above the 23.7 N m motor limit, inside the lock limit.
+    assert tau[RR_HIP] == pytest.approx(89.6)
     # A lock far away saturates at the lock limit.
     lock[RR_HIP] = 0.8
     *cmd, limit = apply_faults(*_command(), modes, lock)
