@@ -29,12 +29,13 @@ from sensor_msgs.msg import Imu, JointState
 from std_srvs.srv import Trigger
 
 from impaired_loco import robot_spec as spec
+from impaired_loco.command import JointTargets
 
 from go1_hw_bridge import settings
 from go1_hw_bridge.errors import BridgeError
 from go1_hw_bridge.loop import LoopConfig, LowLevelLoop, Transport, set_realtime_priority
 from go1_hw_bridge.safety import SafetyLayer
-from go1_hw_bridge.signals import JointTargets, RobotState
+from go1_hw_bridge.signals import RobotState
 from go1_hw_bridge.supervisor import REQUESTS, Mode, Supervisor
 from go1_hw_bridge.transport_can import SPECIAL_REQUESTS, MitCanTransport, bus_load
 from go1_hw_bridge.transport_udp import SdkUdpTransport

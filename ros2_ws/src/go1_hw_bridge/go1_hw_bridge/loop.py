@@ -31,9 +31,10 @@ from typing import Protocol
 import numpy as np
 
 from impaired_loco import robot_spec as spec
+from impaired_loco.command import JointTargets
 
 from go1_hw_bridge.errors import TransientError
-from go1_hw_bridge.signals import JointTargets, RobotState
+from go1_hw_bridge.signals import RobotState
 from go1_hw_bridge.supervisor import Supervisor
 
 

@@ -24,8 +24,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from impaired_loco import robot_spec as spec
+from impaired_loco.command import JointTargets
 
-from go1_hw_bridge.signals import JointTargets, RobotState
+from go1_hw_bridge.signals import RobotState
 
 WATT_LIMIT: float = 1000.0  # SDK Safety::WattLimit; the limit is WATT_LIMIT * factor / 10
 POWER_COUNT_MAX: int = 10  # SDK Wcount saturates here

@@ -1,7 +1,8 @@
 """What crosses the bridge's layers every cycle: joint targets going out, robot state coming in. No ROS.
 
 Arrays are (12,) in robot order (impaired_loco.robot_spec: the SDK motor order), in joint units (rad, rad/s,
-N m). Transports convert to their wire format; everything above them sees only these two types.
+N m). Transports convert to their wire format; everything above them sees only these two types. The targets
+type is the stack's one JointTargets (impaired_loco.command), re-exported here for the bridge's tests.
 """
 
 from __future__ import annotations
@@ -11,49 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from impaired_loco import robot_spec as spec
+from impaired_loco.command import JointTargets
 
-_FIELDS: tuple[str, ...] = ("q", "dq", "kp", "kd", "tau")
-
-
-@dataclass(frozen=True)
-class JointTargets:
-    """One low-level command: the motor board applies tau = kp (q - q_meas) + kd (dq - dq_meas) + tau."""
-
-    q: np.ndarray
-    dq: np.ndarray
-    kp: np.ndarray
-    kd: np.ndarray
-    tau: np.ndarray
-
-    @classmethod
-    def damping(cls, q_hold: np.ndarray | None = None) -> "JointTargets":
-        """Damping: kp 0, kd DAMPING_KD, no feed-forward; the robot sinks slowly. `q_hold` only fills the
-        (unused, kp = 0) position field, so that logs show where the joints were."""
-        zeros = np.zeros(spec.NUM_JOINTS)
-        q = zeros if q_hold is None else np.asarray(q_hold, dtype=np.float64).copy()
-        return cls(q, zeros, zeros, np.full(spec.NUM_JOINTS, spec.DAMPING_KD), zeros)
-
-    @classmethod
-    def from_arrays(cls, q, dq, kp, kd, tau) -> "JointTargets":
-        """Copies of array-likes (a ROS message's sequences) as float64 arrays; not validated (see `problem`)."""
-        return cls(*(np.array(v, dtype=np.float64) for v in (q, dq, kp, kd, tau)))
-
-    def problem(self) -> str | None:
-        """None when the command can be used, else why not (wrong length, NaN/inf, negative gains)."""
-        for name in _FIELDS:
-            value = getattr(self, name)
-            if value.shape != (spec.NUM_JOINTS,):
-                return f"{name} has shape {value.shape}, expected ({spec.NUM_JOINTS},)"
-            if not np.all(np.isfinite(value)):
-                bad = int(np.flatnonzero(~np.isfinite(value))[0])
-                return f"{name}[{spec.JOINT_SHORT_NAMES[bad]}] is {value[bad]}"
-        for name in ("kp", "kd"):
-            value = getattr(self, name)
-            if np.any(value < 0.0):
-                bad = int(np.flatnonzero(value < 0.0)[0])
-                return f"{name}[{spec.JOINT_SHORT_NAMES[bad]}] is negative ({value[bad]})"
-        return None
+__all__ = ["JointTargets", "RobotState"]
 
 
 @dataclass(frozen=True)

@@ -32,10 +32,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from impaired_loco import robot_spec as spec
+from impaired_loco.command import JointTargets
 from impaired_loco.faults import FaultMode, apply_faults, describe_faults, validate_fault_arrays
 
 from go1_hw_bridge.safety import SafetyLayer
-from go1_hw_bridge.signals import JointTargets, RobotState
+from go1_hw_bridge.signals import RobotState
 
 
 class Mode(enum.Enum):

@@ -31,6 +31,7 @@ import can
 import numpy as np
 
 from impaired_loco import robot_spec as spec
+from impaired_loco.command import JointTargets
 
 from go1_hw_bridge.errors import ConfigError, ProtocolError, TransportOpenError
 from go1_hw_bridge.mit_protocol import (
@@ -43,7 +44,7 @@ from go1_hw_bridge.mit_protocol import (
     pack_command,
     unpack_reply,
 )
-from go1_hw_bridge.signals import JointTargets, RobotState
+from go1_hw_bridge.signals import RobotState
 
 N = spec.NUM_JOINTS
 COMMAND_FRAME_BITS: int = 130  # 8 data bytes, standard id, with typical bit stuffing

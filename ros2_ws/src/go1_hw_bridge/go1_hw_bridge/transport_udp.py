@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from impaired_loco import robot_spec as spec
+from impaired_loco.command import JointTargets
 
 from go1_hw_bridge.errors import (
     BadCrcError,
@@ -37,7 +38,7 @@ from go1_hw_bridge.errors import (
     TransportOpenError,
 )
 from go1_hw_bridge.go1_protocol import LEVEL_LOW, MODE_SERVO
-from go1_hw_bridge.signals import JointTargets, RobotState
+from go1_hw_bridge.signals import RobotState
 
 RECV_OK, RECV_NOTHING, RECV_CRC = 0, -1, -3  # UDP::Recv() return codes (-2 is a timeout, blocking mode only)
 TICK_RESYNC: int = 50  # consecutive "older" ticks after which the robot is taken to have restarted its counter

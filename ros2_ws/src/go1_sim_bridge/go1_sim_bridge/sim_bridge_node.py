@@ -41,10 +41,11 @@ from rosgraph_msgs.msg import Clock as ClockMsg  # noqa: E402
 from sensor_msgs.msg import Imu, JointState  # noqa: E402
 
 from impaired_loco import robot_spec as spec  # noqa: E402
+from impaired_loco.command import JointTargets  # noqa: E402
 from impaired_loco.faults import describe_faults  # noqa: E402
 
 from go1_sim_bridge.settings import SimBridgeConfig  # noqa: E402
-from go1_sim_bridge.simulator import Go1Simulator, JointTargets, PhysicsLoop, RtfMeter, SimState  # noqa: E402
+from go1_sim_bridge.simulator import Go1Simulator, PhysicsLoop, RtfMeter, SimState  # noqa: E402
 from go1_sim_bridge.video import ROBOT_GEOM_GROUP, VideoRecorder  # noqa: E402
 
 # QoS of docs/INTERFACES.md.
@@ -152,11 +153,7 @@ class SimBridgeNode(Node):
 
     # --- inputs -------------------------------------------------------------------------------------------
     def _on_command(self, msg: JointCommand) -> None:
-        targets = JointTargets(
-            np.array(msg.q, dtype=np.float64), np.array(msg.dq, dtype=np.float64),
-            np.array(msg.kp, dtype=np.float64), np.array(msg.kd, dtype=np.float64),
-            np.array(msg.tau, dtype=np.float64),
-        )
+        targets = JointTargets.from_arrays(msg.q, msg.dq, msg.kp, msg.kd, msg.tau)
         problem = self.loop.submit(targets)
         if problem is not None and problem != self._command_problem:
             self.get_logger().error(f"refused /joint_commands: {problem}; motors in damping until a valid one")

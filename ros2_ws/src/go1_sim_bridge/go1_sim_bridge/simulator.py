@@ -28,6 +28,7 @@ import numpy as np
 
 from impaired_loco import model as go1
 from impaired_loco import robot_spec as spec
+from impaired_loco.command import JointTargets
 from impaired_loco.faults import FaultMode, apply_faults, validate_fault_arrays
 
 INITIAL_POSES: tuple[str, ...] = ("standing", "lying")
@@ -40,35 +41,6 @@ DIVERGENCE_WARNINGS: tuple[int, ...] = (
     mujoco.mjtWarning.mjWARN_BADQVEL,
     mujoco.mjtWarning.mjWARN_BADQACC,
 )
-
-
-@dataclass(frozen=True)
-class JointTargets:
-    """One low-level command (JointCommand fields), arrays (12,) in robot order."""
-
-    q: np.ndarray
-    dq: np.ndarray
-    kp: np.ndarray
-    kd: np.ndarray
-    tau: np.ndarray
-
-    @classmethod
-    def damping(cls) -> "JointTargets":
-        """Damping mode: no stiffness, kd = DAMPING_KD, no feed-forward; the robot sinks slowly."""
-        zeros = np.zeros(spec.NUM_JOINTS)
-        return cls(zeros, zeros, zeros, np.full(spec.NUM_JOINTS, spec.DAMPING_KD), zeros)
-
-    def check(self) -> str | None:
-        """None when the command is usable, else why not (wrong length, NaN/Inf, negative gains)."""
-        for name in ("q", "dq", "kp", "kd", "tau"):
-            value = getattr(self, name)
-            if value.shape != (spec.NUM_JOINTS,):
-                return f"{name} has {value.size} entries, expected {spec.NUM_JOINTS}"
-            if not np.all(np.isfinite(value)):
-                return f"{name} contains NaN or Inf"
-        if np.any(self.kp < 0.0) or np.any(self.kd < 0.0):
-            return "kp and kd must be >= 0"
-        return None
 
 
 @dataclass(frozen=True)
@@ -170,7 +142,7 @@ class Go1Simulator:
         A refused command also drops the previous one: the robot goes to damping rather than holding a command
         whose successor was garbage.
         """
-        problem = targets.check()
+        problem = targets.problem()
         with self._lock:
             if problem is not None:
                 self._command, self._command_time = None, -math.inf
@@ -383,7 +355,7 @@ class PhysicsLoop:
         """Hand a command to the simulator; in lock-step also queue its CONTROL_DECIMATION steps."""
         if not self.lockstep:
             return self.sim.set_command(targets)
-        problem = targets.check()
+        problem = targets.problem()
         if problem is None:
             with self._wake:
                 self._pending.append(targets)

@@ -24,6 +24,7 @@ from typing import Protocol
 import numpy as np
 
 from impaired_loco import robot_spec as spec
+from impaired_loco.command import JointTargets
 from impaired_loco.observation import OBS_DIM, ObservationPipeline, action_to_target, projected_gravity
 
 
@@ -101,36 +102,6 @@ def warm_up(actor: Actor, history_length: int, calls: int = 5) -> None:
     obs, history = np.zeros(OBS_DIM, dtype=np.float32), np.zeros((history_length, OBS_DIM), dtype=np.float32)
     for _ in range(calls):
         actor.act(obs, history)
-
-
-@dataclass(frozen=True)
-class JointTargets:
-    """One low-level command, robot order (the fields of impaired_loco_interfaces/JointCommand)."""
-
-    q: np.ndarray
-    dq: np.ndarray
-    kp: np.ndarray
-    kd: np.ndarray
-    tau: np.ndarray
-
-
-def _uniform(q: np.ndarray, kp: float | np.ndarray, kd: float | np.ndarray) -> JointTargets:
-    zeros = np.zeros(spec.NUM_JOINTS)
-    return JointTargets(
-        q=np.asarray(q, dtype=np.float64).copy(), dq=zeros.copy(),
-        kp=np.broadcast_to(np.asarray(kp, dtype=np.float64), (spec.NUM_JOINTS,)).copy(),
-        kd=np.broadcast_to(np.asarray(kd, dtype=np.float64), (spec.NUM_JOINTS,)).copy(), tau=zeros.copy(),
-    )
-
-
-def passive_command(q: np.ndarray) -> JointTargets:
-    """No torque: kp = kd = tau = 0 (q carries the measured pose; it has no effect with kp = 0)."""
-    return _uniform(q, 0.0, 0.0)
-
-
-def damping_command(q: np.ndarray) -> JointTargets:
-    """Pure joint damping: kp = 0, kd = DAMPING_KD, tau = 0."""
-    return _uniform(q, 0.0, spec.DAMPING_KD)
 
 
 @dataclass(frozen=True)
@@ -411,10 +382,10 @@ class Controller:
 
     def _fixed_command(self, now: float) -> JointTargets:
         if self.mode is Mode.STAND_UP:
-            return _uniform(self._ramp.target(now - self._mode_since), spec.STAND_KP, spec.STAND_KD)
+            return JointTargets.hold(self._ramp.target(now - self._mode_since), spec.STAND_KP, spec.STAND_KD)
         if self.mode is Mode.DAMPING:
-            return damping_command(self._last_q)
-        return passive_command(self._last_q)
+            return JointTargets.damping(self._last_q)
+        return JointTargets.passive(self._last_q)
 
     def _result(self, command: JointTargets, sensors: Sensors, **extra) -> StepResult:
         events, self._pending_events = tuple(self._pending_events), []
