@@ -174,3 +174,25 @@ def test_evaluation_covers_all_conditions_and_writes_table(tmp_path):
     evaluate.write_markdown([result], tmp_path / "EVAL.md", plots)
     assert all(p.stat().st_size > 0 for p in plots)
     assert "FL_calf zero_torque" in (tmp_path / "EVAL.md").read_text()
+
+
+def test_sigterm_saves_a_checkpoint_and_the_bundle(tmp_path):
+    import signal
+    import time
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "impaired_loco.train.cli", "train", "--no-progress", "--name", "term", "--num-envs", "8",
+         "--iterations", "100000", "--checkpoint-interval", "100000", "--log-dir", str(tmp_path)],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+    )
+    events = tmp_path / "term"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not list(events.glob("events.out.tfevents*")):
+        time.sleep(0.2)
+    time.sleep(3.0)  # a few iterations, none of them a checkpoint
+    proc.send_signal(signal.SIGTERM)
+    out, _ = proc.communicate(timeout=120)
+    assert proc.returncode == 130, out[-2000:]
+    assert "interrupted at iteration" in out
+    assert (events / "latest.pt").is_file()
+    policy_bundle.PolicyBundle.load(events / "bundle")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from pathlib import Path
 
@@ -26,6 +27,10 @@ def _train_config(args: argparse.Namespace) -> runner_mod.TrainConfig:
     return cfg
 
 
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
 def cmd_train(args: argparse.Namespace) -> int:
     cfg = _train_config(args)
     torch.set_num_threads(2)
@@ -41,7 +46,12 @@ def cmd_train(args: argparse.Namespace) -> int:
     if remaining <= 0:
         print(f"nothing to do: run is at iteration {run.iteration} of {cfg.iterations}")
         return 0
-    stats = run.train(remaining, progress=not args.no_progress)
+    # SIGTERM (e.g. from a job scheduler) saves a checkpoint like Ctrl-C does.
+    signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        stats = run.train(remaining, progress=not args.no_progress)
+    except KeyboardInterrupt:
+        return 130
     bundle = run.export(run.run_dir / "bundle")
     print(f"done: iteration {run.iteration}, {run.total_steps} env steps in {run.wall_time:.0f} s; bundle {bundle}")
     if args.smoke:
@@ -76,7 +86,7 @@ def cmd_export(args: argparse.Namespace) -> int:
     run.ac.load_state_dict(ckpt["model"])
     run.iteration, run.total_steps, run.wall_time = ckpt["iteration"], ckpt["total_steps"], ckpt["wall_time"]
     run.curriculum.load_state_dict(ckpt["curriculum"])
-    print(run.export(args.out))
+    print(run.export(args.out, description=args.description))
     return 0
 
 
@@ -102,6 +112,7 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument("checkpoint", type=Path)
     exp.add_argument("out", type=Path, help="bundle directory, e.g. policies/go1_fault_aware")
     exp.add_argument("--name", help="bundle name (default: the run name)")
+    exp.add_argument("--description", help="what the bundle is, written into its metadata")
     exp.set_defaults(func=cmd_export)
     return parser
 

@@ -103,13 +103,13 @@ class Runner:
         torch.set_rng_state(ckpt["torch_rng"])
         self.env.rng.bit_generator.state = ckpt["env_rng"]
 
-    def export(self, out_dir: Path) -> Path:
+    def export(self, out_dir: Path, description: str | None = None) -> Path:
         return export.export_bundle(
             self.ac.deployed(), out_dir, name=self.cfg.name,
             command_ranges=[list(r) for r in self.cfg.env.command_ranges],
             training={**config_dict(self.cfg), "iteration": self.iteration, "env_steps": self.total_steps,
                       "wall_time_s": round(self.wall_time, 1), "curriculum_level": self.curriculum.level},
-            description=f"Go1 velocity policy, variant '{self.cfg.variant}'",
+            description=description or f"Go1 velocity policy, variant '{self.cfg.variant}'",
         )
 
     # ------------------------------------------------------------------ loop
@@ -161,6 +161,20 @@ class Runner:
         (self.run_dir / "config.json").write_text(json.dumps(config_dict(self.cfg), indent=2))
         end = self.iteration + iterations
         bar = tqdm(total=iterations, disable=not progress, desc=self.cfg.name, unit="it")
+        try:
+            stats = self._train_loop(end, writer, bar)
+        except KeyboardInterrupt:
+            # Ctrl-C or SIGTERM: keep what was learned since the last checkpoint.
+            self.save(self.run_dir / "latest.pt")
+            self.export(self.run_dir / "bundle")
+            tqdm.write(f"interrupted at iteration {self.iteration}: saved {self.run_dir / 'latest.pt'} and the bundle")
+            raise
+        finally:
+            bar.close()
+            writer.close()
+        return stats
+
+    def _train_loop(self, end: int, writer: SummaryWriter, bar: tqdm) -> dict[str, float]:
         stats: dict[str, float] = {}
         steps_per_iter = self.env.num_envs * self.cfg.ppo.num_steps_per_env
         while self.iteration < end:
@@ -206,8 +220,6 @@ class Runner:
                 self.save(self.run_dir / "latest.pt")
                 self.save(self.run_dir / f"model_{self.iteration}.pt")
                 self.export(self.run_dir / "bundle")
-        bar.close()
-        writer.close()
         return stats
 
 
