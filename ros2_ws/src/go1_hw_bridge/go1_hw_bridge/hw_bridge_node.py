@@ -56,6 +56,7 @@ JITTER_TARGET = 0.0005  # s, period jitter p99 above which /diagnostics warns
 BUS_LOAD_WARN = 0.8  # fraction of a CAN bus's bandwidth
 IMU_FRAME = "imu"
 GIL_SWITCH_INTERVAL = 0.0001  # s
+LOOP_STOP_TIMEOUT = 5.0  # s for the loop thread to send its shutdown damping and end (~20 ms when not loaded)
 # Counters that grow in normal operation (an express cycle often runs before the robot's reply is in).
 NORMAL_COUNTERS = frozenset({"cycles_without_state", "cycles", "express_cycles"})
 UNITLESS_TIMING = frozenset({"rate_hz", "overruns", "skipped_cycles", "cpu_fraction"})  # the rest are seconds
@@ -276,8 +277,14 @@ class HwBridgeNode(Node):
         self._diag_pub.publish(array)
 
     def close(self) -> None:
-        """Stop the loop (it sends damping as it goes), then the transport."""
-        self.loop.stop()
+        """Stop the loop (it sends damping as it goes), then the transport, once the loop thread has ended: closed
+        under a loop still sending its damping, the bus or socket would fail it (a loaded machine can hold the
+        thread past a short join)."""
+        self.loop.stop(LOOP_STOP_TIMEOUT)
+        if self.loop.alive:
+            self.get_logger().error(
+                f"the low-level loop did not stop within {LOOP_STOP_TIMEOUT:g} s: transport left open")
+            return
         self.transport.close()
 
 
