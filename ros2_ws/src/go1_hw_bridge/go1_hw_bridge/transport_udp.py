@@ -7,7 +7,8 @@ bridge's JointTargets/RobotState, and turns its return codes into counted errors
 What the SDK lets us see of bad input (measured against the binding, see test_transport_udp.py):
 * `Recv()` returns 0 for a valid packet, -1 when nothing arrived, and also -1 for wrong head bytes (FE EF);
   -3 for a CRC mismatch, which is also what a truncated datagram gives (the CRC is checked over 807 bytes).
-  Several queued packets are consumed by one call; the newest wins.
+  Several queued packets are consumed by one call; the newest wins (the others are neither used nor counted: a
+  bad packet followed by another before the next cycle's read does not show in the counters).
 * An oversized datagram is cut to 807 bytes by `recv`: it passes if those bytes are a valid LowState.
 * It neither checks values nor order: NaN/inf and older-than-seen packets (delayed, reordered) are caught
   here, with the robot's `tick` counter (wrap-around safe; a robot that restarts its counter is followed after

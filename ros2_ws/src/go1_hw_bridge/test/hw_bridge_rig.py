@@ -3,26 +3,33 @@
 The fake Go1 is the robot side written with this package's codec (go1_protocol); the bridge under test talks
 to it through the official SDK. It records every LowCmd with its arrival time, so tests can see exactly what
 the bridge sent and when.
+
+These tests run beside training jobs on two cores: they wait for what they expect (with deadlines of seconds)
+instead of sleeping a fixed time and reading once, and the rig measures what the bridge did, not when the test
+process got round to looking (kernel receive timestamps, diagnostics scanned in order, deep counting queues).
 """
 
 from __future__ import annotations
 
+import bisect
 import os
 import random
 import signal
 import socket
+import struct
 import subprocess
 import sys
 import threading
 import time
-from collections import Counter, deque
+from collections import Counter, defaultdict, deque
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
 from impaired_loco import robot_spec as spec
@@ -32,6 +39,16 @@ from go1_hw_bridge.errors import ProtocolError
 
 N = spec.NUM_JOINTS
 HERE = Path(__file__).resolve().parent
+# Linux's SO_TIMESTAMPNS (asm-generic value, x86_64 and arm64; Python's socket module does not export it): each
+# datagram carries the CLOCK_REALTIME time the kernel queued it.
+SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)
+_TIMESPEC = struct.Struct("@qq")
+# The fake Go1 shares this process's GIL with the probe's executor thread. At the default switch interval (5 ms)
+# it waits up to 5 ms for the GIL after each datagram, misses the bridge's 2 ms cycles and answers in bursts
+# (measured under load: a third of the bridge's cycles found no state). The bridge sets 0.1 ms for the same reason.
+FAKE_SWITCH_INTERVAL = 0.0001  # s
+# After an injected packet the fake leaves this many LowCmds unanswered (see FakeGo1._let_the_bridge_read_it).
+INJECT_HOLD = 2
 
 
 def ros_env(domain: int) -> dict[str, str]:
@@ -46,12 +63,17 @@ def random_domain() -> int:
 
 class FakeGo1(threading.Thread):
     """Answers each LowCmd with a LowState of `q`, `dq`, `tau_est`, `quaternion`; `replying` False drops them;
-    packets put in `inject` are sent instead of the next replies."""
+    packets put in `inject` are sent instead of the next replies, each one alone (nothing else reaches the bridge
+    before it has read it: see `_let_the_bridge_read_it`).
+
+    `commands` holds (arrival time, command): the time the kernel queued the datagram, on time.monotonic()'s clock,
+    not the time this thread read it (on a loaded machine it can be tens of milliseconds behind)."""
 
     def __init__(self, port: int) -> None:
         super().__init__(daemon=True)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", port))
+        self.sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
         self.sock.settimeout(0.05)
         self.q = spec.DEFAULT_JOINT_POS.copy()
         self.dq = np.zeros(N)
@@ -62,7 +84,14 @@ class FakeGo1(threading.Thread):
         self.commands: deque[tuple[float, p.MotorCommands]] = deque(maxlen=50_000)
         self.counters: Counter[str] = Counter()
         self.tick = 0
+        self._hold = 0
+        self._switch_interval: float | None = None
         self._halt = threading.Event()
+
+    def start(self) -> None:
+        self._switch_interval = sys.getswitchinterval()
+        sys.setswitchinterval(FAKE_SWITCH_INTERVAL)  # restored by close()
+        super().start()
 
     def state_packet(self) -> bytes:
         pad = np.zeros(20 - N)
@@ -74,21 +103,63 @@ class FakeGo1(threading.Thread):
             foot_force_est=np.full(4, 31.0), tick=self.tick,
         ))
 
+    def _read(self) -> tuple[bytes, tuple, float]:
+        """One datagram, its sender and its arrival time (monotonic clock); raises socket.timeout/OSError."""
+        packet, ancillary, _, peer = self.sock.recvmsg(4096, socket.CMSG_SPACE(_TIMESPEC.size))
+        now, now_ns = time.monotonic(), time.time_ns()
+        arrival = now
+        for level, kind, data in ancillary:
+            if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS and len(data) >= _TIMESPEC.size:
+                sec, nsec = _TIMESPEC.unpack_from(data)
+                arrival = now - max(now_ns - (sec * 1_000_000_000 + nsec), 0) * 1e-9
+        return packet, peer, arrival
+
+    def _record(self, packet: bytes, arrival: float) -> bool:
+        try:
+            self.commands.append((arrival, p.decode_low_cmd(packet)))
+        except ProtocolError as err:
+            self.counters[err.counter] += 1
+            return False
+        self.tick += 2
+        return True
+
     def run(self) -> None:
         while not self._halt.is_set():
             try:
-                packet, peer = self.sock.recvfrom(4096)
+                packet, peer, arrival = self._read()
             except (socket.timeout, OSError):
                 continue
-            t = time.monotonic()
-            try:
-                self.commands.append((t, p.decode_low_cmd(packet)))
-            except ProtocolError as err:
-                self.counters[err.counter] += 1
+            if not self._record(packet, arrival) or not self.replying:
                 continue
-            self.tick += 2
-            if self.replying:
-                self.sock.sendto(self.inject.popleft() if self.inject else self.state_packet(), peer)
+            if self._hold:
+                self._hold -= 1
+            elif self.inject:
+                self.sock.sendto(self.inject.popleft(), peer)
+                self._let_the_bridge_read_it()
+            else:
+                self.sock.sendto(self.state_packet(), peer)
+
+    def _let_the_bridge_read_it(self) -> None:
+        """Keep every other reply back until the bridge has read the packet just sent.
+
+        The SDK's Recv() consumes every datagram queued and reports only the newest: a reply that follows an
+        injected packet before the bridge's next read hides it from the bridge's counters (under load this fake
+        answers in bursts, and bad_crc came out 5 instead of 6). The bridge reads at the start of each cycle and
+        sends after, so the second LowCmd it sends after this packet comes from a cycle that read it. LowCmds
+        queued here now were sent before it: drain them (recorded, unanswered), then leave the next INJECT_HOLD
+        unanswered (one more than needed, for loopback delivery). Exact without /joint_commands: an express cycle
+        sends without reading.
+        """
+        self.sock.settimeout(0.0)
+        try:
+            while True:
+                packet, _, arrival = self._read()
+                self._record(packet, arrival)
+        except OSError:  # BlockingIOError: drained
+            pass
+        finally:
+            self.sock.settimeout(0.05)
+        self._hold = INJECT_HOLD
 
     def wait_for_commands(self, timeout: float = 20.0) -> None:
         start = time.monotonic()
@@ -98,16 +169,51 @@ class FakeGo1(threading.Thread):
             time.sleep(0.05)
 
     def since(self, t0: float) -> list[tuple[float, p.MotorCommands]]:
-        return [(t, c) for t, c in list(self.commands) if t >= t0]
+        """The LowCmds read so far that arrived at or after `t0`."""
+        commands = list(self.commands)
+        return commands[bisect.bisect_left(commands, t0, key=lambda tc: tc[0]):]
+
+    def wait_until(self, t: float, timeout: float = 10.0) -> None:
+        """Until this fake has read the LowCmds that arrived up to `t` (one that arrived at or after it)."""
+        deadline = time.monotonic() + timeout
+        while not self.commands or self.commands[-1][0] < t:
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"no LowCmd read that arrived after t={t:.3f} within {timeout} s")
+            time.sleep(0.01)
+
+    def first_since(self, t0: float, predicate: Callable[[p.MotorCommands], bool],
+                    timeout: float = 10.0) -> float:
+        """Arrival time of the first LowCmd at or after `t0` for which `predicate` holds, waiting for it."""
+        deadline = time.monotonic() + timeout
+        while True:
+            hit = next((t for t, c in self.since(t0) if predicate(c)), None)
+            if hit is not None:
+                return hit
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"no such LowCmd within {timeout} s ({len(self.since(t0))} read since t0)")
+            time.sleep(0.01)
 
     def close(self) -> None:
         self._halt.set()
-        self.join(2.0)
+        self.join(10.0)  # the thread stops (within its 50 ms socket timeout) before its socket closes
         self.sock.close()
+        if self._switch_interval is not None:
+            sys.setswitchinterval(self._switch_interval)
 
 
 def is_damping(cmd: p.MotorCommands) -> bool:
     return bool(np.all(cmd.kp[:N] == 0.0) and np.all(cmd.kd[:N] == spec.DAMPING_KD) and np.all(cmd.tau[:N] == 0.0))
+
+
+# The probe's counting subscriptions: best effort like the publishers (docs/INTERFACES.md), but a deep reader
+# queue, so that what they count is what the bridge published, not what this process, stalled for a few tens of
+# milliseconds by the training run, managed to take before the sensor-data queue (5) overflowed.
+COUNT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000, reliability=ReliabilityPolicy.BEST_EFFORT,
+                       durability=DurabilityPolicy.VOLATILE)
+
+
+def stamp_s(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
 
 
 class Probe:
@@ -124,6 +230,7 @@ class Probe:
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self.diagnostics.append, 10)
         self.counts: Counter[str] = Counter()
         self.latest: dict[str, object] = {}
+        self.stamps: defaultdict[str, deque[float]] = defaultdict(lambda: deque(maxlen=100_000))
         self._clients: dict[str, object] = {}
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
@@ -135,11 +242,27 @@ class Probe:
             pass
 
     def count(self, msg_type, topic: str) -> None:
+        """Count `topic`'s messages, keep the latest and (stamped messages) the header stamps (s)."""
         def store(msg) -> None:
             self.counts[topic] += 1
             self.latest[topic] = msg
+            if hasattr(msg, "header"):
+                self.stamps[topic].append(stamp_s(msg.header.stamp))
 
-        self.node.create_subscription(msg_type, topic, store, qos_profile_sensor_data)
+        self.node.create_subscription(msg_type, topic, store, COUNT_QOS)
+
+    def stamped_between(self, topic: str, start: float, end: float) -> int:
+        """Messages of `topic` received so far whose header stamp is in (start, end]."""
+        return sum(1 for t in list(self.stamps[topic]) if start < t <= end)
+
+    def wait_for_stamp(self, topic: str, t: float, timeout: float = 10.0) -> None:
+        """Until a message of `topic` stamped after `t` has been received (the ones before it are in, but for
+        reordering, which a best-effort topic on one host does not do)."""
+        deadline = time.monotonic() + timeout
+        while not self.stamps[topic] or self.stamps[topic][-1] <= t:
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"no {topic} stamped after {t:.3f} within {timeout} s")
+            time.sleep(0.02)
 
     def call(self, service: str, timeout: float = 30.0) -> Trigger.Response:
         client = self._clients.get(service)
@@ -158,17 +281,46 @@ class Probe:
             time.sleep(0.01)
         return future.result()
 
+    def diagnostics_seen(self) -> int:
+        """A mark for `wait_bridge_status(after=...)`: the diagnostics received so far."""
+        return len(self.diagnostics)
+
+    def bridge_statuses(self, after: int, upto: int | None = None) -> list[tuple[float, int, str, dict[str, str]]]:
+        """(stamp, level, message, values) of each hw_bridge status received after mark `after` (up to mark
+        `upto`), in order."""
+        out = []
+        for array in self.diagnostics[after:upto]:
+            for status in array.status:
+                if status.name == "hw_bridge":
+                    out.append((stamp_s(array.header.stamp), status.level, status.message,
+                                {kv.key: kv.value for kv in status.values}))
+        return out
+
+    def wait_bridge_status(
+        self, predicate: Callable[[int, str, dict[str, str]], bool], timeout: float = 10.0, after: int | None = None,
+    ) -> tuple[int, str, dict[str, str]]:
+        """(level, message, values) of the first hw_bridge status after mark `after` (default: now) for which
+        `predicate(level, message, values)` holds. Every status is looked at, in order (they come at 1 Hz), so
+        the one returned is the first that shows the condition."""
+        seen = self.diagnostics_seen() if after is None else after
+        deadline, last = time.monotonic() + timeout, None
+        while True:
+            mark = self.diagnostics_seen()
+            for _, level, message, values in self.bridge_statuses(seen, mark):
+                last = (level, message, values)
+                if predicate(level, message, values):
+                    return last
+            seen = mark
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"no hw_bridge status as expected within {timeout} s; last: {last}")
+            time.sleep(0.05)
+
     def bridge_status(self, timeout: float = 5.0) -> tuple[int, str, dict[str, str]]:
         """(level, message, values) of the next hw_bridge diagnostics to arrive (they come at 1 Hz)."""
-        start, seen = time.monotonic(), len(self.diagnostics)
-        while time.monotonic() - start < timeout:
-            for array in self.diagnostics[seen:]:
-                for status in array.status:
-                    if status.name == "hw_bridge":
-                        return status.level, status.message, {kv.key: kv.value for kv in status.values}
-            seen = len(self.diagnostics)
-            time.sleep(0.05)
-        raise TimeoutError("no hw_bridge diagnostics")
+        try:
+            return self.wait_bridge_status(lambda *_: True, timeout)
+        except TimeoutError:
+            raise TimeoutError("no hw_bridge diagnostics") from None
 
     def close(self) -> None:
         self.executor.shutdown()

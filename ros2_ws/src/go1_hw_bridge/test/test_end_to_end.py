@@ -141,13 +141,18 @@ def test_sigkill_of_the_policy_node_damps_within_100_ms(random_bundle, udp_ports
         time.sleep(1.5)
         wait_for(probe, "/hw_bridge/enable_commands", timeout=30.0)
         time.sleep(0.5)
+        fake.wait_until(time.monotonic())  # the fake Go1 has read what the bridge sent up to now
         assert not is_damping(fake.commands[-1][1])
         t_kill = time.monotonic()
         os.kill(policy.pid, signal.SIGKILL)
-        time.sleep(0.5)
-        t_damp = next(t for t, c in fake.since(t_kill) if is_damping(c))
+        # Times are the LowCmds' arrival at the fake's socket (kernel timestamps), so a test process that the
+        # loaded machine stalls reads them late but measures them right; and it waits for them, with a deadline.
+        t_damp = fake.first_since(t_kill, is_damping, timeout=10.0)
         print(f"damping {1e3 * (t_damp - t_kill):.1f} ms after SIGKILL of policy_node")
         assert t_damp - t_kill <= 0.100 + 0.005  # allowance: loop lateness on this loaded machine
+        # It was the kill: the bridge still sent the policy's commands when it came (not damping already).
+        assert any(not is_damping(c) for t, c in fake.since(t_kill) if t < t_damp)
+        fake.wait_until(t_damp + 0.5)  # half a second of what came after
         assert all(is_damping(c) for t, c in fake.since(t_damp))
         assert np.all(np.isfinite(fake.commands[-1][1].q[: spec.NUM_JOINTS]))
     finally:

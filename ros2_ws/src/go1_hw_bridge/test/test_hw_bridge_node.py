@@ -89,32 +89,70 @@ def enable(probe) -> None:
         time.sleep(0.2)
 
 
+# The rate test's window (s) and floors. The loop's requirement is 500 Hz; this machine shares two cores with a
+# training run, which takes cycles from it (counted as skipped; measured under load: 410-495 Hz over 5 s). A
+# floor of 400 Hz over 3 s allows that and fails a loop that runs at 250 Hz or skips every other cycle.
+RATE_WINDOW = 3.0
+LOOP_RATE_FLOOR = 400.0  # Hz
+# The fake Go1 answers each LowCmd at once, but it is a thread of this loaded test process: measured, its reply
+# missed the bridge's next read in up to 12 cycles in 100. A bridge that read or published only every other state
+# would be at 0.5.
+STATE_FRACTION_FLOOR = 0.7  # of the loop's cycles that read and publish a state
+STATE_TOPICS = ("/joint_states", "/imu/data", "/foot_contacts")
+
+
 def test_publishes_the_robot_state_and_starts_in_damping(rig):
     fake, probe, launch, _ = rig
     probe.count(JointState, "/joint_states")
     probe.count(Imu, "/imu/data")
     probe.count(FootContacts, "/foot_contacts")
     launch()
-    deadline = time.monotonic() + 10.0
-    while probe.counts["/joint_states"] == 0:  # discovery
-        assert time.monotonic() < deadline, "no /joint_states"
+    deadline = time.monotonic() + 20.0
+    while not all(probe.counts[topic] for topic in STATE_TOPICS):  # discovery
+        assert time.monotonic() < deadline, f"no state topics: {dict(probe.counts)}"
         time.sleep(0.1)
-    before = dict(probe.counts)
-    time.sleep(1.0)
-    rate = probe.counts["/joint_states"] - before.get("/joint_states", 0)
-    assert rate > 250, f"{rate} JointState messages in 1 s (500 expected; the machine is loaded)"
-    assert probe.counts["/imu/data"] > 250 and probe.counts["/foot_contacts"] > 250
+    # One window between two of the bridge's diagnostics (1 Hz), RATE_WINDOW s or more apart, for the loop's own
+    # cycle count and the messages stamped in it: what the bridge did, not what this loaded test process saw in
+    # a fixed sleep (a 1 s sleep here once counted 250 messages).
+    mark, deadline = probe.diagnostics_seen(), time.monotonic() + 20.0
+    while True:
+        statuses = probe.bridge_statuses(mark)
+        later = [st for st in statuses if st[0] >= statuses[0][0] + RATE_WINDOW] if statuses else []
+        if later:
+            break
+        assert time.monotonic() < deadline, f"{len(statuses)} hw_bridge statuses in 20 s"
+        time.sleep(0.1)
+    (t0, _, _, first), (t1, level, message, values) = statuses[0], later[0]
+    for topic in STATE_TOPICS:  # messages stamped before t1 may still be on their way to this process
+        probe.wait_for_stamp(topic, t1)
+    window = t1 - t0
+
+    def grew(key: str) -> int:
+        return round(float(values.get(key, 0)) - float(first.get(key, 0)))
+
+    cycles = grew("cycles")
+    read = cycles - grew("cycles_without_state")  # deadline cycles that read a LowState (all valid here)
+    published = {topic: probe.stamped_between(topic, t0, t1) for topic in STATE_TOPICS}
+    report = (f"over {window:.2f} s: loop {cycles / window:.0f} Hz ({grew('skipped_cycles')} cycles skipped), "
+              f"{read} states read, published {published}")
+    print(report)
+    # The loop, by its own count: 500 Hz less what the loaded machine takes from it.
+    assert cycles / window >= LOOP_RATE_FLOOR, report
+    assert float(values["rate_hz"]) >= LOOP_RATE_FLOOR, values["rate_hz"]  # its 5 s period statistics agree
+    for topic, n in published.items():
+        # Each state read is published once on each topic. Not exactly: the diagnostics read the counters and
+        # take their stamp a few Python statements apart, while the loop thread runs on (more under load).
+        assert abs(n - read) <= max(5, 0.03 * read), f"{topic}: {report}"
+        assert n >= STATE_FRACTION_FLOOR * cycles, f"{topic}: {report}"
     js = probe.latest["/joint_states"]
     assert tuple(js.name) == spec.JOINT_NAMES
     np.testing.assert_allclose(js.position, spec.DEFAULT_JOINT_POS, rtol=1e-6)
     feet = probe.latest["/foot_contacts"]
     assert list(feet.force) == [31.0] * 4 and list(feet.contact) == [True] * 4
     assert probe.latest["/imu/data"].header.frame_id == "imu"
-    level, message, values = probe.bridge_status()
     # OK, or WARN for period jitter alone: this machine shares its two cores with a training run.
     assert values["mode"] == "damping", message
     assert level == DiagnosticStatus.OK or message.startswith("damping; period"), message
-    assert float(values["rate_hz"]) > 400.0
     assert all(is_damping(c) for _, c in list(fake.commands))
 
 
@@ -192,21 +230,30 @@ def test_bad_and_missing_low_states_are_counted_and_end_in_damping(rig):
     nan = bytearray(good)
     nan[75 + 1: 75 + 5] = np.float32(np.nan).tobytes()
     nan[803:807] = p.packet_crc(bytes(nan)).to_bytes(4, "little")
+    mark = probe.diagnostics_seen()
     for packet in (bytes(corrupted), good[:700], good + bytes(100), bytes(old), bytes(nan)) * 3:
-        fake.inject.append(packet)
-    time.sleep(0.3)
-    level, message, values = probe.bridge_status()
-    assert int(values["bad_crc"]) == 6 and int(values["stale_state"]) == 3 and int(values["invalid_state"]) == 3
+        fake.inject.append(packet)  # the fake sends each alone, once the bridge has read the one before
+    expected = {"bad_crc": 6, "stale_state": 3, "invalid_state": 3}
+
+    def counted(values) -> dict[str, int]:
+        return {k: int(values.get(k, 0)) for k in expected}
+
+    # The first status that has them all (one at most a second after the last was read); then exactly these.
+    level, message, values = probe.wait_bridge_status(
+        lambda level, message, values: all(n >= expected[k] for k, n in counted(values).items()), after=mark)
+    assert counted(values) == expected, message
     assert level == DiagnosticStatus.WARN and values["mode"] == "hold", message  # a few bad packets: carry on
+    assert not fake.inject
+    mark = probe.diagnostics_seen()
     fake.replying = False  # the robot goes quiet
-    time.sleep(0.5)
-    level, message, values = probe.bridge_status()
-    assert level == DiagnosticStatus.ERROR and "no robot state" in message and values["mode"] == "damping"
+    level, message, values = probe.wait_bridge_status(lambda level, *_: level == DiagnosticStatus.ERROR, after=mark)
+    assert "no robot state" in message and values["mode"] == "damping", message
     assert int(values["state_timeouts"]) == 1
+    fake.wait_until(time.monotonic())  # the fake Go1 has read what the bridge sent up to now
     assert is_damping(fake.commands[-1][1])
+    mark = probe.diagnostics_seen()
     fake.replying = True
-    time.sleep(0.3)
-    assert probe.bridge_status()[0] != DiagnosticStatus.ERROR
+    probe.wait_bridge_status(lambda level, *_: level != DiagnosticStatus.ERROR, after=mark)
     assert probe.call("/hw_bridge/stand_up").success
 
 
@@ -247,7 +294,8 @@ def test_can_transport_node_in_process():
     bus = can.Bus(interface="virtual", channel=channel)
     emulator = MitMotorEmulator(bus, range(1, N + 1))
     stop_emulator = threading.Event()
-    threading.Thread(target=emulator.run, args=(stop_emulator,), daemon=True).start()
+    emulator_thread = threading.Thread(target=emulator.run, args=(stop_emulator,), daemon=True)
+    emulator_thread.start()
     overrides = [
         Parameter("transport", value="can"), Parameter("can.interface", value="virtual"),
         Parameter("can.channels", value=[channel]), Parameter("can.joint_bus", value=[0] * N),
@@ -281,5 +329,6 @@ def test_can_transport_node_in_process():
         node.close()
         node.destroy_node()
         stop_emulator.set()
+        emulator_thread.join(10.0)  # before its bus closes: a recv or reply on a closed bus raises in the thread
         bus.shutdown()
         probe.close()

@@ -60,6 +60,20 @@ def cycle(transport, targets, cycles=1, dt=0.002):
     return state
 
 
+def cycle_until(transport, targets, condition, min_cycles=1, timeout=10.0, dt=0.002):
+    """Cycle at least `min_cycles` times, then until `condition(state)` holds; the last state received.
+
+    The emulator is a thread of this process: on a loaded machine it answers milliseconds (or more) after the
+    frames went out, so what it did is waited for, with a deadline, not read after one fixed 2 ms sleep.
+    """
+    state = cycle(transport, targets, cycles=min_cycles, dt=dt)
+    deadline = time.monotonic() + timeout
+    while not condition(state):
+        assert time.monotonic() < deadline, f"not within {timeout} s; last state: {state}"
+        state = cycle(transport, targets, dt=dt) or state
+    return state
+
+
 def hold(q, kp=20.0, kd=1.0) -> JointTargets:
     return JointTargets(np.asarray(q, float), np.zeros(N), np.full(N, kp), np.full(N, kd), np.zeros(N))
 
@@ -76,12 +90,14 @@ def test_enter_motor_mode_then_pd_moves_the_joints(bench):
     transport, emulator, _ = bench
     cycle(transport, hold(np.zeros(N)))
     assert transport.request_special("enter_motor_mode")[0]
-    cycle(transport, hold(np.zeros(N)))
-    assert all(m.motor_mode for m in emulator.motors.values())
-    state = cycle(transport, hold(np.full(N, 0.5)), cycles=250)
+    # One send carries the request to every motor (the sends after it are ordinary commands, which do not).
+    cycle_until(transport, hold(np.zeros(N)), lambda _: all(m.motor_mode for m in emulator.motors.values()))
+    # The emulated load moves in real time: 250 cycles (0.5 s or more) settle it; more if the emulator lags.
+    state = cycle_until(transport, hold(np.full(N, 0.5)), lambda s: s is not None and np.allclose(s.q, 0.5, atol=0.05),
+                        min_cycles=250)
     np.testing.assert_allclose(state.q, 0.5, atol=0.05)
     assert transport.request_special("exit_motor_mode")[0]
-    cycle(transport, hold(np.zeros(N)))
+    cycle_until(transport, hold(np.zeros(N)), lambda _: not any(m.motor_mode for m in emulator.motors.values()))
     assert not any(m.motor_mode for m in emulator.motors.values())
 
 
