@@ -68,10 +68,12 @@ class GraphClient:
             pass
 
     def close(self) -> None:
+        # Stop and join the spin thread before destroying what it spins: destroying the node first let the
+        # thread trip over a dead handle and print a traceback at exit.
         self._executor.shutdown(timeout_sec=1.0)
+        self._thread.join(timeout=2.0)
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
-        self._thread.join(timeout=2.0)
 
     def __enter__(self) -> "GraphClient":
         return self
