@@ -371,10 +371,9 @@ class Go1MaskingEnv:
             b.command[resample] = self._sample_commands(int(resample.sum()))
         reset_ids = np.flatnonzero(done)
         level_at_step = self.level
+        # A reset env observes its new pose with the sensor readings of its last step (gyro, foot force) for
+        # this one observation; the next step's physics refreshes them.
         self.reset(reset_ids)
-        if len(reset_ids):
-            # A reset env's state is the home pose: bring its sensors up to date with one settle step.
-            b.state[unstable] = self._home
         self._obs = self._observe()
         extras = {
             "time_outs": torch.from_numpy(time_out & ~fell),
