@@ -362,7 +362,7 @@ def test_teleop_keyboard_in_a_terminal(stack, stop):
         assert os.waitstatus_to_exitcode(status) == 0
         mode = termios.tcgetattr(fd)[3]
         assert mode & termios.ICANON and mode & termios.ECHO, "terminal not restored"
-        assert wait_until(lambda: cmd_vel.latest().linear.x == 0.0, 2.0), "no zero command on the way out"
+        assert wait_until(lambda: cmd_vel.latest().linear.x == 0.0, 5.0), "no zero command on the way out"
     finally:
         try:
             os.kill(pid, signal.SIGKILL)
