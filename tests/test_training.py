@@ -13,7 +13,7 @@ from impaired_loco import robot_spec as spec
 from impaired_loco.faults import FaultMode
 from impaired_loco.train import rewards, scenarios
 from impaired_loco.train.env import EnvConfig, Go1MaskingEnv, restitution_to_damping_ratio
-from impaired_loco.train.export import export_random_bundle
+from impaired_loco.train.export import export_random_bundle, git_commit as export_git_commit
 from impaired_loco.train.ppo import compute_gae
 
 
@@ -151,6 +151,11 @@ def test_smoke_training_run_exports_a_working_bundle(tmp_path):
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "smoke ok" in proc.stdout
     assert (tmp_path / "smoke" / "latest.pt").is_file()
+    # The bundle names the code it was trained with, recorded when training started.
+    metadata = json.loads((tmp_path / "smoke" / "bundle" / "metadata.json").read_text())
+    segments = metadata["training"]["code_commits"]
+    assert [s["iteration"] for s in segments] == [0]
+    assert metadata["commit"] == segments[0]["commit"] == export_git_commit()
     resumed = subprocess.run(
         [sys.executable, "-m", "impaired_loco.train.cli", "train", "--smoke", "--no-progress", "--name", "smoke",
          "--log-dir", str(tmp_path), "--resume"],

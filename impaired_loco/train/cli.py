@@ -86,6 +86,7 @@ def cmd_export(args: argparse.Namespace) -> int:
     run.ac.load_state_dict(ckpt["model"])
     run.iteration, run.total_steps, run.wall_time = ckpt["iteration"], ckpt["total_steps"], ckpt["wall_time"]
     run.curriculum.load_state_dict(ckpt["curriculum"])
+    run.code_commits = list(ckpt.get("code_commits", []))
     print(run.export(args.out, description=args.description))
     return 0
 

@@ -34,8 +34,12 @@ def export_bundle(
     command_ranges: list[list[float]],
     training: dict,
     description: str,
+    commit: str | None = None,
 ) -> Path:
-    """Script `actor` and write `actor.pt` + `metadata.json` into `out_dir`; returns the directory."""
+    """Script `actor` and write `actor.pt` + `metadata.json` into `out_dir`; returns the directory.
+
+    `commit` is the code the weights were trained with; None means the checkout doing the export.
+    """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     scripted = torch.jit.script(copy.deepcopy(actor).eval())
@@ -47,7 +51,7 @@ def export_bundle(
         "latent_dim": actor.latent_dim,
         "status_classes": ["normal"] + [f"{j}" for j in policy_bundle.spec.JOINT_SHORT_NAMES],
         "command_ranges": command_ranges,
-        "commit": git_commit(),
+        "commit": commit or git_commit(),
         "training": training,
         **policy_bundle.contract(),
     }

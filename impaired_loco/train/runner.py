@@ -63,6 +63,8 @@ class Runner:
         self.total_steps = 0
         self.wall_time = 0.0
         self.timing = {"rollout": 0.0, "physics": 0.0, "update": 0.0}
+        # The code each training segment ran: (first iteration, commit), one entry per start or resume.
+        self.code_commits: list[dict] = []
         self._episode_return = np.zeros(self.env.num_envs)
         self._episode_len = np.zeros(self.env.num_envs)
         self._finished_returns: list[float] = []
@@ -81,6 +83,7 @@ class Runner:
                 "total_steps": self.total_steps,
                 "wall_time": self.wall_time,
                 "curriculum": self.curriculum.state_dict(),
+                "code_commits": self.code_commits,
                 "config": config_dict(self.cfg),
                 "torch_rng": torch.get_rng_state(),
                 "env_rng": self.env.rng.bit_generator.state,
@@ -99,17 +102,21 @@ class Runner:
         self.total_steps = ckpt["total_steps"]
         self.wall_time = ckpt["wall_time"]
         self.curriculum.load_state_dict(ckpt["curriculum"])
+        self.code_commits = list(ckpt.get("code_commits", []))
         self.env.set_level(self.curriculum.level)
         torch.set_rng_state(ckpt["torch_rng"])
         self.env.rng.bit_generator.state = ckpt["env_rng"]
 
     def export(self, out_dir: Path, description: str | None = None) -> Path:
+        """Write the bundle; its commit is the code of the latest training segment, not whatever is checked out now."""
         return export.export_bundle(
             self.ac.deployed(), out_dir, name=self.cfg.name,
             command_ranges=[list(r) for r in self.cfg.env.command_ranges],
             training={**config_dict(self.cfg), "iteration": self.iteration, "env_steps": self.total_steps,
-                      "wall_time_s": round(self.wall_time, 1), "curriculum_level": self.curriculum.level},
+                      "wall_time_s": round(self.wall_time, 1), "curriculum_level": self.curriculum.level,
+                      "code_commits": self.code_commits},
             description=description or f"Go1 velocity policy, variant '{self.cfg.variant}'",
+            commit=self.code_commits[-1]["commit"] if self.code_commits else "unknown",
         )
 
     # ------------------------------------------------------------------ loop
@@ -160,6 +167,7 @@ class Runner:
         self.run_dir.mkdir(parents=True, exist_ok=True)
         (self.run_dir / "config.json").write_text(json.dumps(config_dict(self.cfg), indent=2))
         end = self.iteration + iterations
+        self.code_commits.append({"iteration": self.iteration, "commit": export.git_commit()})
         bar = tqdm(total=iterations, disable=not progress, desc=self.cfg.name, unit="it")
         try:
             stats = self._train_loop(end, writer, bar)
