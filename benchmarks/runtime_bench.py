@@ -17,6 +17,7 @@ CAP_SYS_NICE, else skipped and said so) and `normal` (default scheduling). The t
 network's shape, not its weights, so an untrained bundle of the shipped shape is the default.
 
     python benchmarks/runtime_bench.py [--seconds 30] [--configs sched_fifo,normal] [--policy PATH]
+                                       [--backends torchscript,onnxruntime]
 Writes benchmarks/runtime.json and prints a table. Run inside scripts/env.sh (make setup first).
 """
 
@@ -38,6 +39,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist
 
 from impaired_loco import robot_spec as spec
+from impaired_loco.policy_bundle import BACKENDS
 from impaired_loco.train.export import export_random_bundle
 from impaired_loco_controller.graph_client import (
     GraphClient,
@@ -90,14 +92,14 @@ def timing_summary(csv_path: Path) -> dict:
     }
 
 
-def run_config(name: str, rt: int, policy: Path, seconds: float, work: Path) -> dict:
+def run_config(name: str, rt: int, policy: Path, seconds: float, work: Path, backend: str) -> dict:
     """One configuration; a run that fails (the policy never walks, a node dies) is reported, not raised."""
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     client = GraphClient.on_free_domain("runtime_bench")
     group = ProcessGroup(env=isolated_env(client.domain_id), log_dir=work / name / "logs")
     timing = work / name / "timing.csv"
     diagnostics = client.record(DiagnosticArray, "/diagnostics", RELIABLE_QOS)
-    result: dict = {"config": name, "realtime_priority": rt, "seconds": seconds,
+    result: dict = {"config": name, "realtime_priority": rt, "inference_backend": backend, "seconds": seconds,
                     "load_average_1min_before": round(os.getloadavg()[0], 2)}
     sim: list[tuple[float, float]] = []
     try:
@@ -107,7 +109,7 @@ def run_config(name: str, rt: int, policy: Path, seconds: float, work: Path) -> 
         if missing := client.wait_for_nodes(["sim_bridge", "trial_recorder"], 30.0):
             raise RuntimeError(f"{missing} did not start")
         group.start(NodeSpec("impaired_loco_controller", "policy_node", "policy_node.yaml",
-                             {"policy": str(policy), "autostart": True, "realtime_priority": rt,
+                             {"policy": str(policy), "inference_backend": backend, "autostart": True, "realtime_priority": rt,
                               "timing_log": str(timing)}))
         try:
             wait_for_walk(diagnostics, WALK_TIMEOUT, group.failure)
@@ -154,7 +156,8 @@ def table(results: list[dict]) -> str:
     keys = ["loop_rate_hz", "inference_p50_ms", "inference_p99_ms", "jitter_p99_ms", "jitter_max_ms",
             "latency_p50_ms", "latency_p99_ms", "state_age_p50_ms", "missed_deadlines", "rtf"]
     width = max(len(k) for k in keys) + 2
-    lines = ["".ljust(width) + "".join(r["config"].rjust(14) for r in results) + "   target"]
+    lines = ["".ljust(width) + "".join(r["config"].rjust(14) for r in results) + "   target",
+             "backend".ljust(width) + "".join(r["inference_backend"].rjust(14) for r in results)]
     for k in keys:
         target = TARGETS.get(k)
         row = k.ljust(width) + "".join(str(r.get(k, "failed")).rjust(14) for r in results)
@@ -167,8 +170,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seconds", type=float, default=30.0, help="walking time measured per configuration")
     parser.add_argument("--configs", default="sched_fifo,normal", help="comma list of sched_fifo, normal")
     parser.add_argument("--policy", type=Path, help="bundle (default: an untrained one of the shipped shape)")
+    parser.add_argument("--backends", default="torchscript",
+                        help=f"comma list of inference backends to run each configuration with: {', '.join(BACKENDS)}")
     parser.add_argument("--out", type=Path, default=OUT)
     args = parser.parse_args(argv)
+    backends = args.backends.split(",")
+    if unknown := [b for b in backends if b not in BACKENDS]:
+        parser.error(f"unknown backend(s) {', '.join(unknown)}; valid: {', '.join(BACKENDS)}")
     interrupt_on_signals()
     rt_ok = realtime_available()
     busiest = busiest_processes()
@@ -180,9 +188,10 @@ def main(argv: list[str] | None = None) -> int:
             if name == "sched_fifo" and not rt_ok:
                 skipped.append("sched_fifo: no permission for SCHED_FIFO here (needs root or CAP_SYS_NICE)")
                 continue
-            print(f"runtime_bench: {name}, {args.seconds:.0f} s of walking ...", flush=True)
-            results.append(run_config(name, REALTIME_PRIORITY if name == "sched_fifo" else 0, policy,
-                                      args.seconds, work))
+            for backend in backends:
+                print(f"runtime_bench: {name}, {backend}, {args.seconds:.0f} s of walking ...", flush=True)
+                results.append(run_config(name, REALTIME_PRIORITY if name == "sched_fifo" else 0, policy,
+                                          args.seconds, work / backend, backend))
     report = {
         "machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
                     "note": "shared with whatever else runs: see load averages and busiest_processes_at_start",

@@ -1,5 +1,6 @@
 """Training throughput benchmark (not a timed test): end-to-end env steps/s of the training loop next to the
-bare-physics ceiling measured in the same run, time per PPO update, and the wall time of the shipped runs.
+bare-physics ceiling measured in the same run, time per PPO update, the wall time of the shipped runs, and
+batch-1 inference of the shipped bundle with each backend (TorchScript, ONNX Runtime).
 
     python benchmarks/train_bench.py [--num-envs 1024] [--iterations 5]
 
@@ -22,6 +23,7 @@ import torch
 from impaired_loco import observation as obs_mod
 from impaired_loco import policy_bundle
 from impaired_loco import robot_spec as spec
+from impaired_loco.policy_bundle import BACKENDS, BundleError, PolicyBundle
 from impaired_loco.train.runner import Runner, TrainConfig
 
 OUT = Path(__file__).resolve().parent / "training.json"
@@ -44,39 +46,28 @@ def bare_physics(run: Runner, seconds: float) -> float:
     return steps / (time.perf_counter() - t0)
 
 
-def batch1_inference() -> dict:
-    """TorchScript vs ONNX Runtime at batch size 1 for the shipped actor shape."""
-    from impaired_loco.train.networks import default_deployed_actor
-
-    actor = torch.jit.script(default_deployed_actor(estimator=True).eval())
-    obs = torch.zeros(1, obs_mod.OBS_DIM)
-    hist = torch.zeros(1, obs_mod.HISTORY_LENGTH, obs_mod.OBS_DIM)
+def batch1_inference(bundle: str = "go1_fault_aware") -> dict:
+    """One `PolicyBundle.act` call at batch size 1 (what the policy node runs each step), per backend."""
     torch.set_num_threads(1)
-
-    def timeit(fn, n=2000):
-        for _ in range(100):
-            fn()
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=obs_mod.OBS_DIM)
+    history = rng.normal(size=(obs_mod.HISTORY_LENGTH, obs_mod.OBS_DIM))
+    result = {"bundle": bundle}
+    for backend in BACKENDS:
+        try:
+            loaded = PolicyBundle.load(bundle, backend=backend)
+        except BundleError as exc:
+            result[backend] = f"unavailable: {exc}"
+            continue
+        for _ in range(200):
+            loaded.act(obs, history)
         samples = []
-        for _ in range(n):
+        for _ in range(5000):
             t = time.perf_counter()
-            fn()
+            loaded.act(obs, history)
             samples.append(time.perf_counter() - t)
-        return {"p50_ms": float(np.percentile(samples, 50) * 1e3), "p99_ms": float(np.percentile(samples, 99) * 1e3)}
-
-    with torch.no_grad():
-        result = {"torchscript": timeit(lambda: actor(obs, hist))}
-    try:
-        import onnxruntime as ort  # noqa: PLC0415
-    except ImportError:
-        result["onnxruntime"] = "not installed: pip install onnx onnxruntime to compare"
-        return result
-    path = Path("/tmp/impaired_loco_actor.onnx")
-    torch.onnx.export(default_deployed_actor(estimator=True).eval(), (obs, hist), str(path), dynamo=False)
-    opts = ort.SessionOptions()
-    opts.intra_op_num_threads = 1
-    sess = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
-    feeds = {i.name: v for i, v in zip(sess.get_inputs(), (obs.numpy(), hist.numpy()))}
-    result["onnxruntime"] = timeit(lambda: sess.run(None, feeds))
+        result[backend] = {"p50_ms": round(float(np.percentile(samples, 50) * 1e3), 4),
+                           "p99_ms": round(float(np.percentile(samples, 99) * 1e3), 4)}
     return result
 
 

@@ -7,13 +7,18 @@ A bundle is a directory with
   * `metadata.json`: observation layout, scales, clips, history length, default pose, action scale, PD gains,
     control rate, joint order, command ranges, training configuration and the commit it came from.
 
+The TorchScript file is the one serialization of the weights. The `onnxruntime` backend converts it to
+ONNX in memory at load time and checks that both agree, so a bundle never carries two models that could drift.
+
 The loader refuses a bundle whose contract differs from this code's robot spec and observation builder,
 so a joint-order or observation mismatch is an error at start-up, not a robot that kicks.
 """
 
 from __future__ import annotations
 
+import io
 import json
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,6 +33,9 @@ POLICIES_DIR: Path = REPO_ROOT / "policies"
 ACTOR_FILE: str = "actor.pt"
 METADATA_FILE: str = "metadata.json"
 FORMAT_VERSION: int = 1
+BACKENDS: tuple[str, ...] = ("torchscript", "onnxruntime")
+# Largest difference allowed between the ONNX Runtime and TorchScript outputs of the same actor (float32).
+BACKEND_PARITY_TOL: float = 1e-4
 
 
 class BundleError(RuntimeError):
@@ -77,10 +85,14 @@ def contract() -> dict:
 class PolicyBundle:
     """A loaded bundle, ready to act at batch size 1 (the robot) or B (evaluation)."""
 
-    def __init__(self, path: Path, metadata: dict, actor: torch.jit.ScriptModule) -> None:
+    def __init__(self, path: Path, metadata: dict, actor: torch.jit.ScriptModule, backend: str = "torchscript") -> None:
         self.path = path
         self.metadata = metadata
         self.actor = actor
+        self.backend = backend
+        self._session = _onnx_session(actor, int(metadata["history_length"])) if backend == "onnxruntime" else None
+        # A bundle without estimator ignores the history, and the ONNX graph then has no such input.
+        self._session_inputs = [i.name for i in self._session.get_inputs()] if self._session else []
         self.name = metadata.get("name", path.name)
         self.has_estimator: bool = bool(metadata.get("estimator", False))
         self.command_ranges = np.array(metadata["command_ranges"], dtype=np.float64)  # (3, 2): vx, vy, yaw
@@ -89,12 +101,15 @@ class PolicyBundle:
         self.history_length = int(metadata["history_length"])
 
     @classmethod
-    def load(cls, name_or_path: str | Path) -> "PolicyBundle":
-        """Load and check a bundle.
+    def load(cls, name_or_path: str | Path, backend: str = "torchscript") -> "PolicyBundle":
+        """Load and check a bundle; `backend` runs it with TorchScript or ONNX Runtime (see BACKENDS).
 
         Raises:
-            BundleError: when files are missing or the contract differs from this code.
+            BundleError: when files are missing, the contract differs from this code, or the backend
+                is unknown, not installed, or disagrees with TorchScript.
         """
+        if backend not in BACKENDS:
+            raise BundleError(f"unknown inference backend '{backend}'; valid: {', '.join(BACKENDS)}")
         path = resolve_bundle_path(name_or_path)
         try:
             metadata = json.loads((path / METADATA_FILE).read_text())
@@ -109,17 +124,57 @@ class PolicyBundle:
                 f"(mismatched: {', '.join(mismatched)}); re-export it with this code"
             )
         actor.eval()
-        return cls(path, metadata, actor)
+        return cls(path, metadata, actor, backend)
 
     @torch.no_grad()
     def act(self, obs: np.ndarray, history: np.ndarray) -> PolicyOutput:
         """Run estimator + policy. obs (OBS_DIM,) or (B, OBS_DIM); history (H, OBS_DIM) or (B, H, OBS_DIM)."""
         single = obs.ndim == 1
-        o = torch.as_tensor(np.atleast_2d(obs), dtype=torch.float32)
-        h = torch.as_tensor(history[None] if single else history, dtype=torch.float32)
-        action, latent, logits = self.actor(o, h)
-        prob = torch.softmax(logits, dim=-1)
-        out = [t.numpy().astype(np.float64) for t in (action, latent, prob)]
+        o = np.atleast_2d(obs).astype(np.float32)
+        h = (history[None] if single else history).astype(np.float32)
+        if self._session is not None:
+            feeds = {"obs": o, "history": h}
+            action, latent, logits = self._session.run(None, {n: feeds[n] for n in self._session_inputs})
+        else:
+            action, latent, logits = (t.numpy() for t in self.actor(torch.from_numpy(o), torch.from_numpy(h)))
+        logits = logits - logits.max(axis=-1, keepdims=True)
+        prob = np.exp(logits) / np.exp(logits).sum(axis=-1, keepdims=True)
+        out = [t.astype(np.float64) for t in (action, latent, prob)]
         if single:
             out = [t[0] for t in out]
         return PolicyOutput(*out)
+
+
+def _onnx_session(actor: torch.jit.ScriptModule, history_length: int) -> object:
+    """An ONNX Runtime session of `actor` (one intra-op thread, as batch-1 inference wants), parity-checked."""
+    try:
+        import onnxruntime as ort  # noqa: PLC0415 - optional backend
+    except ImportError:
+        raise BundleError("inference backend 'onnxruntime' needs: pip install onnx onnxruntime") from None
+    obs = torch.randn(2, obs_mod.OBS_DIM)
+    history = torch.randn(2, history_length, obs_mod.OBS_DIM)
+    buffer = io.BytesIO()
+    try:
+        with warnings.catch_warnings():
+            # The TorchScript-based exporter is the one that takes a ScriptModule; its deprecation notices
+            # are known (torch is pinned, and a test checks the conversion) and would only clutter the log.
+            warnings.simplefilter("ignore")
+            torch.onnx.export(actor, (obs, history), buffer, dynamo=False, input_names=["obs", "history"],
+                              output_names=["action", "latent", "logits"],
+                              dynamic_axes={"obs": {0: "batch"}, "history": {0: "batch"}})
+    except Exception as exc:  # noqa: BLE001 - any exporter failure means this backend cannot run the bundle
+        raise BundleError(f"cannot convert the bundle to ONNX: {exc}") from exc
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = 1
+    options.inter_op_num_threads = 1
+    session = ort.InferenceSession(buffer.getvalue(), options, providers=["CPUExecutionProvider"])
+    with torch.no_grad():
+        reference = [t.numpy() for t in actor(obs, history)]
+    feeds = {"obs": obs.numpy(), "history": history.numpy()}
+    outputs = session.run(None, {i.name: feeds[i.name] for i in session.get_inputs()})
+    if [a.shape for a in outputs] != [b.shape for b in reference]:
+        raise BundleError("ONNX Runtime and TorchScript outputs differ in shape")
+    worst = max(float(np.abs(a - b).max(initial=0.0)) for a, b in zip(outputs, reference))
+    if worst > BACKEND_PARITY_TOL:
+        raise BundleError(f"ONNX Runtime disagrees with TorchScript by {worst:.2e} (> {BACKEND_PARITY_TOL:g})")
+    return session

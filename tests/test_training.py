@@ -142,6 +142,21 @@ def test_bundle_roundtrip_and_contract_check(tmp_path):
         policy_bundle.PolicyBundle.load(tmp_path / "missing")
 
 
+@pytest.mark.parametrize("name", ["go1_fault_aware", "go1_baseline"])
+def test_onnxruntime_backend_acts_like_torchscript(name):
+    torchscript = policy_bundle.PolicyBundle.load(name)
+    onnx = policy_bundle.PolicyBundle.load(name, backend="onnxruntime")
+    rng = np.random.default_rng(0)
+    for batch in ((), (5,)):
+        obs, history = rng.normal(size=batch + (65,)), rng.normal(size=batch + (30, 65))
+        a, b = torchscript.act(obs, history), onnx.act(obs, history)
+        for field in ("action", "latent", "status_prob"):
+            assert getattr(a, field).shape == getattr(b, field).shape
+            np.testing.assert_allclose(getattr(a, field), getattr(b, field), atol=1e-4)
+    with pytest.raises(policy_bundle.BundleError, match="valid: torchscript, onnxruntime"):
+        policy_bundle.PolicyBundle.load(name, backend="tensorrt")
+
+
 def test_smoke_training_run_exports_a_working_bundle(tmp_path):
     proc = subprocess.run(
         [sys.executable, "-m", "impaired_loco.train.cli", "train", "--smoke", "--no-progress", "--name", "smoke",

@@ -5,6 +5,9 @@ policy_node:
   ros__parameters:
     # Policy bundle: a name under policies/ or a directory path. Read at start-up only.
     policy: go1_fault_aware
+    # torchscript runs the bundle's actor.pt; onnxruntime converts it at start-up (outputs checked against
+    # TorchScript) and needs the onnxruntime package. Read at start-up only.
+    inference_backend: torchscript
     # true: stand up once the state is steady (autostart_settle), then walk once the stand-up ramp is done.
     # After any forced damping (stale state, fall) it stays damped: recovery needs ~/stand, ~/walk.
     autostart: false

@@ -26,6 +26,7 @@ import numpy as np
 from impaired_loco import robot_spec as spec
 from impaired_loco.command import JointTargets
 from impaired_loco.observation import OBS_DIM, ObservationPipeline, action_to_target, projected_gravity
+from impaired_loco.policy_bundle import BACKENDS
 
 
 class Mode(str, enum.Enum):
@@ -44,6 +45,7 @@ class ControllerConfig:
     """Every parameter of the policy node, with its default; config/policy_node.yaml carries the same values."""
 
     policy: str = "go1_fault_aware"  # bundle name under policies/ or a directory path; read at start-up only
+    inference_backend: str = "torchscript"  # or "onnxruntime" (the bundle converted at load, parity-checked)
     autostart: bool = False  # stand up once the state has settled, then walk once the ramp is done
     autostart_settle: float = 1.0  # s of continuously fresh state before autostart stands up
     cmd_vel_timeout: float = 0.5  # s without /cmd_vel -> zero command
@@ -57,7 +59,7 @@ class ControllerConfig:
 
     # Parameters read at start-up only; the node refuses a later change.
     STARTUP_ONLY = (
-        "policy", "autostart", "autostart_settle", "torch_threads", "realtime_priority", "diagnostics_period",
+        "policy", "inference_backend", "autostart", "autostart_settle", "torch_threads", "realtime_priority", "diagnostics_period",
         "timing_log",
     )
 
@@ -73,6 +75,8 @@ class ControllerConfig:
         if self.state_timeout > 0.1:
             # The runtime promises damping within 100 ms of the last joint state.
             out.append(f"state_timeout must be <= 0.1 s, got {self.state_timeout}")
+        if self.inference_backend not in BACKENDS:
+            out.append(f"inference_backend must be one of {', '.join(BACKENDS)}, got '{self.inference_backend}'")
         if self.torch_threads < 1:
             out.append(f"torch_threads must be >= 1, got {self.torch_threads}")
         if not 0 <= self.realtime_priority <= 99:

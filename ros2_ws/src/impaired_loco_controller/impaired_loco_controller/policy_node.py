@@ -72,7 +72,7 @@ class PolicyNode(Node):
 
         torch.set_num_threads(self.config.torch_threads)
         try:
-            self.bundle = PolicyBundle.load(self.config.policy)
+            self.bundle = PolicyBundle.load(self.config.policy, backend=self.config.inference_backend)
         except BundleError as exc:
             raise StartupError(str(exc)) from None
         warm_up(self.bundle, self.bundle.history_length)

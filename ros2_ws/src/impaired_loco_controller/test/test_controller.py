@@ -98,6 +98,8 @@ def test_config_problems_name_the_bad_value():
     assert any("cmd_vel_timeout" in p for p in problems)
     assert any("state_timeout must be <= 0.1" in p for p in problems)
     assert any("stand_duration" in p for p in problems)
+    assert ControllerConfig(inference_backend="tensorrt").problems() == [
+        "inference_backend must be one of torchscript, onnxruntime, got 'tensorrt'"]
 
 
 # --- stand-up ramp ----------------------------------------------------------------------------------------
