@@ -54,6 +54,9 @@ SPECIAL_REQUESTS: dict[str, bytes] = {
 }
 
 
+_MIT_DEFAULTS = MitRanges()
+
+
 @dataclass(frozen=True)
 class CanConfig:
     interface: str = "socketcan"  # python-can interface: socketcan, pcan, kvaser, virtual, ...
@@ -65,17 +68,17 @@ class CanConfig:
     direction: tuple[float, ...] = (1.0,) * N  # +1 or -1 per joint
     zero_offset: tuple[float, ...] = (0.0,) * N  # rad, joint angle at motor position 0
     send_timeout: float = 0.0  # s a frame may wait for room in the transmit queue (0 = never block the loop)
-    # MIT full-scale ranges of the motors (MitRanges; defaults: Mini Cheetah firmware).
-    p_min: float = -12.5
-    p_max: float = 12.5
-    v_min: float = -65.0
-    v_max: float = 65.0
-    kp_min: float = 0.0
-    kp_max: float = 500.0
-    kd_min: float = 0.0
-    kd_max: float = 5.0
-    t_min: float = -18.0
-    t_max: float = 18.0
+    # MIT full-scale ranges of the motors, flat because ROS parameters are; defaults from MitRanges.
+    p_min: float = _MIT_DEFAULTS.p_min
+    p_max: float = _MIT_DEFAULTS.p_max
+    v_min: float = _MIT_DEFAULTS.v_min
+    v_max: float = _MIT_DEFAULTS.v_max
+    kp_min: float = _MIT_DEFAULTS.kp_min
+    kp_max: float = _MIT_DEFAULTS.kp_max
+    kd_min: float = _MIT_DEFAULTS.kd_min
+    kd_max: float = _MIT_DEFAULTS.kd_max
+    t_min: float = _MIT_DEFAULTS.t_min
+    t_max: float = _MIT_DEFAULTS.t_max
 
     @property
     def ranges(self) -> MitRanges:
