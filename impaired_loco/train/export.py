@@ -17,11 +17,15 @@ DEFAULT_COMMAND_RANGES: list[list[float]] = [[-1.0, 1.5], [-0.3, 0.3], [-0.5, 0.
 
 
 def git_commit() -> str:
-    """The commit the code came from, with '+dirty' when the tree had changes."""
+    """The commit the code came from, with '+dirty' when tracked code had changes.
+
+    Changes under policies/ (bundles being exported, their evaluation) are data, not code, and do not count.
+    """
     root = policy_bundle.REPO_ROOT
     try:
         sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root, capture_output=True, text=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", ".", ":!policies"],
+                               cwd=root, capture_output=True, text=True).stdout.strip()
         return sha + ("+dirty" if dirty else "")
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
