@@ -170,7 +170,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seconds", type=float, default=30.0, help="walking time measured per configuration")
     parser.add_argument("--configs", default="sched_fifo,normal", help="comma list of sched_fifo, normal")
     parser.add_argument("--policy", type=Path, help="bundle (default: an untrained one of the shipped shape)")
-    parser.add_argument("--backends", default="torchscript",
+    parser.add_argument("--backends", default="torchscript,onnxruntime",
                         help=f"comma list of inference backends to run each configuration with: {', '.join(BACKENDS)}")
     parser.add_argument("--out", type=Path, default=OUT)
     args = parser.parse_args(argv)

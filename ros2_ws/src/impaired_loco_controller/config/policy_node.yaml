@@ -5,9 +5,10 @@ policy_node:
   ros__parameters:
     # Policy bundle: a name under policies/ or a directory path. Read at start-up only.
     policy: go1_fault_aware
-    # torchscript runs the bundle's actor.pt; onnxruntime converts it at start-up (outputs checked against
-    # TorchScript) and needs the onnxruntime package. Read at start-up only.
-    inference_backend: torchscript
+    # onnxruntime converts the bundle's actor.pt at start-up (outputs checked against TorchScript; inference
+    # p50 0.42 ms against 0.82 ms in the running node, benchmarks/runtime.json); torchscript runs actor.pt
+    # as it is. Read at start-up only.
+    inference_backend: onnxruntime
     # true: stand up once the state is steady (autostart_settle), then walk once the stand-up ramp is done.
     # After any forced damping (stale state, fall) it stays damped: recovery needs ~/stand, ~/walk.
     autostart: false
