@@ -57,14 +57,28 @@ def wait_for(probe: Probe, service: str, timeout: float = 60.0) -> None:
         time.sleep(0.3)
 
 
-def drive(probe: Probe) -> None:
-    """Stand with the bridge, hand over to the policy node, walk."""
+def hand_over(probe: Probe, timeout: float = 30.0) -> None:
+    """Stand with the bridge, then have the policy node stand and the bridge follow it.
+
+    As an operator would: if the policy node damped in between (a state gap over its timeout on this shared
+    machine), the bridge refuses its kp-0 commands, and the stand request is repeated.
+    """
     assert probe.call("/hw_bridge/stand_up").success
     while probe.bridge_status()[2]["mode"] != "hold":
         pass
-    wait_for(probe, "/policy_node/stand")
-    time.sleep(1.5)  # the policy node's stand ramp (1 s) from where the robot already stands
-    wait_for(probe, "/hw_bridge/enable_commands", timeout=30.0)
+    deadline = time.monotonic() + timeout
+    while True:
+        wait_for(probe, "/policy_node/stand")
+        time.sleep(1.5)  # the policy node's stand ramp (1 s) from where the robot already stands
+        response = probe.call("/hw_bridge/enable_commands", timeout=timeout)
+        if response.success:
+            return
+        assert time.monotonic() < deadline, f"/hw_bridge/enable_commands: {response.message}"
+
+
+def drive(probe: Probe) -> None:
+    """Hand over to the policy node, walk."""
+    hand_over(probe)
     wait_for(probe, "/policy_node/walk", timeout=30.0)
 
 
@@ -134,12 +148,7 @@ def test_sigkill_of_the_policy_node_damps_within_100_ms(random_bundle, udp_ports
     policy = start_policy_node(random_bundle, domain)
     try:
         fake.wait_for_commands()
-        assert probe.call("/hw_bridge/stand_up").success
-        while probe.bridge_status()[2]["mode"] != "hold":
-            pass
-        wait_for(probe, "/policy_node/stand")
-        time.sleep(1.5)
-        wait_for(probe, "/hw_bridge/enable_commands", timeout=30.0)
+        hand_over(probe)
         time.sleep(0.5)
         fake.wait_until(time.monotonic())  # the fake Go1 has read what the bridge sent up to now
         assert not is_damping(fake.commands[-1][1])

@@ -342,6 +342,11 @@ def test_teleop_keyboard_in_a_terminal(stack, stop):
         os.execve(exe, [exe], stack.group.env)
     try:
         assert wait_until(lambda: cmd_vel.snapshot(), 20.0), "teleop published nothing"
+        # The steady rate, measured before any key: each key press publishes once more on top of it.
+        time.sleep(1.5)
+        stamps = [t for t, _ in cmd_vel.snapshot()]
+        rate = (len(stamps) - 1) / (stamps[-1] - stamps[0])
+        assert 8.0 <= rate <= 12.0, f"/cmd_vel at {rate:.1f} Hz"
         mode = termios.tcgetattr(fd)[3]
         assert not mode & termios.ICANON and not mode & termios.ECHO, "terminal not in raw mode"
         for key in b"wwwaq":
@@ -350,9 +355,6 @@ def test_teleop_keyboard_in_a_terminal(stack, stop):
         last = cmd_vel.latest()
         assert (last.linear.x, last.linear.y, last.angular.z) == (0.3, 0.1, 0.1)
         assert "vx +0.30 m/s  vy +0.10 m/s  yaw +0.10 rad/s" in screen
-        stamps = [t for t, _ in cmd_vel.snapshot()]
-        rate = (len(stamps) - 1) / (stamps[-1] - stamps[0])
-        assert 8.0 <= rate <= 12.0, f"/cmd_vel at {rate:.1f} Hz"
         if stop == "x":
             os.write(fd, b"x")
         else:
