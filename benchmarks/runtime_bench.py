@@ -109,8 +109,8 @@ def run_config(name: str, rt: int, policy: Path, seconds: float, work: Path, bac
         if missing := client.wait_for_nodes(["sim_bridge", "trial_recorder"], 30.0):
             raise RuntimeError(f"{missing} did not start")
         group.start(NodeSpec("impaired_loco_controller", "policy_node", "policy_node.yaml",
-                             {"policy": str(policy), "inference_backend": backend, "autostart": True, "realtime_priority": rt,
-                              "timing_log": str(timing)}))
+                             {"policy": str(policy), "inference_backend": backend, "autostart": True,
+                              "realtime_priority": rt, "timing_log": str(timing)}))
         try:
             wait_for_walk(diagnostics, WALK_TIMEOUT, group.failure)
         except GraphError as exc:

@@ -90,9 +90,7 @@ class PolicyBundle:
         self.metadata = metadata
         self.actor = actor
         self.backend = backend
-        self._session = _onnx_session(actor, int(metadata["history_length"])) if backend == "onnxruntime" else None
-        # A bundle without estimator ignores the history, and the ONNX graph then has no such input.
-        self._session_inputs = [i.name for i in self._session.get_inputs()] if self._session else []
+        self._onnx = _OnnxActor(actor, int(metadata["history_length"])) if backend == "onnxruntime" else None
         self.name = metadata.get("name", path.name)
         self.has_estimator: bool = bool(metadata.get("estimator", False))
         self.command_ranges = np.array(metadata["command_ranges"], dtype=np.float64)  # (3, 2): vx, vy, yaw
@@ -132,49 +130,55 @@ class PolicyBundle:
         single = obs.ndim == 1
         o = np.atleast_2d(obs).astype(np.float32)
         h = (history[None] if single else history).astype(np.float32)
-        if self._session is not None:
-            feeds = {"obs": o, "history": h}
-            action, latent, logits = self._session.run(None, {n: feeds[n] for n in self._session_inputs})
+        if self._onnx is not None:
+            action, latent, logits = self._onnx(o, h)
         else:
             action, latent, logits = (t.numpy() for t in self.actor(torch.from_numpy(o), torch.from_numpy(h)))
-        logits = logits - logits.max(axis=-1, keepdims=True)
-        prob = np.exp(logits) / np.exp(logits).sum(axis=-1, keepdims=True)
+        exp = np.exp(logits - logits.max(axis=-1, keepdims=True))
+        prob = exp / exp.sum(axis=-1, keepdims=True)
         out = [t.astype(np.float64) for t in (action, latent, prob)]
         if single:
             out = [t[0] for t in out]
         return PolicyOutput(*out)
 
 
-def _onnx_session(actor: torch.jit.ScriptModule, history_length: int) -> object:
-    """An ONNX Runtime session of `actor` (one intra-op thread, as batch-1 inference wants), parity-checked."""
-    try:
-        import onnxruntime as ort  # noqa: PLC0415 - optional backend
-    except ImportError:
-        raise BundleError("inference backend 'onnxruntime' needs: pip install onnx onnxruntime") from None
-    obs = torch.randn(2, obs_mod.OBS_DIM)
-    history = torch.randn(2, history_length, obs_mod.OBS_DIM)
-    buffer = io.BytesIO()
-    try:
-        with warnings.catch_warnings():
-            # The TorchScript-based exporter is the one that takes a ScriptModule; its deprecation notices
-            # are known (torch is pinned, and a test checks the conversion) and would only clutter the log.
-            warnings.simplefilter("ignore")
-            torch.onnx.export(actor, (obs, history), buffer, dynamo=False, input_names=["obs", "history"],
-                              output_names=["action", "latent", "logits"],
-                              dynamic_axes={"obs": {0: "batch"}, "history": {0: "batch"}})
-    except Exception as exc:  # noqa: BLE001 - any exporter failure means this backend cannot run the bundle
-        raise BundleError(f"cannot convert the bundle to ONNX: {exc}") from exc
-    options = ort.SessionOptions()
-    options.intra_op_num_threads = 1
-    options.inter_op_num_threads = 1
-    session = ort.InferenceSession(buffer.getvalue(), options, providers=["CPUExecutionProvider"])
-    with torch.no_grad():
-        reference = [t.numpy() for t in actor(obs, history)]
-    feeds = {"obs": obs.numpy(), "history": history.numpy()}
-    outputs = session.run(None, {i.name: feeds[i.name] for i in session.get_inputs()})
-    if [a.shape for a in outputs] != [b.shape for b in reference]:
-        raise BundleError("ONNX Runtime and TorchScript outputs differ in shape")
-    worst = max(float(np.abs(a - b).max(initial=0.0)) for a, b in zip(outputs, reference))
-    if worst > BACKEND_PARITY_TOL:
-        raise BundleError(f"ONNX Runtime disagrees with TorchScript by {worst:.2e} (> {BACKEND_PARITY_TOL:g})")
-    return session
+class _OnnxActor:
+    """`actor` converted to an ONNX Runtime session (one thread, as batch-1 inference wants), parity-checked."""
+
+    def __init__(self, actor: torch.jit.ScriptModule, history_length: int) -> None:
+        try:
+            import onnxruntime as ort  # noqa: PLC0415 - optional backend
+        except ImportError:
+            raise BundleError("inference backend 'onnxruntime' needs: pip install onnx onnxruntime") from None
+        obs = torch.randn(2, obs_mod.OBS_DIM)
+        history = torch.randn(2, history_length, obs_mod.OBS_DIM)
+        buffer = io.BytesIO()
+        try:
+            with warnings.catch_warnings():
+                # The TorchScript-based exporter is the one that takes a ScriptModule; its deprecation notices
+                # are known (torch is pinned, and a test checks the conversion) and would only clutter the log.
+                warnings.simplefilter("ignore")
+                torch.onnx.export(actor, (obs, history), buffer, dynamo=False, input_names=["obs", "history"],
+                                  output_names=["action", "latent", "logits"],
+                                  dynamic_axes={"obs": {0: "batch"}, "history": {0: "batch"}})
+        except Exception as exc:  # noqa: BLE001 - any exporter failure means this backend cannot run the bundle
+            raise BundleError(f"cannot convert the bundle to ONNX: {exc}") from exc
+        options = ort.SessionOptions()
+        options.intra_op_num_threads = 1
+        options.inter_op_num_threads = 1
+        self._session = ort.InferenceSession(buffer.getvalue(), options, providers=["CPUExecutionProvider"])
+        # A bundle without estimator ignores the history, and the ONNX graph then has no such input.
+        self._takes_history = any(i.name == "history" for i in self._session.get_inputs())
+        with torch.no_grad():
+            reference = [t.numpy() for t in actor(obs, history)]
+        outputs = self(obs.numpy(), history.numpy())
+        if [a.shape for a in outputs] != [b.shape for b in reference]:
+            raise BundleError("ONNX Runtime and TorchScript outputs differ in shape")
+        worst = max(float(np.abs(a - b).max(initial=0.0)) for a, b in zip(outputs, reference))
+        if worst > BACKEND_PARITY_TOL:
+            raise BundleError(f"ONNX Runtime disagrees with TorchScript by {worst:.2e} (> {BACKEND_PARITY_TOL:g})")
+
+    def __call__(self, obs: np.ndarray, history: np.ndarray) -> list[np.ndarray]:
+        """(action, latent, logits) for float32 obs (B, OBS_DIM) and history (B, H, OBS_DIM)."""
+        feeds = {"obs": obs, "history": history} if self._takes_history else {"obs": obs}
+        return self._session.run(None, feeds)

@@ -61,8 +61,8 @@ class ControllerConfig:
 
     # Parameters read at start-up only; the node refuses a later change.
     STARTUP_ONLY = (
-        "policy", "inference_backend", "autostart", "autostart_settle", "torch_threads", "realtime_priority", "diagnostics_period",
-        "timing_log",
+        "policy", "inference_backend", "autostart", "autostart_settle", "torch_threads", "realtime_priority",
+        "diagnostics_period", "timing_log",
     )
 
     def problems(self) -> list[str]:
