@@ -323,10 +323,28 @@ class Probe:
             raise TimeoutError("no hw_bridge diagnostics") from None
 
     def close(self) -> None:
-        self.executor.shutdown()
+        self.executor.shutdown(timeout_sec=5.0)
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
         self._thread.join(2.0)
+
+
+def stand_up(probe: Probe, timeout: float = 10.0, attempts: int = 1) -> None:
+    """~/stand_up, then wait (bounded) for the bridge to report HOLD.
+
+    With `attempts` > 1 the request is repeated, as an operator would, when the bridge damped during the ramp
+    instead (a state gap over its watchdog on a loaded machine ends the stand-up in DAMPING, by design).
+    """
+    for attempt in range(1, attempts + 1):
+        response = probe.call("/hw_bridge/stand_up")
+        assert response.success, response.message
+        try:
+            probe.wait_bridge_status(lambda _level, _message, values: values["mode"] == "hold", timeout)
+            return
+        except TimeoutError as error:
+            if attempt == attempts:
+                raise TimeoutError(f"stand-up did not reach hold in {attempts} attempt(s): {error}") from None
+            probe.wait_bridge_status(lambda _level, _message, values: values["mode"] == "damping", timeout)
 
 
 # The robot-state watchdog's 50 ms is tested in test_supervisor.py and by the robot going quiet; processes that

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 from geometry_msgs.msg import Twist
 
-from hw_bridge_rig import FakeGo1, Probe, is_damping, random_domain, ros_env, start_bridge, stop
+from hw_bridge_rig import FakeGo1, Probe, is_damping, random_domain, ros_env, stand_up, start_bridge, stop
 from impaired_loco import robot_spec as spec
 from impaired_loco.policy_bundle import POLICIES_DIR
 
@@ -63,9 +63,7 @@ def hand_over(probe: Probe, timeout: float = 30.0) -> None:
     As an operator would: if the policy node damped in between (a state gap over its timeout on this shared
     machine), the bridge refuses its kp-0 commands, and the stand request is repeated.
     """
-    assert probe.call("/hw_bridge/stand_up").success
-    while probe.bridge_status()[2]["mode"] != "hold":
-        pass
+    stand_up(probe, attempts=3)
     deadline = time.monotonic() + timeout
     while True:
         wait_for(probe, "/policy_node/stand")

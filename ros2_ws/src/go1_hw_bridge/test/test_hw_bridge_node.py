@@ -29,6 +29,7 @@ from hw_bridge_rig import (
     is_damping,
     random_domain,
     start_bridge,
+    stand_up,
     start_publisher,
     stop,
 )
@@ -70,13 +71,6 @@ def rig(udp_ports):
     fake.close()
     for out in outputs:
         assert "Traceback" not in out, out
-
-
-def stand(probe, fake) -> None:
-    assert probe.call("/hw_bridge/stand_up").success
-    deadline = time.monotonic() + 10.0
-    while probe.bridge_status()[2]["mode"] != "hold":
-        assert time.monotonic() < deadline, "stand-up did not finish"
 
 
 def enable(probe) -> None:
@@ -160,7 +154,7 @@ def test_stand_up_then_follow_commands_and_sigkill_of_the_publisher_damps_within
     fake, probe, launch, publisher = rig
     launch()
     assert not probe.call("/hw_bridge/enable_commands").success  # nothing to follow yet
-    stand(probe, fake)
+    stand_up(probe)
     assert fake.commands[-1][1].kp[0] == spec.STAND_KP
     pub = publisher("--rate", "50")
     enable(probe)
@@ -186,7 +180,7 @@ def test_stand_up_then_follow_commands_and_sigkill_of_the_publisher_damps_within
 def test_estop_latches_damping_until_reset(rig):
     fake, probe, launch, _ = rig
     launch()
-    stand(probe, fake)
+    stand_up(probe)
     assert probe.call("/estop").success
     t0 = time.monotonic()  # the bridge answered: the latch is set
     time.sleep(0.1)
@@ -204,7 +198,7 @@ def test_estop_latches_damping_until_reset(rig):
 def test_nan_command_is_rejected_and_damps(rig):
     fake, probe, launch, publisher = rig
     launch()
-    stand(probe, fake)
+    stand_up(probe)
     publisher("--rate", "50", "--nan-after", "100")  # two clean seconds, then NaN in FL_calf's q
     enable(probe)
     deadline = time.monotonic() + 10.0
@@ -220,7 +214,7 @@ def test_nan_command_is_rejected_and_damps(rig):
 def test_bad_and_missing_low_states_are_counted_and_end_in_damping(rig):
     fake, probe, launch, _ = rig
     launch()
-    stand(probe, fake)
+    stand_up(probe)
     good = fake.state_packet()
     corrupted = bytearray(good)
     corrupted[400] ^= 0x04
@@ -268,7 +262,7 @@ def test_faults_from_the_topic_are_enforced(rig):
     msg.header.stamp = msg.onset[FL_CALF] = probe.node.get_clock().now().to_msg()
     faults.publish(msg)  # before the bridge exists: transient local delivers it on discovery
     launch()
-    stand(probe, fake)
+    stand_up(probe)
     cmd = fake.commands[-1][1]
     assert cmd.kp[FL_CALF] == 0.0 and cmd.kd[FL_CALF] == 0.0
     assert np.all(np.delete(cmd.kp[:N], FL_CALF) == spec.STAND_KP)
@@ -278,7 +272,7 @@ def test_faults_from_the_topic_are_enforced(rig):
 def test_power_protection_trips_to_damping(rig):
     fake, probe, launch, _ = rig
     launch()
-    stand(probe, fake)
+    stand_up(probe)
     fake.dq[:], fake.tau_est[:] = 3.0, 30.0  # 12 x 90 W = 1080 W > 900 W (factor 9)
     time.sleep(0.2)
     level, message, values = probe.bridge_status()
@@ -324,7 +318,7 @@ def test_can_transport_node_in_process():
         level, message, values = probe.bridge_status()
         assert values["mode"] == "hold" and values["motor_mode"] == "true", message
     finally:
-        executor.shutdown()
+        executor.shutdown(timeout_sec=5.0)
         spinner.join(5.0)
         node.close()
         node.destroy_node()
