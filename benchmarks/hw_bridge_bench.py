@@ -40,8 +40,8 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from impaired_loco_interfaces.msg import JointCommand
+from impaired_loco_ros.qos import RELIABLE_QOS, SENSOR_QOS
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
@@ -53,7 +53,6 @@ CONFIGS: dict[str, list[str]] = {
     "no_spin": ["loop.spin_s:=0.0"],
     "sched_fifo": ["loop.realtime_priority:=80"],  # what docs/real_go1.md sets on the robot
 }
-SENSOR_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST, depth=10)
 TARGETS = {"period_jitter_p99_ms": 0.5, "state_latency_p99_ms": 1.0, "command_latency_p99_ms": 1.0}
 
 
@@ -86,7 +85,7 @@ class Harness:
         self.delivery: list[float] = []
         self.diagnostics: list[dict[str, str]] = []
         self.node.create_subscription(JointState, "/joint_states", self._on_state, SENSOR_QOS)
-        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 10)
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, RELIABLE_QOS)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._spinner = threading.Thread(target=self._spin, daemon=True)

@@ -57,7 +57,7 @@ from impaired_loco_controller.processes import (
     log_tail,
     realtime_available,
 )
-from impaired_loco_controller.qos import RELIABLE_QOS
+from impaired_loco_ros.qos import RELIABLE_QOS
 
 OUT = Path(__file__).resolve().parent / "runtime.json"
 TARGETS = {"inference_p99_ms": 1.0, "jitter_p99_ms": 0.5, "latency_p99_ms": 2.0, "rtf": 0.99}

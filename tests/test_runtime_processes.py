@@ -30,11 +30,11 @@ from impaired_loco_interfaces.msg import (  # noqa: E402
     JointStatusEstimate,
 )
 from impaired_loco_interfaces.srv import InjectFault  # noqa: E402
+from impaired_loco_ros.qos import FAULTS_QOS, RELIABLE_QOS, SENSOR_QOS  # noqa: E402
 from mcap.reader import make_reader  # noqa: E402
 from mcap_ros2.decoder import DecoderFactory  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
 from rosbags.rosbag2 import Reader  # noqa: E402
 from sensor_msgs.msg import Imu, JointState  # noqa: E402
@@ -42,13 +42,6 @@ from sensor_msgs.msg import Imu, JointState  # noqa: E402
 from impaired_loco import robot_spec as spec  # noqa: E402
 
 pytestmark = pytest.mark.integration
-
-SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
-RELIABLE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
-FAULTS_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-)
 
 
 def executable(package: str, name: str) -> str:

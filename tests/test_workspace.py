@@ -15,7 +15,9 @@ import ament_index_python
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-ROS_PACKAGES = ("impaired_loco_interfaces", "impaired_loco_controller", "go1_sim_bridge", "go1_hw_bridge")
+ROS_PACKAGES = (
+    "impaired_loco_interfaces", "impaired_loco_ros", "impaired_loco_controller", "go1_sim_bridge", "go1_hw_bridge",
+)
 PYTHON_PACKAGES = ("impaired_loco_controller", "go1_sim_bridge", "go1_hw_bridge")
 
 

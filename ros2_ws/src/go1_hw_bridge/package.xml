@@ -16,6 +16,7 @@
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>impaired_loco_interfaces</exec_depend>
+  <exec_depend>impaired_loco_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <!-- transport can; the Go1 SDK binding (transport udp) comes from pip: unitree-legged-sdk==3.8.20231105 -->

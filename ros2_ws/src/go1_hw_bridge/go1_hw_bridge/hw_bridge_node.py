@@ -17,14 +17,13 @@ import time
 from collections import Counter
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from impaired_loco_interfaces.msg import FaultState, FootContacts, JointCommand
+from impaired_loco_ros.node_main import run_node
+from impaired_loco_ros.qos import FAULTS_QOS, RELIABLE_QOS, SENSOR_QOS
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu, JointState
 from std_srvs.srv import Trigger
 
@@ -40,16 +39,6 @@ from go1_hw_bridge.supervisor import REQUESTS, Mode, Supervisor
 from go1_hw_bridge.transport_can import SPECIAL_REQUESTS, MitCanTransport, bus_load
 from go1_hw_bridge.transport_udp import SdkUdpTransport
 
-# QoS of docs/INTERFACES.md.
-SENSOR_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT,
-    durability=DurabilityPolicy.VOLATILE,
-)
-FAULTS_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-)
-DIAGNOSTICS_DEPTH = 10
 DIAGNOSTICS_PERIOD = 1.0  # s
 ERROR_LOG_PERIOD = 5.0  # s between repeated loop-error log lines
 JITTER_TARGET = 0.0005  # s, period jitter p99 above which /diagnostics warns
@@ -84,7 +73,7 @@ class HwBridgeNode(Node):
         self._joint_pub = self.create_publisher(JointState, "/joint_states", SENSOR_QOS)
         self._imu_pub = self.create_publisher(Imu, "/imu/data", SENSOR_QOS)
         self._feet_pub = self.create_publisher(FootContacts, "/foot_contacts", SENSOR_QOS)
-        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_DEPTH)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE_QOS)
         self.create_subscription(JointCommand, "/joint_commands", self._on_command, SENSOR_QOS)
         self.create_subscription(FaultState, "/faults", self._on_faults, FAULTS_QOS)
         self.create_service(Trigger, "/estop", self._service("estop"))
@@ -293,23 +282,7 @@ def main(args: list[str] | None = None) -> int:
     # to run its cycle: after each callback the executor thread rebuilds its wait set in Python for a few hundred
     # microseconds. 0.1 ms bounds that wait to a twentieth of a period.
     sys.setswitchinterval(GIL_SWITCH_INTERVAL)
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = HwBridgeNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except BridgeError as err:
-        rclpy.logging.get_logger("hw_bridge").fatal(str(err))
-        code = 1
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node("hw_bridge", HwBridgeNode, args, errors=(BridgeError,))
 
 
 if __name__ == "__main__":

@@ -11,7 +11,7 @@ import time
 
 import rclpy
 from impaired_loco_interfaces.msg import JointCommand
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from impaired_loco_ros.qos import SENSOR_QOS
 
 from impaired_loco import robot_spec as spec
 
@@ -24,8 +24,7 @@ def main() -> None:
     args = ap.parse_args()
     rclpy.init()
     node = rclpy.create_node("command_publisher")
-    qos = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST, depth=10)
-    pub = node.create_publisher(JointCommand, "/joint_commands", qos)
+    pub = node.create_publisher(JointCommand, "/joint_commands", SENSOR_QOS)
     msg = JointCommand()
     msg.q = spec.DEFAULT_JOINT_POS.copy()
     msg.kp[:] = args.kp

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from geometry_msgs.msg import Twist
+from impaired_loco_ros.qos import RELIABLE_QOS
 
 from hw_bridge_rig import FakeGo1, Probe, is_damping, random_domain, ros_env, stand_up, start_bridge, stop
 from impaired_loco import robot_spec as spec
@@ -92,7 +93,7 @@ def run_stack(bundle: Path, udp_ports, tmp_path: Path) -> tuple[dict, dict[str, 
     probe = Probe(domain)
     procs = [emulator, start_bridge(robot_port, local_port, domain), start_policy_node(bundle, domain)]
     try:
-        cmd_vel = probe.node.create_publisher(Twist, "/cmd_vel", 10)
+        cmd_vel = probe.node.create_publisher(Twist, "/cmd_vel", RELIABLE_QOS)
         drive(probe)
         twist = Twist()
         twist.linear.x = WALK_SPEED

@@ -18,10 +18,8 @@ if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
     os.environ.setdefault("MUJOCO_GL", "osmesa")
 
 import dataclasses  # noqa: E402
-import signal  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
-from types import FrameType  # noqa: E402
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
@@ -29,14 +27,13 @@ import rclpy  # noqa: E402
 from builtin_interfaces.msg import Time  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402
 from impaired_loco_interfaces.msg import FaultState, FootContacts, JointCommand  # noqa: E402
+from impaired_loco_ros.node_main import StartupError, run_node  # noqa: E402
+from impaired_loco_ros.qos import CLOCK_QOS, FAULTS_QOS, RELIABLE_QOS, SENSOR_QOS# noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from rcl_interfaces.msg import SetParametersResult  # noqa: E402
 from rclpy.clock import Clock, ClockType  # noqa: E402
-from rclpy.executors import ExternalShutdownException  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
-from rclpy.signals import SignalHandlerOptions  # noqa: E402
 from rosgraph_msgs.msg import Clock as ClockMsg  # noqa: E402
 from sensor_msgs.msg import Imu, JointState  # noqa: E402
 
@@ -48,17 +45,6 @@ from go1_sim_bridge.settings import SimBridgeConfig  # noqa: E402
 from go1_sim_bridge.simulator import Go1Simulator, PhysicsLoop, RtfMeter, SimState  # noqa: E402
 from go1_sim_bridge.video import ROBOT_GEOM_GROUP, VideoRecorder  # noqa: E402
 
-# QoS of docs/INTERFACES.md.
-SENSOR_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT,
-    durability=DurabilityPolicy.VOLATILE,
-)
-FAULTS_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-)
-CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE)
-DIAGNOSTICS_DEPTH = 10
 
 DIAGNOSTICS_PERIOD = 1.0  # s (wall clock: diagnostics keep coming while a lock-step sim waits)
 RTF_LOG_PERIOD = 10.0  # s between real-time-factor log lines
@@ -66,9 +52,6 @@ RTF_WARN_FRACTION = 0.9  # WARN on /diagnostics when the sim runs below this fra
 VIEWER_SYNC_STEPS = 4  # sync the viewer every 4 physics steps (62.5 Hz)
 ODOM_FRAME, BASE_FRAME, IMU_FRAME = "odom", "base_link", "imu"
 
-
-class StartupError(RuntimeError):
-    """The bridge cannot start (bad parameters, no display for the viewer); the message says why."""
 
 
 def _stamp(seconds: float) -> Time:
@@ -101,7 +84,7 @@ class SimBridgeNode(Node):
         self._feet_pub = self.create_publisher(FootContacts, "/foot_contacts", SENSOR_QOS)
         self._odom_pub = self.create_publisher(Odometry, "/odom", SENSOR_QOS) if self.config.publish_odom else None
         self._clock_pub = self.create_publisher(ClockMsg, "/clock", CLOCK_QOS) if self.sim_time else None
-        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_DEPTH)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE_QOS)
         self.create_subscription(JointCommand, "/joint_commands", self._on_command, SENSOR_QOS)
         self.create_subscription(FaultState, "/faults", self._on_faults, FAULTS_QOS)
         self._init_messages()
@@ -315,32 +298,8 @@ class SimBridgeNode(Node):
             )
 
 
-def _interrupt(signum: int, frame: FrameType | None) -> None:
-    raise KeyboardInterrupt
-
-
 def main(args: list[str] | None = None) -> int:
-    # SIGINT and SIGTERM interrupt the spin as KeyboardInterrupt while the context is still up, so that close()
-    # (the video file, its log line) runs before ROS shuts down; rclpy's own handlers would shut it down first.
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGINT, _interrupt)
-    signal.signal(signal.SIGTERM, _interrupt)
-    node = None
-    code = 0
-    try:
-        node = SimBridgeNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except StartupError as err:
-        rclpy.logging.get_logger("sim_bridge").fatal(str(err))
-        code = 1
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node("sim_bridge", SimBridgeNode, args)
 
 
 if __name__ == "__main__":

@@ -40,7 +40,7 @@ from impaired_loco_controller.processes import (
     log_tail,
     realtime_available,
 )
-from impaired_loco_controller.qos import RELIABLE_QOS
+from impaired_loco_ros.qos import RELIABLE_QOS
 
 DEFAULT_POLICY = "go1_fault_aware"
 CMD_RATE = 10.0  # Hz, like a teleop

@@ -14,28 +14,19 @@ import sys
 from dataclasses import dataclass, fields
 
 import numpy as np
-import rclpy
 from builtin_interfaces.msg import Time
 from impaired_loco_interfaces.msg import FaultState
 from impaired_loco_interfaces.srv import InjectFault
+from impaired_loco_ros.node_main import StartupError, run_node
+from impaired_loco_ros.qos import FAULTS_QOS, SENSOR_QOS
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from impaired_loco import robot_spec as spec
 from impaired_loco.faults import FaultSnapshot, FaultTable
 
-FAULTS_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-)
-SENSOR_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT,
-    durability=DurabilityPolicy.VOLATILE,
-)
 EXPIRY_CHECK_PERIOD = 0.02  # s: a timed fault ends within 20 ms of its duration
 
 
@@ -59,9 +50,6 @@ class FaultManagerConfig:
         """Name -> default of every parameter (the node declares exactly these)."""
         return {f.name: f.default for f in fields(cls)}
 
-
-class StartupError(RuntimeError):
-    """The node cannot start (bad parameters); the message says why."""
 
 
 def _time_msg(seconds: float) -> Time:
@@ -164,22 +152,7 @@ class FaultManagerNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    node: FaultManagerNode | None = None
-    code = 0
-    try:
-        node = FaultManagerNode()
-        rclpy.spin(node)
-    except StartupError as exc:
-        print(f"fault_manager: cannot start: {exc}", file=sys.stderr)
-        code = 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node("fault_manager", FaultManagerNode, args)
 
 
 if __name__ == "__main__":

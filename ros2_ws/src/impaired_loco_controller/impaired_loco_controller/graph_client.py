@@ -21,7 +21,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from std_srvs.srv import Trigger
 
-from impaired_loco_controller.qos import RELIABLE_QOS, SENSOR_QOS
+from impaired_loco_ros.qos import RELIABLE_QOS, SENSOR_QOS
 POLICY_NODE = "/policy_node"
 
 

@@ -18,13 +18,11 @@ import time
 from pathlib import Path
 
 import numpy as np
-import rclpy
 import torch
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist
 from impaired_loco_interfaces.msg import FootContacts, JointCommand, JointStatusEstimate
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import Imu, JointState
@@ -46,15 +44,13 @@ from impaired_loco_controller.controller import (
     warm_up,
 )
 from impaired_loco_controller.loop_timing import DeadlineLoop, PhaseAligner, RateMeter, RollingStats
-from impaired_loco_controller.qos import RELIABLE_QOS, SENSOR_QOS
+from impaired_loco_ros.node_main import StartupError, run_node
+from impaired_loco_ros.qos import RELIABLE_QOS, SENSOR_QOS
 
 STATS_WINDOW = 500  # control steps (10 s) behind each percentile in /diagnostics
 WARN_THROTTLE_S = 1.0
 TIMING_COLUMNS = ("woke", "mode", "period", "lateness", "missed", "state_age", "inference", "latency")
 
-
-class StartupError(RuntimeError):
-    """The node cannot start (bad parameters, missing or mismatched bundle); the message says why."""
 
 
 class PolicyNode(Node):
@@ -193,7 +189,7 @@ class PolicyNode(Node):
         self._set_realtime_priority()
         self._thread.start()
 
-    def stop(self) -> None:
+    def close(self) -> None:
         self._stop.set()
         if self._thread.is_alive():
             self._thread.join(timeout=1.0)
@@ -332,30 +328,17 @@ class PolicyNode(Node):
             writer = csv.writer(fh)
             writer.writerow(TIMING_COLUMNS)
             writer.writerows(self._timing_rows)
-        # print, not the ROS logger: this runs after a signal has already shut the ROS context down.
-        print(f"policy_node: wrote {len(self._timing_rows)} step timings to {path}", file=sys.stderr)
+        self.get_logger().info(f"wrote {len(self._timing_rows)} step timings to {path}")
+
+
+def _started() -> PolicyNode:
+    node = PolicyNode()
+    node.start()
+    return node
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    node: PolicyNode | None = None
-    code = 0
-    try:
-        node = PolicyNode()
-        node.start()
-        rclpy.spin(node)
-    except StartupError as exc:
-        # No traceback: the operator needs the reason and what to do, the stack is no use to them.
-        print(f"policy_node: cannot start: {exc}", file=sys.stderr)
-        code = 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.stop()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node("policy_node", _started, args)
 
 
 if __name__ == "__main__":

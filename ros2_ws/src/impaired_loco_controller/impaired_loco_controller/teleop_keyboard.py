@@ -19,8 +19,8 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from impaired_loco_controller.processes import interrupt_on_signals
-from impaired_loco_controller.qos import RELIABLE_QOS
 from impaired_loco_controller.teleop import TeleopConfig, TeleopState
+from impaired_loco_ros.qos import RELIABLE_QOS
 
 
 class RawTerminal:

@@ -8,20 +8,15 @@ loop; the bag is then closed (metadata.yaml written) and the message counts logg
 from __future__ import annotations
 
 import importlib
-import signal
 import sys
-import threading
 from collections.abc import Callable
 from pathlib import Path
-from types import FrameType
 
-import rclpy
 from ament_index_python import get_package_share_directory
 from ament_index_python.packages import PackageNotFoundError
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from impaired_loco_ros.node_main import StartupError, run_node
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 
 from impaired_loco_controller.recorder import (
     INTERFACES_PACKAGE,
@@ -35,7 +30,6 @@ from impaired_loco_controller.recorder import (
 # Subscriber-side queue of best-effort topics: the contract's publishers keep 10, but a recorder sharing two cores
 # with the simulation can stall for tens of ms; a deeper local queue absorbs that without changing compatibility.
 SENSOR_RECORD_DEPTH = 100
-SPIN_TIMEOUT = 0.1  # s: how soon the loop sees a stop signal
 
 
 def _message_class(msgtype: str) -> type:
@@ -51,9 +45,6 @@ def _qos(topic: TopicSpec) -> QoSProfile:
         durability=DurabilityPolicy.TRANSIENT_LOCAL if topic.transient_local else DurabilityPolicy.VOLATILE,
     )
 
-
-class StartupError(RuntimeError):
-    """The recorder cannot start (output exists, interfaces not found); the message says why."""
 
 
 class TrialRecorderNode(Node):
@@ -88,35 +79,7 @@ class TrialRecorderNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    # Our own handlers instead of rclpy's: rclpy's would shut the context down (and its logging) before the bag
-    # is closed and the counts logged.
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
-
-    def on_signal(signum: int, frame: FrameType | None) -> None:
-        stop.set()
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
-    node: TrialRecorderNode | None = None
-    code = 0
-    try:
-        node = TrialRecorderNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        while not stop.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=SPIN_TIMEOUT)
-    except StartupError as exc:
-        print(f"trial_recorder: cannot start: {exc}", file=sys.stderr)
-        code = 1
-    except ExternalShutdownException:  # the context was shut down from elsewhere: close the bag all the same
-        pass
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node("trial_recorder", TrialRecorderNode, args)
 
 
 if __name__ == "__main__":

@@ -7,12 +7,14 @@ import yaml
 from ament_index_python import get_package_share_directory
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.rosbag2 import Reader
 
 from impaired_loco_controller.fault_manager_node import FaultManagerConfig
 from impaired_loco_controller.recorder import TRIAL_TOPICS, BagRecorder, build_typestore, default_bag_dir
 from impaired_loco_interfaces.msg import FootContacts
+from impaired_loco_ros.qos import TOPIC_QOS
 from sensor_msgs.msg import JointState
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
@@ -80,3 +82,13 @@ def test_node_yaml_defaults_equal_the_code():
     recorder = yaml.safe_load((CONFIG / "trial_recorder.yaml").read_text())["trial_recorder"]["ros__parameters"]
     assert recorder == {"output_dir": ""}
     assert FaultManagerConfig(publish_period=0.0).problems()
+
+
+def test_each_trial_topic_is_recorded_with_the_qos_its_publishers_use():
+    """The bag's offered QoS and the recorder's subscriptions come from TRIAL_TOPICS; the nodes publish with
+    impaired_loco_ros.qos. A mismatch would leave a topic out of the bag (best effort never reaches reliable)."""
+    for topic in TRIAL_TOPICS:
+        qos = TOPIC_QOS[topic.name]
+        assert (qos.reliability is ReliabilityPolicy.RELIABLE) == topic.reliable, topic.name
+        assert (qos.durability is DurabilityPolicy.TRANSIENT_LOCAL) == topic.transient_local, topic.name
+        assert qos.depth == topic.depth, topic.name

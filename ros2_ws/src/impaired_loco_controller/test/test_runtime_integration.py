@@ -40,7 +40,7 @@ from impaired_loco_controller.processes import (
     log_tail,
     realtime_available,
 )
-from impaired_loco_controller.qos import RELIABLE_QOS
+from impaired_loco_ros.qos import RELIABLE_QOS
 
 pytestmark = pytest.mark.integration
 

@@ -1,0 +1,39 @@
+"""The QoS profiles of docs/INTERFACES.md, for every node, script and test of the stack.
+
+One definition: a best-effort publisher and a reliable subscriber on the same topic never connect, which is the
+kind of silent mismatch that a copy per package invites.
+"""
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+# /joint_states, /imu/data, /foot_contacts, /odom, /joint_commands: high rate, the newest sample is what counts.
+SENSOR_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT,
+    durability=DurabilityPolicy.VOLATILE,
+)
+# /cmd_vel, /joint_status, /diagnostics: low rate, each message matters.
+RELIABLE_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+# /faults: latched, so that a bridge or recorder started later still gets the faults in force.
+FAULTS_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+# /clock: the simulator's time; only the newest matters, but it must arrive.
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE)
+
+# Each topic of docs/INTERFACES.md and its profile, for code that handles topics as data (the trial recorder).
+TOPIC_QOS: dict[str, QoSProfile] = {
+    "/joint_states": SENSOR_QOS,
+    "/imu/data": SENSOR_QOS,
+    "/foot_contacts": SENSOR_QOS,
+    "/odom": SENSOR_QOS,
+    "/joint_commands": SENSOR_QOS,
+    "/cmd_vel": RELIABLE_QOS,
+    "/joint_status": RELIABLE_QOS,
+    "/diagnostics": RELIABLE_QOS,
+    "/faults": FAULTS_QOS,
+    "/clock": CLOCK_QOS,
+}
