@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 
+from impaired_loco import observation as obs_mod
 from impaired_loco import policy_bundle
 from impaired_loco import robot_spec as spec
 from impaired_loco.faults import FaultMode
@@ -216,3 +217,50 @@ def test_sigterm_saves_a_checkpoint_and_the_bundle(tmp_path):
     assert "interrupted at iteration" in out
     assert (events / "latest.pt").is_file()
     policy_bundle.PolicyBundle.load(events / "bundle")
+
+
+def test_status_head_fit_learns_a_separable_problem_and_reports_held_out_accuracy():
+    from impaired_loco.train import status_head
+    from impaired_loco.train.networks import NUM_STATUS_CLASSES
+
+    gen = torch.Generator().manual_seed(0)
+    centers = torch.randn(NUM_STATUS_CLASSES, 128, generator=gen) * 3.0
+    labels = torch.arange(NUM_STATUS_CLASSES).repeat(200)
+    feats = centers[labels] + torch.randn(len(labels), 128, generator=gen)
+    env_index = torch.arange(len(labels)) % 50
+    head = torch.nn.Linear(128, NUM_STATUS_CLASSES)
+    cfg = status_head.StatusHeadConfig(epochs=30, batch_size=512)
+    report = status_head.fit(head, feats, labels, env_index, num_envs=50, cfg=cfg)
+    assert report["samples_held_out"] == len(labels) // 5  # 10 of the 50 envs held out
+    assert report["held_out_mean_accuracy_after"] > 0.95 > report["held_out_mean_accuracy_before"]
+    assert len(report["held_out_accuracy_after"]) == NUM_STATUS_CLASSES
+
+
+def test_calibrated_checkpoint_changes_only_the_diagnosis(tmp_path):
+    """calibrate-status refits the status head only: the exported policy acts and estimates z_hat exactly as
+    before, the metadata carries the report and the configuration the run trained with."""
+    cli = [sys.executable, "-m", "impaired_loco.train.cli"]
+    run = subprocess.run(cli + ["train", "--smoke", "--no-progress", "--name", "cal", "--log-dir", str(tmp_path)],
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-2000:]
+    ckpt, calibrated = tmp_path / "cal" / "latest.pt", tmp_path / "calibrated.pt"
+    cal = subprocess.run(cli + ["calibrate-status", str(ckpt), str(calibrated), "--num-envs", "8", "--steps", "60",
+                                "--no-progress"], capture_output=True, text=True, timeout=300)
+    assert cal.returncode == 0, cal.stderr[-2000:]
+    assert "held-out status accuracy" in cal.stdout
+    for src, out in ((ckpt, tmp_path / "before"), (calibrated, tmp_path / "after")):
+        exp = subprocess.run(cli + ["export", str(src), str(out)], capture_output=True, text=True, timeout=120)
+        assert exp.returncode == 0, exp.stderr[-2000:]
+    before = policy_bundle.PolicyBundle.load(tmp_path / "before")
+    after = policy_bundle.PolicyBundle.load(tmp_path / "after")
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=(16, obs_mod.OBS_DIM)).astype(np.float32)
+    history = rng.normal(size=(16, obs_mod.HISTORY_LENGTH, obs_mod.OBS_DIM)).astype(np.float32)
+    a, b = before.act(obs, history), after.act(obs, history)
+    np.testing.assert_array_equal(a.action, b.action)
+    np.testing.assert_array_equal(a.latent, b.latent)
+    assert not np.allclose(a.status_prob, b.status_prob)
+    training = after.metadata["training"]
+    assert training["status_head_calibration"]["config"]["num_envs"] == 8
+    assert before.metadata["training"]["status_head_calibration"] is None
+    assert training["env"]["num_envs"] == 32  # the smoke run's, not the single env export builds

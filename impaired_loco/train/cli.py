@@ -11,6 +11,7 @@ import numpy as np
 import torch
 
 from impaired_loco.train import runner as runner_mod
+from impaired_loco.train import status_head
 
 
 def _train_config(args: argparse.Namespace) -> runner_mod.TrainConfig:
@@ -77,17 +78,47 @@ def _check_smoke(stats: dict, bundle: Path) -> int:
     return 0
 
 
-def cmd_export(args: argparse.Namespace) -> int:
-    ckpt = torch.load(args.checkpoint, map_location="cpu", weights_only=False)
-    cfg_dict = ckpt["config"]
-    cfg = runner_mod.TrainConfig(name=args.name or cfg_dict["name"], variant=cfg_dict["variant"], seed=cfg_dict["seed"])
-    cfg.env.num_envs = 1
+def _runner_from_checkpoint(path: Path, name: str | None = None) -> runner_mod.Runner:
+    """A Runner holding a checkpoint's weights, counters and configuration (its own env is a single one)."""
+    ckpt = torch.load(path, map_location="cpu", weights_only=False)
+    cfg = runner_mod.config_from_dict(ckpt["config"])
+    if name:
+        cfg.name = name
+    num_envs, cfg.env.num_envs = cfg.env.num_envs, 1
     run = runner_mod.Runner(cfg)
+    cfg.env.num_envs = num_envs  # the metadata records the configuration the run trained with
     run.ac.load_state_dict(ckpt["model"])
     run.iteration, run.total_steps, run.wall_time = ckpt["iteration"], ckpt["total_steps"], ckpt["wall_time"]
     run.curriculum.load_state_dict(ckpt["curriculum"])
     run.code_commits = list(ckpt.get("code_commits", []))
+    run.status_head_calibration = ckpt.get("status_head_calibration")
+    return run
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    run = _runner_from_checkpoint(args.checkpoint, args.name)
     print(run.export(args.out, description=args.description))
+    return 0
+
+
+def cmd_calibrate_status(args: argparse.Namespace) -> int:
+    torch.set_num_threads(2)
+    run = _runner_from_checkpoint(args.checkpoint)
+    cfg = status_head.StatusHeadConfig(num_envs=args.num_envs, steps=args.steps, seed=args.seed)
+    try:
+        report = status_head.calibrate(run.ac.deployed(), run.cfg.env, cfg, progress=not args.no_progress)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    run.status_head_calibration = report
+    # save() writes optimizer state too; the calibrated checkpoint keeps the original's, so a resume still works.
+    ckpt = torch.load(args.checkpoint, map_location="cpu", weights_only=False)
+    ckpt["model"] = run.ac.state_dict()
+    ckpt["status_head_calibration"] = report
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    torch.save(ckpt, args.out)
+    print(f"held-out status accuracy {report['held_out_mean_accuracy_before']:.3f} -> "
+          f"{report['held_out_mean_accuracy_after']:.3f} (mean over classes); wrote {args.out}")
     return 0
 
 
@@ -115,6 +146,15 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument("--name", help="bundle name (default: the run name)")
     exp.add_argument("--description", help="what the bundle is, written into its metadata")
     exp.set_defaults(func=cmd_export)
+    cal = sub.add_parser("calibrate-status", help="refit the estimator's joint-status head on rollouts of the "
+                         "deployed actor (actions unchanged); see impaired_loco/train/status_head.py")
+    cal.add_argument("checkpoint", type=Path)
+    cal.add_argument("out", type=Path, help="calibrated checkpoint to write, e.g. runs/go1_fault_aware/calibrated.pt")
+    cal.add_argument("--num-envs", type=int, default=status_head.StatusHeadConfig.num_envs)
+    cal.add_argument("--steps", type=int, default=status_head.StatusHeadConfig.steps, help="control steps of rollouts")
+    cal.add_argument("--seed", type=int, default=status_head.StatusHeadConfig.seed)
+    cal.add_argument("--no-progress", action="store_true", help="no progress bar (for log files)")
+    cal.set_defaults(func=cmd_calibrate_status)
     return parser
 
 

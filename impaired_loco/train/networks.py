@@ -76,9 +76,13 @@ class StudentEstimator(nn.Module):
         self.latent_head = nn.Linear(128, latent_dim)
         self.status_head = nn.Linear(128, NUM_STATUS_CLASSES)
 
-    def forward(self, history: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def features(self, history: torch.Tensor) -> torch.Tensor:
+        """The 128-dim summary of the (normalized) history that both heads read."""
         x = self.step_net(history).transpose(1, 2)  # (B, 32, H)
-        feat = self.trunk(self.conv(x))
+        return self.trunk(self.conv(x))
+
+    def forward(self, history: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        feat = self.features(history)
         return self.latent_head(feat), self.status_head(feat)
 
 

@@ -65,6 +65,8 @@ class Runner:
         self.timing = {"rollout": 0.0, "physics": 0.0, "update": 0.0}
         # The code each training segment ran: (first iteration, commit), one entry per start or resume.
         self.code_commits: list[dict] = []
+        # The report of the last status-head calibration (status_head.py), None until one ran.
+        self.status_head_calibration: dict | None = None
         self._episode_return = np.zeros(self.env.num_envs)
         self._episode_len = np.zeros(self.env.num_envs)
         self._finished_returns: list[float] = []
@@ -84,6 +86,7 @@ class Runner:
                 "wall_time": self.wall_time,
                 "curriculum": self.curriculum.state_dict(),
                 "code_commits": self.code_commits,
+                "status_head_calibration": self.status_head_calibration,
                 "config": config_dict(self.cfg),
                 "torch_rng": torch.get_rng_state(),
                 "env_rng": self.env.rng.bit_generator.state,
@@ -103,6 +106,7 @@ class Runner:
         self.wall_time = ckpt["wall_time"]
         self.curriculum.load_state_dict(ckpt["curriculum"])
         self.code_commits = list(ckpt.get("code_commits", []))
+        self.status_head_calibration = ckpt.get("status_head_calibration")
         self.env.set_level(self.curriculum.level)
         torch.set_rng_state(ckpt["torch_rng"])
         self.env.rng.bit_generator.state = ckpt["env_rng"]
@@ -114,7 +118,7 @@ class Runner:
             command_ranges=[list(r) for r in self.cfg.env.command_ranges],
             training={**config_dict(self.cfg), "iteration": self.iteration, "env_steps": self.total_steps,
                       "wall_time_s": round(self.wall_time, 1), "curriculum_level": self.curriculum.level,
-                      "code_commits": self.code_commits},
+                      "code_commits": self.code_commits, "status_head_calibration": self.status_head_calibration},
             description=description or f"Go1 velocity policy, variant '{self.cfg.variant}'",
             commit=self.code_commits[-1]["commit"] if self.code_commits else "unknown",
         )
@@ -168,6 +172,7 @@ class Runner:
         (self.run_dir / "config.json").write_text(json.dumps(config_dict(self.cfg), indent=2))
         end = self.iteration + iterations
         self.code_commits.append({"iteration": self.iteration, "commit": export.git_commit()})
+        self.status_head_calibration = None  # joint training moves the head again
         bar = tqdm(total=iterations, disable=not progress, desc=self.cfg.name, unit="it")
         try:
             stats = self._train_loop(end, writer, bar)
@@ -233,3 +238,21 @@ class Runner:
 
 def config_dict(cfg: TrainConfig) -> dict:
     return json.loads(json.dumps(dataclasses.asdict(cfg)))
+
+
+def config_from_dict(d: dict) -> TrainConfig:
+    """The inverse of config_dict (lists back to the tuples the dataclasses declare)."""
+
+    def build(cls: type, values: dict) -> object:
+        kwargs = {}
+        for f in dataclasses.fields(cls):
+            if f.name in values:
+                v = values[f.name]
+                kwargs[f.name] = tuple(tuple(x) if isinstance(x, list) else x for x in v) if isinstance(v, list) else v
+        return cls(**kwargs)
+
+    top = {k: v for k, v in d.items() if k not in ("env", "ppo")}
+    cfg = build(TrainConfig, top)
+    cfg.env = build(EnvConfig, d.get("env", {}))
+    cfg.ppo = build(PPOConfig, d.get("ppo", {}))
+    return cfg
