@@ -262,5 +262,6 @@ def test_calibrated_checkpoint_changes_only_the_diagnosis(tmp_path):
     assert not np.allclose(a.status_prob, b.status_prob)
     training = after.metadata["training"]
     assert training["status_head_calibration"]["config"]["num_envs"] == 8
+    assert training["status_head_calibration"]["commit"] == export_git_commit()
     assert before.metadata["training"]["status_head_calibration"] is None
     assert training["env"]["num_envs"] == 32  # the smoke run's, not the single env export builds

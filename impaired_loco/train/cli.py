@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from impaired_loco.train import export
 from impaired_loco.train import runner as runner_mod
 from impaired_loco.train import status_head
 
@@ -110,6 +111,7 @@ def cmd_calibrate_status(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    report = {"commit": export.git_commit(), **report}  # the code that calibrated, beside the code that trained
     run.status_head_calibration = report
     # save() writes optimizer state too; the calibrated checkpoint keeps the original's, so a resume still works.
     ckpt = torch.load(args.checkpoint, map_location="cpu", weights_only=False)
