@@ -342,11 +342,13 @@ def test_teleop_keyboard_in_a_terminal(stack, stop):
         os.execve(exe, [exe], stack.group.env)
     try:
         assert wait_until(lambda: cmd_vel.snapshot(), 20.0), "teleop published nothing"
-        # The steady rate, measured before any key: each key press publishes once more on top of it.
-        time.sleep(1.5)
+        # The steady rate, measured before any key (each key press publishes once more on top of it), from the
+        # median gap between arrivals: a reliable subscription that matches late gets its first messages in a
+        # burst, which read 12.1 Hz as a mean over 1.5 s in a clean-clone run.
+        time.sleep(2.0)
         stamps = [t for t, _ in cmd_vel.snapshot()]
-        rate = (len(stamps) - 1) / (stamps[-1] - stamps[0])
-        assert 8.0 <= rate <= 12.0, f"/cmd_vel at {rate:.1f} Hz"
+        rate = 1.0 / float(np.median(np.diff(stamps)))
+        assert 8.0 <= rate <= 12.0, f"/cmd_vel at {rate:.1f} Hz (median gap)"
         mode = termios.tcgetattr(fd)[3]
         assert not mode & termios.ICANON and not mode & termios.ECHO, "terminal not in raw mode"
         for key in b"wwwaq":
