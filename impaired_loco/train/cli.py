@@ -79,8 +79,9 @@ def _check_smoke(stats: dict, bundle: Path) -> int:
     return 0
 
 
-def _runner_from_checkpoint(path: Path, name: str | None = None) -> runner_mod.Runner:
-    """A Runner holding a checkpoint's weights, counters and configuration (its own env is a single one)."""
+def _runner_from_checkpoint(path: Path, name: str | None = None) -> tuple[runner_mod.Runner, dict]:
+    """A Runner holding a checkpoint's weights, counters and configuration (its own env is a single one), and
+    the checkpoint itself."""
     ckpt = torch.load(path, map_location="cpu", weights_only=False)
     cfg = runner_mod.config_from_dict(ckpt["config"])
     if name:
@@ -93,18 +94,18 @@ def _runner_from_checkpoint(path: Path, name: str | None = None) -> runner_mod.R
     run.curriculum.load_state_dict(ckpt["curriculum"])
     run.code_commits = list(ckpt.get("code_commits", []))
     run.status_head_calibration = ckpt.get("status_head_calibration")
-    return run
+    return run, ckpt
 
 
 def cmd_export(args: argparse.Namespace) -> int:
-    run = _runner_from_checkpoint(args.checkpoint, args.name)
+    run, _ = _runner_from_checkpoint(args.checkpoint, args.name)
     print(run.export(args.out, description=args.description))
     return 0
 
 
 def cmd_calibrate_status(args: argparse.Namespace) -> int:
     torch.set_num_threads(2)
-    run = _runner_from_checkpoint(args.checkpoint)
+    run, ckpt = _runner_from_checkpoint(args.checkpoint)
     cfg = status_head.StatusHeadConfig(num_envs=args.num_envs, steps=args.steps, seed=args.seed)
     try:
         report = status_head.calibrate(run.ac.deployed(), run.cfg.env, cfg, progress=not args.no_progress)
@@ -113,8 +114,7 @@ def cmd_calibrate_status(args: argparse.Namespace) -> int:
         return 2
     report = {"commit": export.git_commit(), **report}  # the code that calibrated, beside the code that trained
     run.status_head_calibration = report
-    # save() writes optimizer state too; the calibrated checkpoint keeps the original's, so a resume still works.
-    ckpt = torch.load(args.checkpoint, map_location="cpu", weights_only=False)
+    # The original checkpoint with the refitted weights: its optimizer and RNG states stay, so a resume still works.
     ckpt["model"] = run.ac.state_dict()
     ckpt["status_head_calibration"] = report
     args.out.parent.mkdir(parents=True, exist_ok=True)

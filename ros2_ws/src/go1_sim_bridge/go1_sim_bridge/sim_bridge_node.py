@@ -28,7 +28,7 @@ from builtin_interfaces.msg import Time  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402
 from impaired_loco_interfaces.msg import FaultState, FootContacts, JointCommand  # noqa: E402
 from impaired_loco_ros.node_main import StartupError, run_node  # noqa: E402
-from impaired_loco_ros.qos import CLOCK_QOS, FAULTS_QOS, RELIABLE_QOS, SENSOR_QOS# noqa: E402
+from impaired_loco_ros.qos import CLOCK_QOS, FAULTS_QOS, RELIABLE_QOS, SENSOR_QOS  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from rcl_interfaces.msg import SetParametersResult  # noqa: E402
 from rclpy.clock import Clock, ClockType  # noqa: E402
