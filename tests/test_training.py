@@ -13,7 +13,7 @@ from impaired_loco import policy_bundle
 from impaired_loco import robot_spec as spec
 from impaired_loco.faults import FaultMode
 from impaired_loco.train import rewards, scenarios
-from impaired_loco.train.env import EnvConfig, Go1MaskingEnv, restitution_to_damping_ratio
+from impaired_loco.train.env import EnvConfig, Go1MaskingEnv, nominal_env_config, restitution_to_damping_ratio
 from impaired_loco.train.export import export_random_bundle, git_commit as export_git_commit
 from impaired_loco.train.ppo import compute_gae
 
@@ -74,13 +74,17 @@ def test_curriculum_advances_only_after_window_and_threshold():
 
 def test_final_level_draws_all_conditions_about_equally():
     rng = np.random.default_rng(0)
-    masks, modes, onset = scenarios.draw_scenarios(rng, 26000, 3, 1000, 0.5, 0.02)
+    masks, modes, onset, end = scenarios.draw_scenarios(rng, 26000, 3, 1000, 0.5, 0.02, 0.3, (1.0, 6.0))
     counts = np.bincount(masks, minlength=13)
     assert counts.min() > 0.9 * 2000 and counts.max() < 1.1 * 2000
     assert np.all(modes[masks == 0] == FaultMode.NORMAL) and np.all(onset[masks == 0] == -1)
     faulty = masks > 0
     assert set(np.unique(modes[faulty])) == {FaultMode.ZERO_TORQUE, FaultMode.LOCKED}
     assert 0.4 < np.mean(onset[faulty] == 0) < 0.6 and np.all(onset[faulty] < 750)
+    ends = end > 0
+    assert np.all(end[~faulty] == -1) and 0.25 < np.mean(ends[faulty]) < 0.35
+    duration = end[ends] - np.maximum(onset[ends], 0)
+    assert duration.min() >= 50 and duration.max() <= 300  # 1-6 s at 50 Hz
 
 
 def test_restitution_substitute_mapping():
@@ -110,7 +114,7 @@ def test_pinned_faults_act_on_the_actuators(small_env):
     knee = spec.resolve_joint("FL_calf").index
     masks = np.array([0, knee + 1, knee + 1, 0, 0, 0, 0, 0])
     modes = np.array([0, FaultMode.ZERO_TORQUE, FaultMode.LOCKED, 0, 0, 0, 0, 0])
-    env.fixed_scenarios = (masks, modes, np.where(masks > 0, 3, -1))
+    env.fixed_scenarios = (masks, modes, np.where(masks > 0, 3, -1), np.where(masks > 0, 6, -1))
     env.fixed_command = np.array([1.0, 0, 0])
     env.restart()
     for _ in range(2):
@@ -124,8 +128,45 @@ def test_pinned_faults_act_on_the_actuators(small_env):
     assert env.buf.lock_angle[2] == pytest.approx(q_at_onset)
     priv = env.privileged()
     assert priv[1, 2 + knee + 1] == 1.0 and priv[1, -1] == 0.0 and priv[2, -1] == 1.0
+    for _ in range(3):  # the faults end at step 6: the joint gets this episode's healthy motor board back
+        env.step(torch.zeros(8, 12))
+    assert env.buf.mask.tolist()[:3] == [0, 0, 0]
+    for i in (1, 2):
+        assert env.models[i].actuator_gainprm[knee, 0] == pytest.approx(spec.POLICY_KP * env.buf.kp_gain[i, knee])
+        assert env.models[i].actuator_biasprm[knee, 2] == pytest.approx(-spec.POLICY_KD * env.buf.kd_gain[i, knee])
+    assert env.privileged()[1, 2] == 1.0 and env.get_observations()["status"][1] == 0
     env.fixed_scenarios = None
     env.fixed_command = None
+
+
+def test_dynamics_are_drawn_per_episode_within_their_ranges(small_env):
+    env, cfg = small_env, small_env.cfg
+    env.restart()
+    dofs = env.ids.qvel_joints
+    damping = np.array([m.dof_damping[dofs] for m in env.models])
+    assert np.all(damping >= cfg.joint_damping_range[0]) and np.all(damping <= cfg.joint_damping_range[1])
+    assert np.ptp(damping[:, 0]) > 0.0  # differs between envs
+    friction = np.array([m.dof_frictionloss[dofs] for m in env.models])
+    assert np.all(friction >= cfg.joint_friction_range[0]) and np.all(friction <= cfg.joint_friction_range[1])
+    lo, hi = cfg.motor_strength_range[0] * cfg.kp_error_range[0], cfg.motor_strength_range[1] * cfg.kp_error_range[1]
+    assert np.all(env.buf.kp_gain >= lo) and np.all(env.buf.kp_gain <= hi)
+    assert np.all(np.abs(env.buf.bias_q) <= cfg.bias_joint_pos)
+    condims = [m.geom_condim[env.ids.foot_geoms[0]] for m in env.models]
+    assert condims.count(6) == round(cfg.full_contact_share * env.num_envs) and condims.count(3) > 0
+
+
+def test_nominal_config_leaves_the_model_as_built():
+    env = Go1MaskingEnv(nominal_env_config(num_envs=2, seed=0))
+    try:
+        dofs = env.ids.qvel_joints
+        for m in env.models:
+            np.testing.assert_array_equal(m.dof_damping[dofs], env.base_model.dof_damping[dofs])
+            np.testing.assert_array_equal(m.dof_frictionloss[dofs], env.base_model.dof_frictionloss[dofs])
+            np.testing.assert_array_equal(m.body_ipos, env.base_model.body_ipos)
+        np.testing.assert_array_equal(env.buf.kp_gain, 1.0)
+        assert np.all(env.buf.bias_q == 0.0) and np.all(env.buf.end_step == -1)
+    finally:
+        env.close()
 
 
 def test_bundle_roundtrip_and_contract_check(tmp_path):
@@ -265,3 +306,31 @@ def test_calibrated_checkpoint_changes_only_the_diagnosis(tmp_path):
     assert training["status_head_calibration"]["commit"] == export_git_commit()
     assert before.metadata["training"]["status_head_calibration"] is None
     assert training["env"]["num_envs"] == 32  # the smoke run's, not the single env export builds
+
+
+def test_warm_start_copies_the_bundle_and_keeps_its_actions():
+    from impaired_loco.train import runner as runner_mod
+    from impaired_loco.train import warm_start
+
+    cfg = runner_mod.TrainConfig(name="ws", variant="fault_aware")
+    cfg.env.num_envs, cfg.ppo.num_steps_per_env = 16, 4
+    run = runner_mod.Runner(cfg)
+    bundle = warm_start.load_bundle_weights(run, "go1_fault_aware")
+    rng = np.random.default_rng(0)
+    obs, history = rng.normal(size=(3, 65)), rng.normal(size=(3, 30, 65))
+    with torch.no_grad():
+        action, _, _ = run.ac.deployed()(torch.as_tensor(obs, dtype=torch.float32),
+                                         torch.as_tensor(history, dtype=torch.float32))
+    np.testing.assert_allclose(action.numpy(), bundle.act(obs, history).action, atol=1e-5)
+    report = warm_start.init_from_bundle(run, "go1_fault_aware",
+                                         warm_start.WarmStartConfig(teacher_steps=4, teacher_epochs=2, critic_iterations=1),
+                                         progress=False)
+    assert run.curriculum.level == scenarios.NUM_LEVELS - 1 and np.isfinite(report["teacher_fit_mse"])
+    assert run.ac.log_std.exp().detach().numpy() == pytest.approx(0.4)
+    with torch.no_grad():  # the critic warm-up left the actor alone
+        again, _, _ = run.ac.deployed()(torch.as_tensor(obs, dtype=torch.float32),
+                                        torch.as_tensor(history, dtype=torch.float32))
+    np.testing.assert_array_equal(again.numpy(), action.numpy())
+    with pytest.raises(ValueError, match="estimator"):
+        warm_start.load_bundle_weights(run, "go1_baseline")
+    run.env.close()

@@ -10,9 +10,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from impaired_loco import policy_bundle
 from impaired_loco.train import export
 from impaired_loco.train import runner as runner_mod
-from impaired_loco.train import status_head
+from impaired_loco.train import status_head, warm_start
 
 
 def _train_config(args: argparse.Namespace) -> runner_mod.TrainConfig:
@@ -44,6 +45,13 @@ def cmd_train(args: argparse.Namespace) -> int:
             return 2
         run.load(latest)
         print(f"resumed {latest} at iteration {run.iteration}, curriculum level {run.curriculum.level}")
+    elif args.init_from:
+        try:
+            run.warm_start = warm_start.init_from_bundle(run, args.init_from, progress=not args.no_progress)
+        except (ValueError, policy_bundle.BundleError) as exc:
+            print(f"error: --init-from {args.init_from}: {exc}", file=sys.stderr)
+            return 2
+        print(f"initialized from bundle {args.init_from}: {run.warm_start}")
     remaining = cfg.iterations - run.iteration
     if remaining <= 0:
         print(f"nothing to do: run is at iteration {run.iteration} of {cfg.iterations}")
@@ -94,6 +102,7 @@ def _runner_from_checkpoint(path: Path, name: str | None = None) -> tuple[runner
     run.curriculum.load_state_dict(ckpt["curriculum"])
     run.code_commits = list(ckpt.get("code_commits", []))
     run.status_head_calibration = ckpt.get("status_head_calibration")
+    run.warm_start = ckpt.get("warm_start")
     return run, ckpt
 
 
@@ -137,6 +146,9 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--checkpoint-interval", type=int, default=50)
     train.add_argument("--log-dir", type=Path, default=Path("runs"), help="TensorBoard logs and checkpoints (outside git)")
     train.add_argument("--resume", action="store_true", help="continue from runs/<name>/latest.pt")
+    train.add_argument("--init-from", metavar="BUNDLE",
+                       help="fine-tune a policy bundle (name or path): its weights, a teacher fitted to its student "
+                            "and a warmed-up critic (impaired_loco/train/warm_start.py); ignored with --resume")
     train.add_argument("--thresholds", type=float, nargs=3, metavar=("L1", "L2", "L3"),
                        help="curriculum reward thresholds per second (knee, hip pitch, hip roll)")
     train.add_argument("--smoke", action="store_true", help="a few tiny iterations: checks the pipeline in seconds")

@@ -6,6 +6,12 @@ joint fault are plain writes into that env's arrays, with no recompilation and n
 One policy step is `CONTROL_DECIMATION` physics steps run in C; the action latency is expressed inside those
 substeps (the first `latency` substeps still see the previous target).
 
+Transfer: besides friction and restitution, every episode draws the joint dynamics (damping up to 2 N m s/rad,
+armature, dry friction), per-joint motor-board kp/kd errors, a payload with a centre-of-mass offset, sensor
+biases, foot-force noise and dropout; a share of the envs have the condim-6 feet of the model as written
+instead of the training variant's condim 3. Faults may end
+mid-episode, after which the joint is healthy again and the status label returns to normal.
+
 Restitution: MuJoCo has no restitution coefficient. A restitution e in [0, 0.4] is mapped to the foot contact
 damping ratio zeta = -ln(e) / sqrt(pi^2 + ln(e)^2) of a mass-spring-damper (e = 0 -> zeta = 1), which is
 what the privileged observation reports as `restitution`.
@@ -43,12 +49,24 @@ class EnvConfig:
     forward_focus_range: tuple[float, float] = (0.7, 1.3)  # m/s, U()
     command_resample_s: float = 10.0
     reset_velocity: float = 0.3  # m/s, U(-v, v) trunk velocity at reset
-    zero_command_prob: float = 0.05
+    zero_command_prob: float = 0.1  # standing still, also under a fault
     # Domain randomization.
     friction_range: tuple[float, float] = (0.3, 1.25)  # U(), foot friction
     restitution_range: tuple[float, float] = (0.0, 0.4)  # U(), mapped to contact damping ratio
-    added_mass_range: tuple[float, float] = (-0.5, 1.5)  # kg on the trunk, U()
+    added_mass_range: tuple[float, float] = (-1.0, 3.0)  # kg of payload on the trunk, U()
+    com_offset: float = 0.04  # m, U(-c, c) per axis: where the payload sits relative to the trunk's CoM
     motor_strength_range: tuple[float, float] = (0.9, 1.1)  # x kp and kd per joint, U()
+    kp_error_range: tuple[float, float] = (0.85, 1.15)  # x kp per joint on top of strength: motor-board errors
+    kd_error_range: tuple[float, float] = (0.7, 1.3)  # x kd per joint
+    # None keeps the model's value (nominal evaluations).
+    joint_damping_range: tuple[float, float] | None = (0.05, 2.0)  # N m s/rad per episode, every joint (model: 0.1)
+    armature_scale_range: tuple[float, float] = (0.8, 1.5)  # x the model's reflected rotor inertia
+    joint_friction_range: tuple[float, float] | None = (0.0, 0.6)  # N m dry friction (frictionloss) per joint (model: 0.2)
+    # Share of envs with the feet of the model as written: condim 6 (torsional and rolling friction) instead of the
+    # training variant's condim 3 (see use_full_contact). Only for model_variant "training"; "full" is the model
+    # as written (elliptic cones, self-collisions, its own solver settings).
+    full_contact_share: float = 0.5
+    model_variant: str = "training"
     max_latency_substeps: int = 5  # latency U{0..5} physics steps = 0..20 ms
     push_interval_s: float = 8.0
     push_velocity: float = 0.5  # m/s, U(-v, v) added to the trunk's horizontal velocity
@@ -57,11 +75,32 @@ class EnvConfig:
     noise_joint_vel: float = 1.5
     noise_gyro: float = 0.2
     noise_quat: float = 0.02
+    # Per-episode sensor biases (U(-b, b)) and foot-force corruption.
+    bias_joint_pos: float = 0.02  # rad per joint: encoder offset after calibration
+    bias_gyro: float = 0.05  # rad/s per axis
+    bias_tilt: float = 0.03  # rad about x and y: IMU mounting error
+    noise_foot_force: float = 0.3  # relative, U(1 - n, 1 + n) per reading
+    foot_force_dropout: float = 0.05  # probability that a foot's reading is 0 for one step
     # Random joint masking.
     masking: bool = True
     p_onset_at_reset: float = 0.5
     lock_random_angle_prob: float = 0.5  # when the fault starts at reset: lock at a random angle
     lock_angle_span: tuple[float, float, float] = (0.3, 0.5, 0.5)  # rad around the default, per joint type
+    fault_end_prob: float = 0.3  # share of faults that end within the episode (the joint recovers)
+    fault_duration_range: tuple[float, float] = (1.0, 6.0)  # s, U(), of a fault that ends
+
+
+def nominal_env_config(**overrides: object) -> EnvConfig:
+    """The model as built, no randomization beyond friction and restitution: what evaluations start from."""
+    values = dict(
+        added_mass_range=(0.0, 0.0), com_offset=0.0, motor_strength_range=(1.0, 1.0), kp_error_range=(1.0, 1.0),
+        kd_error_range=(1.0, 1.0), joint_damping_range=None, armature_scale_range=(1.0, 1.0),
+        joint_friction_range=None, full_contact_share=0.0, bias_joint_pos=0.0, bias_gyro=0.0,
+        bias_tilt=0.0, noise_foot_force=0.0, foot_force_dropout=0.0, fault_end_prob=0.0, push_interval_s=1e6,
+        reset_velocity=0.0,
+    )
+    values.update(overrides)
+    return EnvConfig(**values)
 
 
 def restitution_to_damping_ratio(e: np.ndarray) -> np.ndarray:
@@ -79,6 +118,7 @@ class _Buffers:
     scenario_mask: np.ndarray
     scenario_mode: np.ndarray
     onset_step: np.ndarray
+    end_step: np.ndarray  # step at which the fault ends (-1: never)
     lock_angle: np.ndarray
     friction: np.ndarray
     restitution: np.ndarray
@@ -87,6 +127,11 @@ class _Buffers:
     air_time: np.ndarray
     last_contact: np.ndarray
     push_countdown: np.ndarray
+    kp_gain: np.ndarray  # (N, 12) x POLICY_KP this episode (strength and board error)
+    kd_gain: np.ndarray
+    bias_q: np.ndarray  # (N, 12) rad
+    bias_gyro: np.ndarray  # (N, 3)
+    bias_rot: np.ndarray  # (N, 2) rad, IMU tilt about x, y
     sensordata: np.ndarray = field(default=None)
 
 
@@ -101,9 +146,16 @@ class Go1MaskingEnv:
         self.max_episode_length = int(round(cfg.episode_length_s / self.dt))
         self.level = level
         self.rng = np.random.default_rng(cfg.seed)
-        self.base_model = go1.load_model("training")
+        self.base_model = _load_env_model(cfg.model_variant)
         self.ids = go1.ModelIds.of(self.base_model)
-        self.models = [go1.load_model("training") for _ in range(self.num_envs)]
+        self.models = [_load_env_model(cfg.model_variant) for _ in range(self.num_envs)]
+        n_full = int(round(cfg.full_contact_share * self.num_envs)) if cfg.model_variant == "training" else 0
+        for m in self.models[:n_full]:
+            use_full_contact(m)
+        self._base_dof_damping = self.base_model.dof_damping.copy()
+        self._base_armature = self.base_model.dof_armature.copy()
+        self._base_frictionloss = self.base_model.dof_frictionloss.copy()
+        self._trunk_ipos = self.base_model.body_ipos[self.ids.trunk_body].copy()
         self.datas = [mujoco.MjData(self.base_model) for _ in range(cfg.nthread)]
         self.runner = rollout.Rollout(nthread=cfg.nthread)
         self.nstate = mujoco.mj_stateSize(self.base_model, mujoco.mjtState.mjSTATE_FULLPHYSICS)
@@ -123,6 +175,7 @@ class Go1MaskingEnv:
             scenario_mask=np.zeros(n, dtype=np.int64),
             scenario_mode=np.zeros(n, dtype=np.int64),
             onset_step=np.full(n, -1, dtype=np.int64),
+            end_step=np.full(n, -1, dtype=np.int64),
             lock_angle=np.zeros(n),
             friction=np.zeros(n),
             restitution=np.zeros(n),
@@ -131,6 +184,11 @@ class Go1MaskingEnv:
             air_time=np.zeros((n, spec.NUM_LEGS)),
             last_contact=np.zeros((n, spec.NUM_LEGS), dtype=bool),
             push_countdown=np.zeros(n, dtype=np.int64),
+            kp_gain=np.ones((n, spec.NUM_JOINTS)),
+            kd_gain=np.ones((n, spec.NUM_JOINTS)),
+            bias_q=np.zeros((n, spec.NUM_JOINTS)),
+            bias_gyro=np.zeros((n, 3)),
+            bias_rot=np.zeros((n, 2)),
         )
         self._control = np.zeros((n, spec.CONTROL_DECIMATION, spec.NUM_JOINTS))
         self._state_out = np.zeros((n, spec.CONTROL_DECIMATION, self.nstate))
@@ -138,8 +196,8 @@ class Go1MaskingEnv:
         self._warmstart = np.zeros((n, self.base_model.nv))
         self.episode_length_buf = self.buf.episode_step
         self._obs = None
-        # Evaluation pins every env's scenario (mask, mode, onset step) and command instead of drawing them.
-        self.fixed_scenarios: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        # Evaluation pins every env's scenario (mask, mode, onset step, end step) and command instead of drawing them.
+        self.fixed_scenarios: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
         self.fixed_command: np.ndarray | None = None
         self.reset(np.arange(n), spread_episode_steps=True)
         self._simulate(np.tile(spec.DEFAULT_JOINT_POS, (n, 1)))
@@ -157,16 +215,39 @@ class Go1MaskingEnv:
         """Curriculum level for episodes that start from now on."""
         self.level = level
 
-    def _restore_actuators(self, i: int) -> None:
-        m, base = self.models[i], self.base_model
-        m.actuator_gainprm[:] = base.actuator_gainprm
-        m.actuator_biasprm[:] = base.actuator_biasprm
-        m.actuator_forcerange[:] = base.actuator_forcerange
-        strength = self.rng.uniform(*self.cfg.motor_strength_range, size=spec.NUM_JOINTS)
-        m.actuator_gainprm[:, 0] *= strength
-        m.actuator_biasprm[:, 1:3] *= strength[:, None]
-        self._kp[i] = spec.POLICY_KP * strength
-        self._kd[i] = spec.POLICY_KD * strength
+    def _draw_dynamics(self, i: int) -> None:
+        """This episode's motor boards, joint dynamics and sensor biases of env i."""
+        cfg, rng, m, b = self.cfg, self.rng, self.models[i], self.buf
+        strength = rng.uniform(*cfg.motor_strength_range, size=spec.NUM_JOINTS)
+        b.kp_gain[i] = strength * rng.uniform(*cfg.kp_error_range, size=spec.NUM_JOINTS)
+        b.kd_gain[i] = strength * rng.uniform(*cfg.kd_error_range, size=spec.NUM_JOINTS)
+        dofs = self.ids.qvel_joints
+        damping, friction = cfg.joint_damping_range, cfg.joint_friction_range
+        m.dof_damping[dofs] = self._base_dof_damping[dofs] if damping is None else rng.uniform(*damping)
+        m.dof_armature[dofs] = self._base_armature[dofs] * rng.uniform(*cfg.armature_scale_range, spec.NUM_JOINTS)
+        m.dof_frictionloss[dofs] = (self._base_frictionloss[dofs] if friction is None
+                                    else rng.uniform(*friction, spec.NUM_JOINTS))
+        b.bias_q[i] = rng.uniform(-cfg.bias_joint_pos, cfg.bias_joint_pos, spec.NUM_JOINTS)
+        b.bias_gyro[i] = rng.uniform(-cfg.bias_gyro, cfg.bias_gyro, 3)
+        b.bias_rot[i] = rng.uniform(-cfg.bias_tilt, cfg.bias_tilt, 2)
+        for joint in range(spec.NUM_JOINTS):
+            self._set_healthy_actuator(i, joint)
+
+    def _set_healthy_actuator(self, i: int, joint: int) -> None:
+        m, base, b = self.models[i], self.base_model, self.buf
+        m.actuator_gainprm[joint] = base.actuator_gainprm[joint]
+        m.actuator_biasprm[joint] = base.actuator_biasprm[joint]
+        m.actuator_forcerange[joint] = base.actuator_forcerange[joint]
+        m.actuator_gainprm[joint, 0] *= b.kp_gain[i, joint]
+        m.actuator_biasprm[joint, 1] *= b.kp_gain[i, joint]
+        m.actuator_biasprm[joint, 2] *= b.kd_gain[i, joint]
+        self._kp[i, joint] = spec.POLICY_KP * b.kp_gain[i, joint]
+        self._kd[i, joint] = spec.POLICY_KD * b.kd_gain[i, joint]
+
+    def _end_fault(self, i: int) -> None:
+        """Env i's fault ends now: the joint is healthy again, with this episode's motor board."""
+        self._set_healthy_actuator(i, int(self.buf.scenario_mask[i]) - 1)
+        self.buf.mask[i] = 0
 
     def _apply_fault(self, i: int) -> None:
         """Start env i's drawn fault now (at reset or mid-episode)."""
@@ -201,25 +282,33 @@ class Go1MaskingEnv:
         qpos[:, self.ids.qpos_joints] += rng.uniform(-0.1, 0.1, (n, spec.NUM_JOINTS))
         qvel[:, :3] = rng.uniform(-cfg.reset_velocity, cfg.reset_velocity, (n, 3))
         if self.fixed_scenarios is not None:
-            masks, modes, onset = (a[env_ids].copy() for a in self.fixed_scenarios)
+            masks, modes, onset, end = (a[env_ids].copy() for a in self.fixed_scenarios)
         elif cfg.masking:
-            masks, modes, onset = scenarios.draw_scenarios(
-                rng, n, self.level, self.max_episode_length, cfg.p_onset_at_reset, self.dt
+            masks, modes, onset, end = scenarios.draw_scenarios(
+                rng, n, self.level, self.max_episode_length, cfg.p_onset_at_reset, self.dt,
+                cfg.fault_end_prob, cfg.fault_duration_range,
             )
         else:
-            masks, modes, onset = np.zeros(n, np.int64), np.zeros(n, np.int64), np.full(n, -1, np.int64)
+            masks, modes = np.zeros(n, np.int64), np.zeros(n, np.int64)
+            onset, end = np.full(n, -1, np.int64), np.full(n, -1, np.int64)
         b.scenario_mask[env_ids], b.scenario_mode[env_ids], b.onset_step[env_ids] = masks, modes, onset
+        b.end_step[env_ids] = end
         b.mask[env_ids] = 0
         b.friction[env_ids] = rng.uniform(*cfg.friction_range, n)
         b.restitution[env_ids] = rng.uniform(*cfg.restitution_range, n)
         damping = restitution_to_damping_ratio(b.restitution[env_ids])
         added_mass = rng.uniform(*cfg.added_mass_range, n)
+        com_offset = rng.uniform(-cfg.com_offset, cfg.com_offset, (n, 3))
         for k, i in enumerate(env_ids):
             m = self.models[i]
             m.geom_friction[self.ids.foot_geoms, 0] = b.friction[i]
             m.geom_solref[self.ids.foot_geoms, 1] = damping[k]
-            m.body_mass[self.ids.trunk_body] = self._trunk_mass + added_mass[k]
-            self._restore_actuators(i)
+            # A payload of mass p at offset c moves the trunk's CoM by p c / (M + p); a negative p (a lighter
+            # robot) moves it the other way, as removing that mass from there would.
+            total = self._trunk_mass + added_mass[k]
+            m.body_mass[self.ids.trunk_body] = total
+            m.body_ipos[self.ids.trunk_body] = self._trunk_ipos + added_mass[k] * com_offset[k] / total
+            self._draw_dynamics(i)
         # Locked at reset: half at the standing angle, half at a random angle near it.
         span = np.tile(np.array(cfg.lock_angle_span), spec.NUM_LEGS)
         for k, i in enumerate(env_ids):
@@ -282,12 +371,16 @@ class Go1MaskingEnv:
     def _observe(self) -> np.ndarray:
         cfg, rng, n = self.cfg, self.rng, self.num_envs
         qpos, qvel = self.buf.state[:, self._qpos], self.buf.state[:, self._qvel]
-        q = qpos[:, self.ids.qpos_joints] + rng.uniform(-cfg.noise_joint_pos, cfg.noise_joint_pos, (n, 12))
+        b = self.buf
+        q = qpos[:, self.ids.qpos_joints] + b.bias_q + rng.uniform(-cfg.noise_joint_pos, cfg.noise_joint_pos, (n, 12))
         dq = qvel[:, self.ids.qvel_joints] + rng.uniform(-cfg.noise_joint_vel, cfg.noise_joint_vel, (n, 12))
-        gyro = self._sensor("imu_gyro") + rng.uniform(-cfg.noise_gyro, cfg.noise_gyro, (n, 3))
-        quat = qpos[:, 3:7] + rng.uniform(-cfg.noise_quat, cfg.noise_quat, (n, 4))
+        gyro = self._sensor("imu_gyro") + b.bias_gyro + rng.uniform(-cfg.noise_gyro, cfg.noise_gyro, (n, 3))
+        quat = _tilt_quat(qpos[:, 3:7], b.bias_rot) + rng.uniform(-cfg.noise_quat, cfg.noise_quat, (n, 4))
         quat /= np.linalg.norm(quat, axis=1, keepdims=True)
         force = np.stack([self._sensor(f"{f}_force")[:, 0] for f in spec.FOOT_NAMES], axis=1)
+        if cfg.noise_foot_force > 0.0 or cfg.foot_force_dropout > 0.0:
+            force = force * rng.uniform(1.0 - cfg.noise_foot_force, 1.0 + cfg.noise_foot_force, force.shape)
+            force[rng.random(force.shape) < cfg.foot_force_dropout] = 0.0
         return self.pipeline.observe(q, dq, gyro, quat, force, self.buf.command)
 
     def privileged(self) -> np.ndarray:
@@ -366,6 +459,9 @@ class Go1MaskingEnv:
         starting = (b.onset_step > 0) & (b.episode_step == b.onset_step) & ~done
         for i in np.flatnonzero(starting):
             self._apply_fault(i)
+        ending = (b.end_step > 0) & (b.episode_step == b.end_step) & (b.mask > 0) & ~done
+        for i in np.flatnonzero(ending):
+            self._end_fault(i)
         resample = (b.episode_step % int(cfg.command_resample_s / self.dt) == 0) & ~done
         if resample.any():
             b.command[resample] = self._sample_commands(int(resample.sum()))
@@ -396,3 +492,35 @@ class Go1MaskingEnv:
 
     def close(self) -> None:
         self.runner.close()
+
+
+def _load_env_model(variant: str) -> mujoco.MjModel:
+    """The model an env steps: either variant with the 12 actuators as PD servos (the law the motor board runs)."""
+    model = go1.load_model(variant)
+    if variant != "training":
+        go1.set_pd_servos(model, np.full(spec.NUM_JOINTS, spec.POLICY_KP), np.full(spec.NUM_JOINTS, spec.POLICY_KD))
+    return model
+
+
+def use_full_contact(model: mujoco.MjModel) -> None:
+    """Give a training-variant model the condim-6 feet of go1.xml (torsional and rolling friction).
+
+    The cones stay pyramidal: elliptic cones under the training solver's 4 Newton iterations diverged (half of
+    128 envs fell within 3 s of walking, with QACC warnings), while pyramidal condim-6 feet stay stable. The
+    gap between the variants is the feet's contact dimension: the full model with condim-3 feet tracks as well
+    as the training variant.
+    """
+    for name in spec.FOOT_NAMES:
+        model.geom(name).condim = 6
+
+
+def _tilt_quat(quat_wxyz: np.ndarray, rot_xy: np.ndarray) -> np.ndarray:
+    """quat composed with a small body-frame rotation about x then y (an IMU mounted slightly crooked)."""
+    half = 0.5 * rot_xy
+    cx, sx, cy, sy = np.cos(half[:, 0]), np.sin(half[:, 0]), np.cos(half[:, 1]), np.sin(half[:, 1])
+    # q_x * q_y with q_x = (cx, sx, 0, 0), q_y = (cy, 0, sy, 0).
+    r = np.stack([cx * cy, sx * cy, cx * sy, sx * sy], axis=1)
+    w1, x1, y1, z1 = quat_wxyz.T
+    w2, x2, y2, z2 = r.T
+    return np.stack([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2], axis=1)

@@ -32,7 +32,7 @@ from tqdm import tqdm
 from impaired_loco import policy_bundle
 from impaired_loco import robot_spec as spec
 from impaired_loco.faults import FaultMode
-from impaired_loco.train.env import EnvConfig, Go1MaskingEnv
+from impaired_loco.train.env import Go1MaskingEnv, nominal_env_config
 
 COMMAND = np.array([1.0, 0.0, 0.0])
 EPISODE_S = 10.0
@@ -77,16 +77,14 @@ def evaluate_bundle(bundle: policy_bundle.PolicyBundle, episodes: int, seed: int
     """Run every condition x episodes in one batch; returns the eval.json content (with traces for plots)."""
     conds = conditions()
     n = len(conds) * episodes
-    cfg = EnvConfig(num_envs=n, seed=seed, episode_length_s=EPISODE_S + 1.0, friction_range=(0.4, 1.0),
-                    added_mass_range=(0.0, 0.0), motor_strength_range=(1.0, 1.0), push_interval_s=1e6,
-                    reset_velocity=0.0)
+    cfg = nominal_env_config(num_envs=n, seed=seed, episode_length_s=EPISODE_S + 1.0, friction_range=(0.4, 1.0))
     env = Go1MaskingEnv(cfg)
     cond_of_env = np.repeat(np.arange(len(conds)), episodes)
     masks = np.array([conds[c].mask for c in cond_of_env])
     modes = np.array([conds[c].mode for c in cond_of_env])
     onset_step = int(round(ONSET_S / env.dt))
     onset = np.where(masks > 0, onset_step, -1)
-    env.fixed_scenarios = (masks, modes, onset)
+    env.fixed_scenarios = (masks, modes, onset, np.full(n, -1))
     env.fixed_command = COMMAND
     env.restart()
     steps = int(round(EPISODE_S / env.dt))

@@ -172,6 +172,26 @@ class PPO:
             stats.update(self.update_student(flat(batch.history), priv, flat(batch.status)))
         return stats
 
+    def update_critic(self, batch: RolloutBatch, last_value: torch.Tensor) -> float:
+        """Value-function epochs only (actor, teacher and noise untouched); returns the mean value loss."""
+        cfg, ac = self.cfg, self.ac
+        returns, _ = compute_gae(batch.rewards, batch.values, batch.dones, last_value, cfg.gamma, cfg.lam)
+        critic, returns = batch.critic.reshape(-1, batch.critic.shape[-1]), returns.reshape(-1)
+        n, total, updates = critic.shape[0], 0.0, 0
+        mb = n // cfg.num_minibatches
+        for _ in range(cfg.num_epochs):
+            perm = torch.randperm(n)
+            for k in range(cfg.num_minibatches):
+                idx = perm[k * mb : (k + 1) * mb]
+                value_loss = ((ac.value(critic[idx]) - returns[idx]) ** 2).mean()
+                self.optimizer.zero_grad()
+                (cfg.value_loss_coef * value_loss).backward()
+                nn.utils.clip_grad_norm_(self.optimizer.param_groups[0]["params"], cfg.max_grad_norm)
+                self.optimizer.step()
+                total += value_loss.item()
+                updates += 1
+        return total / updates
+
     def _adapt_learning_rate(self, kl: float) -> None:
         if kl > 2.0 * self.cfg.desired_kl:
             self.learning_rate = max(1e-5, self.learning_rate / 1.5)

@@ -65,6 +65,8 @@ class Runner:
         self.timing = {"rollout": 0.0, "physics": 0.0, "update": 0.0}
         # The code each training segment ran: (first iteration, commit), one entry per start or resume.
         self.code_commits: list[dict] = []
+        # How the run was initialized from a bundle (warm_start.py), None when it started from scratch.
+        self.warm_start: dict | None = None
         # The report of the last status-head calibration (status_head.py), None until one ran.
         self.status_head_calibration: dict | None = None
         self._episode_return = np.zeros(self.env.num_envs)
@@ -87,6 +89,7 @@ class Runner:
                 "curriculum": self.curriculum.state_dict(),
                 "code_commits": self.code_commits,
                 "status_head_calibration": self.status_head_calibration,
+                "warm_start": self.warm_start,
                 "config": config_dict(self.cfg),
                 "torch_rng": torch.get_rng_state(),
                 "env_rng": self.env.rng.bit_generator.state,
@@ -107,6 +110,7 @@ class Runner:
         self.curriculum.load_state_dict(ckpt["curriculum"])
         self.code_commits = list(ckpt.get("code_commits", []))
         self.status_head_calibration = ckpt.get("status_head_calibration")
+        self.warm_start = ckpt.get("warm_start")
         self.env.set_level(self.curriculum.level)
         torch.set_rng_state(ckpt["torch_rng"])
         self.env.rng.bit_generator.state = ckpt["env_rng"]
@@ -118,7 +122,8 @@ class Runner:
             command_ranges=[list(r) for r in self.cfg.env.command_ranges],
             training={**config_dict(self.cfg), "iteration": self.iteration, "env_steps": self.total_steps,
                       "wall_time_s": round(self.wall_time, 1), "curriculum_level": self.curriculum.level,
-                      "code_commits": self.code_commits, "status_head_calibration": self.status_head_calibration},
+                      "code_commits": self.code_commits, "status_head_calibration": self.status_head_calibration,
+                      "warm_start": self.warm_start},
             description=description or f"Go1 velocity policy, variant '{self.cfg.variant}'",
             commit=self.code_commits[-1]["commit"] if self.code_commits else "unknown",
         )

@@ -72,11 +72,13 @@ class Curriculum:
 
 
 def draw_scenarios(
-    rng: np.random.Generator, n: int, level: int, episode_steps: int, p_onset_at_reset: float, control_dt: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Draw (mask id, mode, onset step) for n episodes; all conditions of the level equally likely.
+    rng: np.random.Generator, n: int, level: int, episode_steps: int, p_onset_at_reset: float, control_dt: float,
+    p_end: float = 0.0, duration_s: tuple[float, float] = (1.0, 6.0),
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Draw (mask id, mode, onset step, end step) for n episodes; all conditions of the level equally likely.
 
     Onsets are at reset (step 0) with probability `p_onset_at_reset`, else uniform in [1 s, 75 % of the episode].
+    With probability `p_end` a fault ends U(duration_s) after its onset (the joint recovers); end step -1 = never.
     """
     masks = rng.choice(level_masks(level), size=n)
     modes = np.where(rng.random(n) < 0.5, FaultMode.ZERO_TORQUE, FaultMode.LOCKED).astype(np.int64)
@@ -85,4 +87,6 @@ def draw_scenarios(
     late = rng.integers(first, max(first + 1, int(0.75 * episode_steps)), size=n)
     onset = np.where(rng.random(n) < p_onset_at_reset, 0, late)
     onset[masks == 0] = -1
-    return masks, modes, onset
+    duration = np.round(rng.uniform(*duration_s, size=n) / control_dt).astype(np.int64)
+    end = np.where((rng.random(n) < p_end) & (masks > 0), np.maximum(onset, 0) + duration, -1)
+    return masks, modes, onset, end
