@@ -221,21 +221,56 @@ def test_smoke_training_run_exports_a_working_bundle(tmp_path):
     assert resumed.returncode == 0 and "nothing to do" in resumed.stdout
 
 
-def test_evaluation_covers_all_conditions_and_writes_table(tmp_path):
+def test_evaluation_covers_all_conditions_and_writes_table(tmp_path, monkeypatch):
     from impaired_loco.train import evaluate
 
+    # Short episodes and a small grid: the suites' plumbing, not the policy's figures.
+    monkeypatch.setattr(evaluate, "EPISODE_S", 3.0)
+    monkeypatch.setattr(evaluate, "RECOVERY_END_S", 2.5)
+    monkeypatch.setattr(evaluate, "RECOVERY_EPISODES", 1)
+    monkeypatch.setattr(evaluate, "COMMANDS", {"lateral 0.3": (0.0, 0.3, 0.0)})
+    monkeypatch.setattr(evaluate, "GRID_AXES", {"joint_damping": [2.0], "latency_ms": [20.0]})
+    monkeypatch.setattr(evaluate, "GRID_CONDITIONS", ["normal", "FL_calf zero_torque"])
+    monkeypatch.setattr(evaluate, "GRID_SEEDS", 2)
     bundle = policy_bundle.PolicyBundle.load(export_random_bundle(tmp_path / "rand"))
-    result = evaluate.evaluate_bundle(bundle, episodes=1, seed=0, progress=False)
-    assert len(result["rows"]) == 25
-    assert {r["condition"] for r in result["rows"]} >= {"normal", "FL_calf zero_torque", "RR_hip locked"}
-    for key in ("normal_rmse", "fault_avg_rmse", "fault_max_rmse", "fall_rate", "estimator_accuracy"):
-        assert key in result
+    result = evaluate.evaluate_all(bundle, evaluate.SUITES, episodes=1, seed=0, progress=False)
+    table = result["table"]["full"]
+    assert len(table["rows"]) == 25 and result["table"]["training"]["variant"] == "training"
+    assert {r["condition"] for r in table["rows"]} >= {"normal", "FL_calf zero_torque", "RR_hip locked"}
+    for key in ("normal_rmse", "fault_avg_rmse", "fault_max_rmse", "falls", "estimator_accuracy"):
+        assert key in table
     # An untrained policy does not walk: its RMSE is about the whole 1 m/s command.
-    assert result["normal_rmse"] > 0.5
-    plots = evaluate.plot_traces([result], tmp_path)
+    assert table["normal_rmse"] > 0.5
+    est = table["estimator"]
+    assert est["normal_steps"] > 0 and 0 <= est["false_alarm_steps"] <= est["normal_steps"]
+    assert len(est["accuracy_locked_hips"]) == 4 and len(est["recovery_by_condition_max_s"]) == 24
+    commands = result["commands"]
+    assert len(commands["rows"]) == 1 + 24 and commands["rows"][0]["command"] == [0.0, 0.3, 0.0]
+    assert all(r["condition"].endswith("@ 0.4") for r in commands["rows"][1:])
+    grid = result["grid"]
+    assert grid["cells"] == 4 and len(grid["rows"][0]["rmse"]) == 2 and grid["passed"] == 0
+    plots = evaluate.plot_traces([table], tmp_path)
     evaluate.write_markdown([result], tmp_path / "EVAL.md", plots)
     assert all(p.stat().st_size > 0 for p in plots)
-    assert "FL_calf zero_torque" in (tmp_path / "EVAL.md").read_text()
+    text = (tmp_path / "EVAL.md").read_text()
+    assert "FL_calf zero_torque" in text and "Robustness grid" in text and "lateral 0.3" in text
+
+
+def test_diagnosis_filter_holds_steady_through_flicker_and_follows_a_real_change():
+    from impaired_loco.diagnosis import DiagnosisConfig, DiagnosisFilter
+
+    filt = DiagnosisFilter(13, num_envs=1, cfg=DiagnosisConfig(tau_s=0.1, hold_s=0.1, confidence=0.6))
+    normal, knee = np.eye(13)[0], np.eye(13)[3]
+    out = [int(filt.update(knee if t % 10 == 5 else normal)[0]) for t in range(100)]  # one-step flickers
+    assert set(out) == {0}
+    out = [int(filt.update(knee)[0]) for _ in range(30)]
+    assert out[-1] == 3 and out.index(3) <= 10  # 0.2 s at 50 Hz
+    out = [int(filt.update(normal)[0]) for _ in range(30)]
+    assert out[-1] == 0
+    unsure = np.full(13, 0.5 / 12)
+    unsure[3] = 0.5
+    filt.reset()
+    assert {int(filt.update(unsure)[0]) for _ in range(50)} == {0}  # never confident enough to name the knee
 
 
 def test_sigterm_saves_a_checkpoint_and_the_bundle(tmp_path):

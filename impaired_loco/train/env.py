@@ -196,7 +196,8 @@ class Go1MaskingEnv:
         self._warmstart = np.zeros((n, self.base_model.nv))
         self.episode_length_buf = self.buf.episode_step
         self._obs = None
-        # Evaluation pins every env's scenario (mask, mode, onset step, end step) and command instead of drawing them.
+        # Evaluation pins every env's scenario (mask, mode, onset step, end step) and command ((3,) for all envs or
+        # (N, 3)) instead of drawing them.
         self.fixed_scenarios: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
         self.fixed_command: np.ndarray | None = None
         self.reset(np.arange(n), spread_episode_steps=True)
@@ -322,7 +323,7 @@ class Go1MaskingEnv:
         for k, i in enumerate(env_ids):
             if onset[k] == 0:
                 self._apply_fault(i)
-        b.command[env_ids] = self._sample_commands(n)
+        b.command[env_ids] = self._sample_commands(env_ids)
         b.episode_step[env_ids] = rng.integers(0, self.max_episode_length, n) if spread_episode_steps else 0
         b.target[env_ids] = spec.DEFAULT_JOINT_POS
         b.latency[env_ids] = rng.integers(0, cfg.max_latency_substeps + 1, n)
@@ -331,16 +332,44 @@ class Go1MaskingEnv:
         b.push_countdown[env_ids] = rng.integers(1, int(cfg.push_interval_s / self.dt), n)
         self.pipeline.reset(env_ids)
 
+    def pin_dynamics(self, joint_damping: np.ndarray | None = None, payload: np.ndarray | None = None,
+                     friction: np.ndarray | None = None, latency_substeps: np.ndarray | None = None,
+                     kp_scale: np.ndarray | None = None) -> None:
+        """Evaluation: overwrite this episode's draws with per-env values, arrays of num_envs (NaN keeps the draw).
+
+        payload is kg on the trunk at its centre of mass; kp_scale multiplies every joint's kp (a motor-board
+        gain error). Call after `restart`; a later reset draws again.
+        """
+        b = self.buf
+        for i in range(self.num_envs):
+            m = self.models[i]
+            if joint_damping is not None and np.isfinite(joint_damping[i]):
+                m.dof_damping[self.ids.qvel_joints] = joint_damping[i]
+            if payload is not None and np.isfinite(payload[i]):
+                m.body_mass[self.ids.trunk_body] = self._trunk_mass + payload[i]
+                m.body_ipos[self.ids.trunk_body] = self._trunk_ipos
+            if friction is not None and np.isfinite(friction[i]):
+                b.friction[i] = friction[i]
+                m.geom_friction[self.ids.foot_geoms, 0] = friction[i]
+            if latency_substeps is not None and np.isfinite(latency_substeps[i]):
+                b.latency[i] = int(latency_substeps[i])
+            if kp_scale is not None and np.isfinite(kp_scale[i]):
+                b.kp_gain[i] = kp_scale[i]
+                for joint in range(spec.NUM_JOINTS):
+                    if b.mask[i] != joint + 1:
+                        self._set_healthy_actuator(i, joint)
+
     def restart(self) -> None:
         """Reset every env now (evaluation: after pinning scenarios and commands) and observe."""
         self.reset(np.arange(self.num_envs))
         self._simulate(np.tile(spec.DEFAULT_JOINT_POS, (self.num_envs, 1)))
         self._obs = self._observe()
 
-    def _sample_commands(self, n: int) -> np.ndarray:
-        cfg, rng = self.cfg, self.rng
+    def _sample_commands(self, env_ids: np.ndarray) -> np.ndarray:
+        cfg, rng, n = self.cfg, self.rng, len(env_ids)
         if self.fixed_command is not None:
-            return np.tile(self.fixed_command, (n, 1))
+            fixed = np.asarray(self.fixed_command, dtype=np.float64)
+            return fixed[env_ids].copy() if fixed.ndim == 2 else np.tile(fixed, (n, 1))
         cmd = np.stack([rng.uniform(lo, hi, n) for lo, hi in cfg.command_ranges], axis=1)
         focus = rng.random(n) < 0.5
         cmd[focus, 0] = rng.uniform(*cfg.forward_focus_range, int(focus.sum()))
@@ -464,7 +493,7 @@ class Go1MaskingEnv:
             self._end_fault(i)
         resample = (b.episode_step % int(cfg.command_resample_s / self.dt) == 0) & ~done
         if resample.any():
-            b.command[resample] = self._sample_commands(int(resample.sum()))
+            b.command[resample] = self._sample_commands(np.flatnonzero(resample))
         reset_ids = np.flatnonzero(done)
         level_at_step = self.level
         # A reset env observes its new pose with the sensor readings of its last step (gyro, foot force) for

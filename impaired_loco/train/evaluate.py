@@ -1,20 +1,27 @@
-"""Evaluation reproducing the paper's Table I in MuJoCo, extended to all 12 joints and both fault modes.
+"""Evaluation: the paper's Table I in MuJoCo on the model as written, commands beyond straight, a robustness grid
+and the estimator over time.
 
-Protocol: forward command 1.0 m/s, 10 s episodes on flat ground with randomized friction (and restitution
-substitute), the fault injected at t = 2 s while walking (a locked joint holds the angle it had then);
-25 conditions (normal, 12 joints x {zero_torque, locked}); `--episodes` per condition (default 5).
-The bundle runs exactly as on the robot: the shared observation builder with sensor noise, the 30-step
-history, the student estimator and the policy from `policy_bundle` (never the privileged teacher).
+Protocol (Table I): forward command 1.0 m/s, 10 s episodes on flat ground with friction U(0.4, 1.0) (and the
+restitution substitute), the fault injected at t = 2 s while walking (a locked joint holds the angle it had
+then); 25 conditions (normal, 12 joints x {zero_torque, locked}); `--episodes` per condition (default 10). The
+headline runs the `full` model variant (the model as written: elliptic cones, condim-6 feet, self-collisions);
+the `training` variant is kept as a reference column. The bundle runs exactly as on the robot: the shared
+observation builder with sensor noise, the 30-step history, the student estimator, the policy and the
+diagnosis filter of `policy_bundle` and `impaired_loco.diagnosis` (never the privileged teacher).
 
-Metrics, per condition:
-* `rmse`: forward-velocity RMSE (trunk frame x velocity vs the 1.0 m/s command) over t in [2 s, 10 s]
-  (from the fault onset on; the first 2 s accelerate from standstill and are left out). After a fall the
-  robot counts as standing still (0 m/s) for the rest of the window.
-* `mean_velocity` over the same window; `fall_rate`: trunk below 0.15 m or tilt over 60 degrees;
-* `estimator_accuracy`: the 13-way joint status (argmax of the estimator's head) equals the truth 1 s after
-  the onset (t = 3 s), averaged over episodes; for `normal` the truth is class 0.
-Averages: `normal_rmse`, `fault_avg_rmse` and `fault_max_rmse` over the 24 fault conditions, `fall_rate` and
-`estimator_accuracy` over all 25.
+Metrics:
+* `rmse`: forward-velocity RMSE (trunk frame) against the command over t in [2 s, 10 s]; after a fall the robot
+  counts as standing still (0 m/s) for the rest of the window. `mean_velocity` over the same window; falls:
+  trunk below 0.15 m or tilt over 60 degrees. Commands beyond straight report the RMSE of each commanded
+  component (vx, vy, yaw rate).
+* Estimator over time, on the filtered diagnosis the robot publishes: `accuracy` = fraction of control steps
+  correct from onset + 0.5 s to the end; `false alarms` = fraction of steps naming a joint while none is
+  impaired (every normal episode of every command, and the steps before an onset), after 1 s of start-up;
+  detection latency = onset -> first 0.25 s of correct diagnosis (p50/p90; never = inf); recovery = a fault
+  that ends at t = 5 s -> first 0.25 s of `normal`. The headline accuracy averages the 20 conditions other than
+  the four locked hip-roll joints, which are reported on their own.
+* Robustness grid: one axis at a time (joint damping, payload, foot friction, action latency, kp error) x
+  {normal, 4 representative faults} x 3 seeds; a cell passes when every seed has no fall and RMSE <= 0.25.
 """
 
 from __future__ import annotations
@@ -22,23 +29,42 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import torch
 from tqdm import tqdm
 
 from impaired_loco import policy_bundle
 from impaired_loco import robot_spec as spec
 from impaired_loco.faults import FaultMode
-from impaired_loco.train.env import Go1MaskingEnv, nominal_env_config
+from impaired_loco.train import episodes as ep
 
 COMMAND = np.array([1.0, 0.0, 0.0])
 EPISODE_S = 10.0
 ONSET_S = 2.0
-DIAGNOSIS_DELAY_S = 1.0
+ACCURACY_FROM_S = 0.5  # after the onset
+RECOVERY_END_S = 5.0  # faults of the recovery episodes end here
+RECOVERY_EPISODES = 2  # per fault condition
+HEADLINE_VARIANT = "full"
+REFERENCE_VARIANT = "training"
 MODES = {"zero_torque": FaultMode.ZERO_TORQUE, "locked": FaultMode.LOCKED}
+COMMANDS: dict[str, tuple[float, float, float]] = {
+    "forward 1.0": (1.0, 0.0, 0.0), "forward 0.5": (0.5, 0.0, 0.0), "lateral 0.3": (0.0, 0.3, 0.0),
+    "forward 0.5 + yaw 0.5": (0.5, 0.0, 0.5), "backward 0.3": (-0.3, 0.0, 0.0),
+}
+SLOW_COMMAND = (0.4, 0.0, 0.0)  # every fault at this speed too
+SLOW_MIN_SPEED = 0.25  # m/s the robot must keep under every fault at SLOW_COMMAND
+GRID_AXES: dict[str, list[float]] = {
+    "joint_damping": [0.1, 0.5, 1.0, 2.0],  # N m s/rad
+    "payload": [-1.0, 0.0, 3.0],  # kg
+    "friction": [0.2, 0.5, 1.0],
+    "latency_ms": [0.0, 10.0, 20.0],
+    "kp_scale": [0.8, 1.2],
+}
+GRID_UNITS = {"joint_damping": "N m s/rad", "payload": "kg", "friction": "", "latency_ms": "ms", "kp_scale": "x kp"}
+GRID_CONDITIONS = ["normal", "FL_calf zero_torque", "RR_thigh zero_torque", "FR_thigh locked", "RL_hip zero_torque"]
+GRID_SEEDS = 3
+GRID_RMSE_LIMIT = 0.25
 # The paper's Table I ("Ours" and "Baseline"), Isaac Gym, FL and RR legs only; HR hip, HP thigh, KP calf.
 PAPER_TABLE_I: dict[str, dict[str, float]] = {
     "normal": {"ours": 0.1699, "baseline": 0.1469},
@@ -58,84 +84,188 @@ PAPER_TABLE_I: dict[str, dict[str, float]] = {
 PAPER_AVERAGES = {"ours": 0.1951, "baseline": 0.5787}
 
 
-@dataclass(frozen=True)
-class Condition:
-    name: str
-    mask: int  # 0 normal, joint index + 1
-    mode: int
-
-
-def conditions() -> list[Condition]:
-    out = [Condition("normal", 0, FaultMode.NORMAL)]
+def conditions() -> list[tuple[str, int, int]]:
+    """(name, mask id, mode) of the 25 Table I conditions: normal, then every joint zero torque, then locked."""
+    out = [("normal", 0, int(FaultMode.NORMAL))]
     for mode_name, mode in MODES.items():
         for j, joint in enumerate(spec.JOINT_SHORT_NAMES):
-            out.append(Condition(f"{joint} {mode_name}", j + 1, mode))
+            out.append((f"{joint} {mode_name}", j + 1, int(mode)))
     return out
 
 
-def evaluate_bundle(bundle: policy_bundle.PolicyBundle, episodes: int, seed: int, progress: bool = True) -> dict:
-    """Run every condition x episodes in one batch; returns the eval.json content (with traces for plots)."""
+def condition(name: str) -> tuple[int, int]:
+    return next((mask, mode) for n, mask, mode in conditions() if n == name)
+
+
+def is_locked_hip(name: str) -> bool:
+    return name.endswith("_hip locked")
+
+
+def _steps(seconds: float) -> int:
+    return int(round(seconds / spec.CONTROL_DT))
+
+
+def _rmse(v: np.ndarray, target: float) -> float:
+    return float(np.sqrt(np.mean((v - target) ** 2)))
+
+
+def _r(x: float | None, digits: int = 4) -> float | None:
+    return None if x is None or not np.isfinite(x) else round(float(x), digits)
+
+
+# ---------------------------------------------------------------------------------------------- Table I
+def evaluate_bundle(bundle: policy_bundle.PolicyBundle, episodes: int, seed: int, progress: bool = True,
+                    variant: str = HEADLINE_VARIANT) -> dict:
+    """Table I on one model variant, plus the estimator over time and recovery after faults that end."""
     conds = conditions()
-    n = len(conds) * episodes
-    cfg = nominal_env_config(num_envs=n, seed=seed, episode_length_s=EPISODE_S + 1.0, friction_range=(0.4, 1.0))
-    env = Go1MaskingEnv(cfg)
-    cond_of_env = np.repeat(np.arange(len(conds)), episodes)
-    masks = np.array([conds[c].mask for c in cond_of_env])
-    modes = np.array([conds[c].mode for c in cond_of_env])
-    onset_step = int(round(ONSET_S / env.dt))
-    onset = np.where(masks > 0, onset_step, -1)
-    env.fixed_scenarios = (masks, modes, onset, np.full(n, -1))
-    env.fixed_command = COMMAND
-    env.restart()
-    steps = int(round(EPISODE_S / env.dt))
-    diag_step = onset_step + int(round(DIAGNOSIS_DELAY_S / env.dt))
-    velocity = np.zeros((steps, n))
-    fallen = np.zeros(n, dtype=bool)
-    status = np.zeros((steps, n), dtype=np.int64)
-    obs = env.get_observations()
-    for t in tqdm(range(steps), disable=not progress, desc=bundle.name, unit="step"):
-        out = bundle.act(obs["obs"].numpy(), obs["history"].numpy())
-        status[t] = out.status_prob.argmax(axis=1)
-        obs, _, done, extras = env.step(torch.as_tensor(out.action, dtype=torch.float32))
-        fallen |= extras["fell"]
-        # Reset envs restart standing still; a fallen robot's speed counts as 0 for the rest of the window.
-        velocity[t] = np.where(fallen, 0.0, env.buf.sensordata[:, env.ids.sensor["trunk_linvel"]][:, 0])
-    env.close()
-    window = slice(onset_step, steps)
-    rows = []
-    for c, cond in enumerate(conds):
-        idx = np.flatnonzero(cond_of_env == c)
-        v = velocity[window, idx]
-        rmse = float(np.sqrt(np.mean((v - COMMAND[0]) ** 2)))
-        truth = cond.mask
-        acc = float(np.mean(status[diag_step, idx] == truth)) if bundle.has_estimator else None
-        rows.append({
-            "condition": cond.name, "joint": cond.name.split()[0] if cond.mask else None,
-            "mode": {0: "normal", 1: "zero_torque", 2: "locked"}[int(cond.mode)], "episodes": len(idx),
-            "rmse": round(rmse, 4), "mean_velocity": round(float(v.mean()), 4),
-            "fall_rate": round(float(fallen[idx].mean()), 4),
-            "estimator_accuracy": None if acc is None else round(acc, 4),
-            "paper": PAPER_TABLE_I.get(cond.name),
-        })
+    onset, end = _steps(ONSET_S), _steps(RECOVERY_END_S)
+    table = ep.EpisodeSet.concat([ep.episodes(name, episodes, mask, mode, onset) for name, mask, mode in conds])
+    recovery = ep.EpisodeSet.concat([ep.episodes(name, RECOVERY_EPISODES, mask, mode, onset, end)
+                                     for name, mask, mode in conds[1:]])
+    tr = ep.run_episodes(bundle, ep.EpisodeSet.concat([table, recovery]), variant, seed, EPISODE_S, progress,
+                         f"{bundle.name} table ({variant})")
+    window = slice(onset, _steps(EPISODE_S))
+    acc_from = onset + _steps(ACCURACY_FROM_S)
+    labels = np.array(table.label)
+    rows, latencies, locked_hip_latencies = [], [], []
+    for name, mask, mode in conds:
+        idx = np.flatnonzero(labels == name)
+        vx = tr.velocity[window, idx, 0]
+        row = {"condition": name, "joint": name.split()[0] if mask else None,
+               "mode": {0: "normal", 1: "zero_torque", 2: "locked"}[mode], "episodes": len(idx),
+               "rmse": _r(_rmse(vx, COMMAND[0])), "mean_velocity": _r(vx.mean()),
+               "falls": int(tr.fallen[idx].sum()), "fall_rate": _r(tr.fallen[idx].mean()),
+               "paper": PAPER_TABLE_I.get(name), "estimator_accuracy": None, "detection_latency_s": None}
+        if tr.has_estimator:
+            start = acc_from if mask else _steps(ep.SETTLE_S)
+            row["estimator_accuracy"] = _r((tr.reported[start:, idx] == tr.truth[start:, idx]).mean())
+            if mask:
+                lat = [ep.detection_latency(tr, i, onset) for i in idx]
+                (locked_hip_latencies if is_locked_hip(name) else latencies).extend(lat)
+                row["detection_latency_s"] = _r(float(np.median(lat)), 3)
+        rows.append(row)
     faults = [r for r in rows if r["mode"] != "normal"]
-    accs = [r["estimator_accuracy"] for r in rows if r["estimator_accuracy"] is not None]
     summary = {
         "normal_rmse": rows[0]["rmse"],
-        "fault_avg_rmse": round(float(np.mean([r["rmse"] for r in faults])), 4),
-        "fault_max_rmse": round(float(np.max([r["rmse"] for r in faults])), 4),
-        "fall_rate": round(float(np.mean([r["fall_rate"] for r in rows])), 4),
-        "estimator_accuracy": round(float(np.mean(accs)), 4) if accs else None,
+        "fault_avg_rmse": _r(np.mean([r["rmse"] for r in faults])),
+        "fault_max_rmse": _r(np.max([r["rmse"] for r in faults])),
+        "worst_condition": max(faults, key=lambda r: r["rmse"])["condition"],
+        "falls": int(sum(r["falls"] for r in rows)), "episodes": int(sum(r["episodes"] for r in rows)),
+        "fall_rate": _r(np.mean([r["fall_rate"] for r in rows])),
     }
-    mean_trace = {conds[c].name: velocity[:, cond_of_env == c].mean(axis=1).round(4).tolist() for c in range(len(conds))}
+    estimator = None
+    if tr.has_estimator:
+        rec_labels = np.array(recovery.label)
+        rec_idx = np.arange(len(table), len(table) + len(recovery))
+        rec = [ep.recovery_time(tr, i, end) for i in rec_idx]
+        rec_by_cond = {name: _r(float(np.max([rec[k] for k in np.flatnonzero(rec_labels == name)])), 3)
+                       for name, _, _ in conds[1:]}
+        fa, normal_steps = ep.false_alarm_steps(_select(tr, np.arange(len(table))))
+        estimator = {
+            "accuracy": _r(np.mean([r["estimator_accuracy"] for r in faults if not is_locked_hip(r["condition"])])),
+            "accuracy_normal": rows[0]["estimator_accuracy"],
+            "accuracy_locked_hips": {r["condition"]: r["estimator_accuracy"] for r in faults
+                                     if is_locked_hip(r["condition"])},
+            "detection_latency_p50_s": _r(ep.percentile(latencies, 50), 3),
+            "detection_latency_p90_s": _r(ep.percentile(latencies, 90), 3),
+            "undetected_episodes": int(np.sum(~np.isfinite(latencies))),
+            "locked_hips_detection_latency_p50_s": _r(ep.percentile(locked_hip_latencies, 50), 3),
+            "false_alarm_steps": fa, "normal_steps": normal_steps,
+            "recovery_p50_s": _r(ep.percentile(rec, 50), 3), "recovery_p90_s": _r(ep.percentile(rec, 90), 3),
+            "recovery_max_s": _r(float(np.max(rec)), 3), "recovery_never": int(np.sum(~np.isfinite(rec))),
+            "recovery_by_condition_max_s": rec_by_cond,
+        }
+    mean_trace = {name: tr.velocity[:, np.flatnonzero(labels == name), 0].mean(axis=1).round(4).tolist() for name, _, _ in conds}
     return {
-        "bundle": bundle.name, "commit": bundle.metadata.get("commit"), "episodes_per_condition": episodes,
-        "seed": seed, "protocol": {"command_mps": COMMAND[0], "episode_s": EPISODE_S, "onset_s": ONSET_S,
-                                   "rmse_window_s": [ONSET_S, EPISODE_S], "diagnosis_at_s": ONSET_S + DIAGNOSIS_DELAY_S,
-                                   "friction_range": list(cfg.friction_range)},
-        **summary, "rows": rows, "velocity_trace": {"dt": env.dt, "mean_by_condition": mean_trace},
+        "bundle": bundle.name, "commit": bundle.metadata.get("commit"), "variant": variant,
+        "episodes_per_condition": episodes, "seed": seed,
+        "protocol": {"command_mps": COMMAND[0], "episode_s": EPISODE_S, "onset_s": ONSET_S,
+                     "rmse_window_s": [ONSET_S, EPISODE_S], "accuracy_from_s": ONSET_S + ACCURACY_FROM_S,
+                     "recovery_end_s": RECOVERY_END_S, "friction_range": list(ep.EVAL_FRICTION)},
+        **summary, "estimator_accuracy": None if estimator is None else estimator["accuracy"],
+        "estimator": estimator, "rows": rows, "velocity_trace": {"dt": tr.dt, "mean_by_condition": mean_trace},
     }
 
 
+def _select(tr: ep.Traces, idx: np.ndarray) -> ep.Traces:
+    return ep.Traces(tr.dt, tr.velocity[:, idx], tr.fallen[idx], tr.truth[:, idx], tr.reported[:, idx],
+                     tr.has_estimator)
+
+
+# ---------------------------------------------------------------------------------------------- commands
+def evaluate_commands(bundle: policy_bundle.PolicyBundle, episodes: int, seed: int, progress: bool = True,
+                      variant: str = HEADLINE_VARIANT) -> dict:
+    """Normal walking at every command of COMMANDS, and every fault at SLOW_COMMAND; RMSE per component."""
+    onset = _steps(ONSET_S)
+    sets = [ep.episodes(name, episodes, command=cmd) for name, cmd in COMMANDS.items()]
+    sets += [ep.episodes(f"{name} @ {SLOW_COMMAND[0]}", episodes, mask, mode, onset, command=SLOW_COMMAND)
+             for name, mask, mode in conditions()[1:]]
+    spec_all = ep.EpisodeSet.concat(sets)
+    tr = ep.run_episodes(bundle, spec_all, variant, seed, EPISODE_S, progress, f"{bundle.name} commands ({variant})")
+    window = slice(onset, _steps(EPISODE_S))
+    labels = np.array(spec_all.label)
+    rows = []
+    for s in sets:
+        idx = np.flatnonzero(labels == s.label[0])
+        cmd = s.command[0]
+        v = tr.velocity[window][:, idx]
+        rows.append({
+            "condition": s.label[0], "command": cmd.tolist(), "episodes": len(idx),
+            "rmse_vx": _r(_rmse(v[..., 0], cmd[0])), "rmse_vy": _r(_rmse(v[..., 1], cmd[1])),
+            "rmse_yaw": _r(_rmse(v[..., 2], cmd[2])), "mean": [_r(x, 3) for x in v.reshape(-1, 3).mean(axis=0)],
+            "falls": int(tr.fallen[idx].sum()),
+        })
+    slow = [r for r in rows if r["condition"].endswith(f"@ {SLOW_COMMAND[0]}")]
+    out = {"bundle": bundle.name, "variant": variant, "episodes_per_condition": episodes, "seed": seed,
+           "rows": rows, "slow_min_mean_speed": _r(min(r["mean"][0] for r in slow), 3),
+           "slow_slowest": min(slow, key=lambda r: r["mean"][0])["condition"],
+           "slow_below_target": [r["condition"] for r in slow if r["mean"][0] < SLOW_MIN_SPEED],
+           "falls": int(sum(r["falls"] for r in rows))}
+    if tr.has_estimator:
+        fa, normal_steps = ep.false_alarm_steps(tr)
+        out["false_alarm_steps"], out["normal_steps"] = fa, normal_steps
+    return out
+
+
+# ---------------------------------------------------------------------------------------------- grid
+def _grid_cells() -> list[tuple[str, float, str]]:
+    return [(axis, value, cond) for axis, values in GRID_AXES.items() for value in values for cond in GRID_CONDITIONS]
+
+
+def evaluate_grid(bundle: policy_bundle.PolicyBundle, seed: int, progress: bool = True,
+                  variant: str = HEADLINE_VARIANT) -> dict:
+    """The robustness grid: every cell once per seed (one batch per seed)."""
+    cells = _grid_cells()
+    onset = _steps(ONSET_S)
+    window = slice(onset, _steps(EPISODE_S))
+    per_seed = []
+    for k in range(GRID_SEEDS):
+        sets = []
+        for axis, value, cond in cells:
+            mask, mode = condition(cond)
+            dyn = {"latency_substeps": value / (1000.0 * spec.PHYSICS_DT)} if axis == "latency_ms" else {axis: value}
+            sets.append(ep.episodes(f"{axis}={value} {cond}", 1, mask, mode, onset, **dyn))
+        tr = ep.run_episodes(bundle, ep.EpisodeSet.concat(sets), variant, seed + k, EPISODE_S, progress,
+                             f"{bundle.name} grid seed {seed + k} ({variant})")
+        vx = tr.velocity[window, :, 0]
+        per_seed.append((np.sqrt(np.mean((vx - COMMAND[0]) ** 2, axis=0)), tr.fallen.copy(), vx.mean(axis=0)))
+    rows = []
+    for c, (axis, value, cond) in enumerate(cells):
+        rmse = [float(s[0][c]) for s in per_seed]
+        falls = [bool(s[1][c]) for s in per_seed]
+        rows.append({"axis": axis, "value": value, "condition": cond, "rmse": [_r(x) for x in rmse],
+                     "falls": int(sum(falls)), "mean_velocity": _r(float(np.mean([s[2][c] for s in per_seed])), 3),
+                     "passed": (not any(falls)) and max(rmse) <= GRID_RMSE_LIMIT})
+    damping_1 = next((r for r in rows if r["axis"] == "joint_damping" and r["value"] == 1.0
+                      and r["condition"] == "normal"), None)
+    worst = sorted(rows, key=lambda r: (r["passed"], -max(r["rmse"])))[:5]
+    return {"bundle": bundle.name, "variant": variant, "seeds": [seed + k for k in range(GRID_SEEDS)],
+            "rmse_limit": GRID_RMSE_LIMIT, "cells": len(rows), "passed": int(sum(r["passed"] for r in rows)),
+            "mean_speed_at_damping_1": None if damping_1 is None else damping_1["mean_velocity"],
+            "worst": [f"{r['axis']}={r['value']} {r['condition']}" for r in worst], "rows": rows}
+
+
+# ---------------------------------------------------------------------------------------------- reports
 def plot_traces(results: list[dict], out_dir: Path) -> list[Path]:
     """Velocity over time around the onset, like the paper's Fig. 4, one figure per leg (zero torque + locked)."""
     import matplotlib
@@ -173,74 +303,188 @@ def plot_traces(results: list[dict], out_dir: Path) -> list[Path]:
     return paths
 
 
+def _fmt(x: float | None, digits: int = 3) -> str:
+    return "-" if x is None else f"{x:.{digits}f}"
+
+
+def _false_alarm_rate(res: dict) -> float | None:
+    est, cmds = res["table"][HEADLINE_VARIANT].get("estimator"), res.get("commands")
+    if est is None:
+        return None
+    fa, steps = est["false_alarm_steps"], est["normal_steps"]
+    if cmds and "false_alarm_steps" in cmds:
+        fa, steps = fa + cmds["false_alarm_steps"], steps + cmds["normal_steps"]
+    return fa / steps if steps else None
+
+
 def write_markdown(results: list[dict], path: Path, plots: list[Path]) -> None:
+    """EVAL.md from the results of `evaluate_all` (one dict per bundle)."""
     names = [r["bundle"] for r in results]
-    lines = [
-        "# Evaluation: the paper's Table I in MuJoCo, all 12 joints x {zero torque, locked}",
-        "",
-        "Generated by `make eval` (`python -m impaired_loco.train.evaluate`); do not edit by hand.",
-        "",
-        f"Protocol: {__doc__.split('Metrics')[0].split('Protocol: ')[1].strip()}",
-        "",
-        "RMSE window: t in [2 s, 10 s]; a fallen robot counts as 0 m/s after its fall. Paper numbers: Isaac Gym, "
-        "FL and RR legs only (their Table I, columns 'Ours' and 'Baseline'); blank where the paper has none.",
-        "",
-        "## Summary",
-        "",
-        "| metric | " + " | ".join(names) + " | paper (ours / baseline) |",
-        "|---|" + "---|" * len(names) + "---|",
-    ]
+    head = "| metric | " + " | ".join(names) + " | paper (ours / baseline) |"
+    sep = "|---|" + "---|" * len(names) + "---|"
+    lines = ["# Evaluation: the paper's Table I in MuJoCo on the model as written, and beyond", "",
+             "Generated by `make eval` (`python -m impaired_loco.train.evaluate all`); do not edit by hand.", "",
+             __doc__.split("\n\n", 1)[1].strip(), "", f"## Summary (`{HEADLINE_VARIANT}` model; `{REFERENCE_VARIANT}` "
+             "variant for reference)", "", head, sep]
+
+    def table(res: dict, variant: str) -> dict | None:
+        return res.get("table", {}).get(variant)
+
     for key, paper in (("normal_rmse", "0.1699 / 0.1469"), ("fault_avg_rmse", "0.1951 / 0.5787 (FL, RR)"),
-                       ("fault_max_rmse", "0.2668 / 1.0320"), ("fall_rate", "-"), ("estimator_accuracy", "-")):
-        vals = [("n/a" if r[key] is None else f"{r[key]:.4f}") for r in results]
-        lines.append(f"| {key} | " + " | ".join(vals) + f" | {paper} |")
-    lines += ["", "## Per condition (RMSE m/s / mean velocity m/s / fall rate / estimator accuracy)", "",
-              "| condition | " + " | ".join(names) + " | paper ours | paper baseline |",
-              "|---|" + "---|" * len(names) + "---|---|"]
-    for i, row in enumerate(results[0]["rows"]):
+                       ("fault_max_rmse", "0.2668 / 1.0320")):
+        for variant in (HEADLINE_VARIANT, REFERENCE_VARIANT):
+            cells = [_fmt((table(r, variant) or {}).get(key), 4) for r in results]
+            lines.append(f"| {key} ({variant}) | " + " | ".join(cells) + f" | {paper if variant == HEADLINE_VARIANT else ''} |")
+    for variant in (HEADLINE_VARIANT, REFERENCE_VARIANT):
+        cells = [f"{t['falls']} of {t['episodes']}" if (t := table(r, variant)) else "-" for r in results]
+        lines.append(f"| falls ({variant}) | " + " | ".join(cells) + " | - |")
+    lines.append("| worst condition (full) | " + " | ".join(
+        (t or {}).get("worst_condition", "-") for t in (table(r, HEADLINE_VARIANT) for r in results)) + " | |")
+    lines += ["", "## Estimator over time (`full` model, filtered diagnosis as published on /joint_status)", "",
+              "| metric | " + " | ".join(names) + " | target |", "|---|" + "---|" * len(names) + "---|"]
+
+    def est(r: dict, key: str, digits: int = 3, pct: bool = False) -> str:
+        e = (table(r, HEADLINE_VARIANT) or {}).get("estimator")
+        if not e or e.get(key) is None:
+            return "n/a" if not e else "never"
+        return f"{100 * e[key]:.1f} %" if pct else f"{e[key]:.{digits}f}"
+
+    fa_cells = [("n/a" if (x := _false_alarm_rate(r)) is None else f"{100 * x:.2f} %") for r in results]
+    lines += [
+        "| accuracy, 20 conditions without the locked hip-roll joints | " + " | ".join(est(r, "accuracy", pct=True) for r in results) + " | >= 95 % |",
+        "| accuracy in normal walking | " + " | ".join(est(r, "accuracy_normal", pct=True) for r in results) + " | |",
+        "| false alarms (steps naming a joint, none impaired, every command) | " + " | ".join(fa_cells) + " | <= 1 % |",
+        "| detection latency p50 / p90 (s) | " + " | ".join(f"{est(r, 'detection_latency_p50_s')} / {est(r, 'detection_latency_p90_s')}" for r in results) + " | p90 <= 0.5 |",
+        "| episodes never diagnosed (20 conditions) | " + " | ".join(est(r, "undetected_episodes", 0) for r in results) + " | |",
+        "| back to normal after a fault ends, p50 / p90 / max (s) | " + " | ".join(f"{est(r, 'recovery_p50_s')} / {est(r, 'recovery_p90_s')} / {est(r, 'recovery_max_s')}" for r in results) + " | max <= 1 |",
+    ]
+    for hip in [c for c, _, _ in conditions() if is_locked_hip(c)]:
         cells = []
         for r in results:
-            x = r["rows"][i]
+            e = (table(r, HEADLINE_VARIANT) or {}).get("estimator")
+            cells.append("n/a" if not e else f"{100 * e['accuracy_locked_hips'][hip]:.0f} %")
+        lines.append(f"| accuracy, {hip} (reported apart) | " + " | ".join(cells) + " | |")
+    lines += ["", "## Per condition, `full` model (RMSE m/s / mean velocity m/s / falls / estimator accuracy) "
+              "and `training` RMSE", "",
+              "| condition | " + " | ".join(f"{n} | {n} (training)" for n in names) + " | paper ours | paper baseline |",
+              "|---|" + "---|---|" * len(names) + "---|---|"]
+    ref = results[0]["table"][HEADLINE_VARIANT]
+    for i, row in enumerate(ref["rows"]):
+        cells = []
+        for r in results:
+            x = r["table"][HEADLINE_VARIANT]["rows"][i]
+            t = table(r, REFERENCE_VARIANT)
             acc = "-" if x["estimator_accuracy"] is None else f"{x['estimator_accuracy']:.2f}"
-            cells.append(f"{x['rmse']:.3f} / {x['mean_velocity']:.2f} / {x['fall_rate']:.2f} / {acc}")
+            cells.append(f"{x['rmse']:.3f} / {x['mean_velocity']:.2f} / {x['falls']} / {acc}")
+            cells.append("-" if t is None else f"{t['rows'][i]['rmse']:.3f}")
         paper = row["paper"] or {}
         lines.append(f"| {row['condition']} | " + " | ".join(cells)
                      + f" | {paper.get('ours', '')} | {paper.get('baseline', '')} |")
-    lines += ["", "## Velocity around the fault onset", ""]
+    if all("commands" in r for r in results):
+        lines += ["", f"## Commands beyond straight (`{HEADLINE_VARIANT}` model; RMSE vx / vy / yaw rate, mean "
+                  "vx / vy / yaw, falls)", "",
+                  "| condition | command | " + " | ".join(names) + " |", "|---|---|" + "---|" * len(names)]
+        for i, row in enumerate(results[0]["commands"]["rows"]):
+            cells = []
+            for r in results:
+                x = r["commands"]["rows"][i]
+                mean = " / ".join(f"{m:.2f}" for m in x["mean"])
+                cells.append(f"{x['rmse_vx']:.3f} / {x['rmse_vy']:.3f} / {x['rmse_yaw']:.3f}; {mean}; {x['falls']}")
+            lines.append(f"| {row['condition']} | {row['command']} | " + " | ".join(cells) + " |")
+        lines += ["", "| at 0.4 m/s under every fault | " + " | ".join(names) + " |", "|---|" + "---|" * len(names),
+                  "| slowest mean forward speed (target >= 0.25 m/s) | " + " | ".join(
+                      f"{r['commands']['slow_min_mean_speed']:.2f} ({r['commands']['slow_slowest']})" for r in results) + " |",
+                  "| conditions below 0.25 m/s | " + " | ".join(
+                      str(len(r["commands"]["slow_below_target"])) for r in results) + " |"]
+    if all("grid" in r for r in results):
+        lines += ["", f"## Robustness grid (`{HEADLINE_VARIANT}` model, {GRID_SEEDS} seeds, pass = no fall and RMSE <= "
+                  f"{GRID_RMSE_LIMIT} in every seed; target >= 90 % of cells)", "",
+                  "| | " + " | ".join(names) + " |", "|---|" + "---|" * len(names),
+                  "| cells passed | " + " | ".join(f"{r['grid']['passed']} of {r['grid']['cells']} "
+                                                  f"({100 * r['grid']['passed'] / r['grid']['cells']:.0f} %)" for r in results) + " |",
+                  "| mean speed at joint damping 1.0, 1.0 m/s command (target >= 0.9) | " + " | ".join(
+                      _fmt(r["grid"]["mean_speed_at_damping_1"], 2) for r in results) + " |",
+                  "| worst cells | " + " | ".join("; ".join(r["grid"]["worst"]) for r in results) + " |", "",
+                  "Worst RMSE over the seeds per cell (falls in brackets):", "",
+                  "| axis | value | " + " | ".join(f"{c} ({n})" for n in names for c in GRID_CONDITIONS) + " |",
+                  "|---|---|" + "---|" * (len(names) * len(GRID_CONDITIONS))]
+        for axis, values in GRID_AXES.items():
+            for value in values:
+                cells = []
+                for r in results:
+                    for cond in GRID_CONDITIONS:
+                        x = next(c for c in r["grid"]["rows"] if c["axis"] == axis and c["value"] == value
+                                 and c["condition"] == cond)
+                        mark = "" if x["passed"] else " **x**"
+                        cells.append(f"{max(x['rmse']):.2f} ({x['falls']}){mark}")
+                lines.append(f"| {axis} ({GRID_UNITS[axis]}) | {value:g} | " + " | ".join(cells) + " |")
+    lines += ["", "## Velocity around the fault onset (`full` model)", ""]
     lines += [f"![{p.stem}]({p.name})" for p in plots]
-    lines += ["", "Bundles: " + ", ".join(f"`{r['bundle']}` (commit {r['commit']}, {r['episodes_per_condition']} "
-                                          f"episodes per condition, seed {r['seed']})" for r in results), ""]
+    lines += ["", "Bundles: " + ", ".join(f"`{r['bundle']}` (commit {r['table'][HEADLINE_VARIANT]['commit']}, "
+                                          f"{r['table'][HEADLINE_VARIANT]['episodes_per_condition']} episodes per "
+                                          f"condition, seed {r['table'][HEADLINE_VARIANT]['seed']})" for r in results), ""]
     path.write_text("\n".join(lines))
+
+
+SUITES = ("table", "commands", "grid")
+
+
+def evaluate_all(bundle: policy_bundle.PolicyBundle, suites: tuple[str, ...], episodes: int, seed: int,
+                 previous: dict | None = None, progress: bool = True) -> dict:
+    """Run `suites` for one bundle; suites not run keep their `previous` results."""
+    res = {k: v for k, v in (previous or {}).items() if k in SUITES}
+    res["bundle"] = bundle.name
+    t0 = time.perf_counter()
+    if "table" in suites:
+        res["table"] = {v: evaluate_bundle(bundle, episodes, seed, progress, v) for v in (HEADLINE_VARIANT, REFERENCE_VARIANT)}
+    if "commands" in suites:
+        res["commands"] = evaluate_commands(bundle, episodes, seed, progress)
+    if "grid" in suites:
+        res["grid"] = evaluate_grid(bundle, seed, progress)
+    res["eval_wall_time_s"] = round(time.perf_counter() - t0, 1)
+    return res
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="impaired_loco.train.evaluate", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("suite", nargs="?", default="all", choices=("all",) + SUITES,
+                        help="what to run (default all); the others keep their results from each bundle's eval.json")
     parser.add_argument("bundles", nargs="*", help="bundle names or paths (default: every bundle in policies/)")
-    parser.add_argument("--episodes", type=int, default=5, help="episodes per condition")
+    parser.add_argument("--episodes", type=int, default=10, help="episodes per condition (table and commands)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=policy_bundle.POLICIES_DIR,
                         help="where EVAL.md and the plots go; each bundle's eval.json goes into its own directory")
     parser.add_argument("--no-write-bundles", action="store_true", help="do not write eval.json into the bundles")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars (for log files)")
     args = parser.parse_args(argv)
+    import torch
+
     torch.set_num_threads(2)
+    suites = SUITES if args.suite == "all" else (args.suite,)
     names = args.bundles or sorted(p.name for p in policy_bundle.POLICIES_DIR.glob("*")
                                    if (p / policy_bundle.METADATA_FILE).is_file())
     if not names:
         parser.error(f"no bundles given and none in {policy_bundle.POLICIES_DIR}")
     results = []
-    for name in names:
-        bundle = policy_bundle.PolicyBundle.load(name)
-        t0 = time.perf_counter()
-        res = evaluate_bundle(bundle, args.episodes, args.seed)
-        res["eval_wall_time_s"] = round(time.perf_counter() - t0, 1)
+    for name in tqdm(names, desc="bundles", unit="bundle", disable=args.no_progress or len(names) == 1):
+        bundle = policy_bundle.PolicyBundle.load(name, backend="onnxruntime")
+        eval_file = bundle.path / "eval.json"
+        previous = json.loads(eval_file.read_text()) if eval_file.is_file() else None
+        res = evaluate_all(bundle, suites, args.episodes, args.seed, previous, progress=not args.no_progress)
+        missing = [s for s in SUITES if s not in res]
+        if "table" in missing:
+            parser.error(f"{name}: no Table I results yet; run the 'table' suite (or 'all') first")
         results.append(res)
         if not args.no_write_bundles:
-            (bundle.path / "eval.json").write_text(json.dumps(res, indent=1) + "\n")
-        print(f"{bundle.name}: normal {res['normal_rmse']:.3f}, fault avg {res['fault_avg_rmse']:.3f}, "
-              f"max {res['fault_max_rmse']:.3f}, falls {res['fall_rate']:.2f}, estimator {res['estimator_accuracy']}")
+            eval_file.write_text(json.dumps(res, indent=1) + "\n")
+        t = res["table"][HEADLINE_VARIANT]
+        print(f"{bundle.name} ({HEADLINE_VARIANT}): normal {t['normal_rmse']:.3f}, fault avg {t['fault_avg_rmse']:.3f}, "
+              f"max {t['fault_max_rmse']:.3f} ({t['worst_condition']}), falls {t['falls']}/{t['episodes']}, "
+              f"estimator {t['estimator_accuracy']}, false alarms {_false_alarm_rate(res)}"
+              + (f", grid {res['grid']['passed']}/{res['grid']['cells']}" if "grid" in res else ""))
     args.out.mkdir(parents=True, exist_ok=True)
-    plots = plot_traces(results, args.out)
+    plots = plot_traces([r["table"][HEADLINE_VARIANT] for r in results], args.out)
     write_markdown(results, args.out / "EVAL.md", plots)
     print(f"wrote {args.out / 'EVAL.md'} and {len(plots)} plots")
     return 0

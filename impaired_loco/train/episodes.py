@@ -1,0 +1,140 @@
+"""Batched evaluation episodes: one pinned scenario, command and dynamics per env, the bundle as on the robot.
+
+`run_episodes` steps every episode of an `EpisodeSet` together in one `Go1MaskingEnv` (nominal dynamics unless
+pinned) with the bundle's estimator and policy (`policy_bundle`, never the teacher), and the diagnosis filter the
+policy node runs (`impaired_loco.diagnosis`). It returns the traces the metrics read: trunk velocity
+(vx, vy, yaw rate), falls, the true and the reported joint status at every control step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from impaired_loco import policy_bundle
+from impaired_loco.diagnosis import DiagnosisConfig, DiagnosisFilter
+from impaired_loco.faults import FaultMode
+from impaired_loco.train.env import NUM_MASK_CLASSES, Go1MaskingEnv, nominal_env_config
+
+EVAL_FRICTION: tuple[float, float] = (0.4, 1.0)
+CORRECT_FOR_S: float = 0.25  # a diagnosis counts from the first time it holds this long
+SETTLE_S: float = 1.0  # start-up from standstill, left out of false-alarm counts
+
+
+@dataclass
+class EpisodeSet:
+    """Per-episode arrays (length N). onset/end: control step, -1 = never. dynamics: `pin_dynamics` arguments."""
+
+    label: list[str]
+    mask: np.ndarray
+    mode: np.ndarray
+    onset: np.ndarray
+    end: np.ndarray
+    command: np.ndarray  # (N, 3)
+    dynamics: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.label)
+
+    @staticmethod
+    def concat(sets: list["EpisodeSet"]) -> "EpisodeSet":
+        keys = sorted({k for s in sets for k in s.dynamics})
+        dyn = {k: np.concatenate([s.dynamics.get(k, np.full(len(s), np.nan)) for s in sets]) for k in keys}
+        return EpisodeSet(
+            label=[x for s in sets for x in s.label], mask=np.concatenate([s.mask for s in sets]),
+            mode=np.concatenate([s.mode for s in sets]), onset=np.concatenate([s.onset for s in sets]),
+            end=np.concatenate([s.end for s in sets]), command=np.concatenate([s.command for s in sets]),
+            dynamics=dyn,
+        )
+
+
+def episodes(label: str, count: int, mask: int = 0, mode: int = FaultMode.NORMAL, onset: int = -1, end: int = -1,
+             command: tuple[float, float, float] = (1.0, 0.0, 0.0), **dynamics: float) -> EpisodeSet:
+    """`count` identical episode specifications."""
+    return EpisodeSet(
+        label=[label] * count, mask=np.full(count, mask), mode=np.full(count, int(mode)),
+        onset=np.full(count, onset if mask else -1), end=np.full(count, end if mask else -1),
+        command=np.tile(np.asarray(command, dtype=np.float64), (count, 1)),
+        dynamics={k: np.full(count, float(v)) for k, v in dynamics.items()},
+    )
+
+
+@dataclass
+class Traces:
+    dt: float
+    velocity: np.ndarray  # (T, N, 3): vx, vy (trunk frame), yaw rate; 0 after a fall
+    fallen: np.ndarray  # (N,) bool
+    truth: np.ndarray  # (T, N) true status class at each step (0 normal, k = motor k-1)
+    reported: np.ndarray  # (T, N) the filtered diagnosis the robot publishes
+    has_estimator: bool
+
+
+def run_episodes(bundle: policy_bundle.PolicyBundle, spec: EpisodeSet, variant: str, seed: int, episode_s: float,
+                 progress: bool = True, desc: str = "") -> Traces:
+    n = len(spec)
+    cfg = nominal_env_config(num_envs=n, seed=seed, episode_length_s=episode_s + 1.0, friction_range=EVAL_FRICTION,
+                             model_variant=variant)
+    env = Go1MaskingEnv(cfg)
+    try:
+        env.fixed_scenarios = (spec.mask, spec.mode, spec.onset, spec.end)
+        env.fixed_command = spec.command
+        env.restart()
+        env.pin_dynamics(**spec.dynamics)
+        steps = int(round(episode_s / env.dt))
+        diagnosis = DiagnosisFilter(NUM_MASK_CLASSES, n, DiagnosisConfig.from_metadata(bundle.metadata), env.dt)
+        velocity = np.zeros((steps, n, 3))
+        truth = np.zeros((steps, n), dtype=np.int64)
+        reported = np.zeros((steps, n), dtype=np.int64)
+        fallen = np.zeros(n, dtype=bool)
+        obs = env.get_observations()
+        for t in tqdm(range(steps), disable=not progress, desc=desc or bundle.name, unit="step"):
+            out = bundle.act(obs["obs"].numpy(), obs["history"].numpy())
+            truth[t] = env.buf.mask
+            reported[t] = diagnosis.update(out.status_prob)
+            obs, _, _, extras = env.step(torch.as_tensor(out.action, dtype=torch.float32))
+            fallen |= extras["fell"]
+            v = np.concatenate([env.buf.sensordata[:, env.ids.sensor["trunk_linvel"]][:, :2],
+                                env.buf.sensordata[:, env.ids.sensor["imu_gyro"]][:, 2:3]], axis=1)
+            velocity[t] = np.where(fallen[:, None], 0.0, v)  # a fallen robot stands still for the rest
+    finally:
+        env.close()
+    return Traces(env.dt, velocity, fallen, truth, reported, bundle.has_estimator)
+
+
+def first_held(hit: np.ndarray, start: int, hold: int) -> int | None:
+    """First step >= start from which `hit` (T,) is True for `hold` consecutive steps, else None."""
+    run = 0
+    for t in range(start, len(hit)):
+        run = run + 1 if hit[t] else 0
+        if run >= hold:
+            return t - hold + 1
+    return None
+
+
+def detection_latency(tr: Traces, i: int, onset: int) -> float:
+    """s from onset to the first CORRECT_FOR_S of correct diagnosis of episode i (inf: never)."""
+    hold = int(round(CORRECT_FOR_S / tr.dt))
+    t = first_held(tr.reported[:, i] == tr.truth[onset, i], onset, hold) if onset < len(tr.truth) else None
+    return np.inf if t is None else (t - onset) * tr.dt
+
+
+def recovery_time(tr: Traces, i: int, end: int) -> float:
+    """s from a fault's end to the first CORRECT_FOR_S of `normal` diagnosis (inf: never)."""
+    hold = int(round(CORRECT_FOR_S / tr.dt))
+    t = first_held(tr.reported[:, i] == 0, end, hold)
+    return np.inf if t is None else (t - end) * tr.dt
+
+
+def false_alarm_steps(tr: Traces) -> tuple[int, int]:
+    """(steps naming a joint while none is impaired, steps with none impaired), after the start-up."""
+    settle = int(round(SETTLE_S / tr.dt))
+    normal = tr.truth[settle:] == 0
+    return int((normal & (tr.reported[settle:] != 0)).sum()), int(normal.sum())
+
+
+def percentile(values: list[float], q: float) -> float:
+    """Percentile where undetected (inf) episodes count as the slowest (no interpolation towards inf)."""
+    return float(np.percentile(np.asarray(values, dtype=np.float64), q, method="higher")) if values else float("nan")
