@@ -4,26 +4,29 @@ A bundle is a directory with
   * `actor.pt`: TorchScript, forward(obs (B, OBS_DIM), history (B, H, OBS_DIM)) ->
     (action (B, 12), latent (B, k), status_logits (B, 13)); the student estimator and the policy in one
     module, so they cannot be paired wrongly;
+  * `actor.onnx`: the same module exported to ONNX when the bundle is written (impaired_loco.train.export),
+    its outputs checked against TorchScript to BACKEND_PARITY_TOL there; what the robot runs, with
+    ONNX Runtime and without torch;
   * `metadata.json`: observation layout, scales, clips, history length, default pose, action scale, PD gains,
-    control rate, joint order, command ranges, training configuration and the commit it came from.
+    control rate, joint order, command ranges, training configuration, the commit it came from, and under
+    "onnx" the SHA-256 of both model files as they were when the ONNX file was checked.
 
-The TorchScript file is the one serialization of the weights. The `onnxruntime` backend converts it to
-ONNX in memory at load time and checks that both agree, so a bundle never carries two models that could drift.
+TorchScript is the serialization training writes; the ONNX file is derived from it. The loader refuses a
+bundle whose model files do not have the recorded hashes (one replaced without re-exporting the other), and a
+bundle whose contract differs from this code's robot spec and observation builder, so a joint-order or
+observation mismatch is an error at start-up, not a robot that kicks.
 
-The loader refuses a bundle whose contract differs from this code's robot spec and observation builder,
-so a joint-order or observation mismatch is an error at start-up, not a robot that kicks.
+This module never imports torch unless the torchscript backend is asked for: the onboard image has none.
 """
 
 from __future__ import annotations
 
-import io
+import hashlib
 import json
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from impaired_loco import observation as obs_mod
 from impaired_loco import robot_spec as spec
@@ -31,11 +34,14 @@ from impaired_loco import robot_spec as spec
 REPO_ROOT: Path = Path(__file__).resolve().parent.parent
 POLICIES_DIR: Path = REPO_ROOT / "policies"
 ACTOR_FILE: str = "actor.pt"
+ONNX_FILE: str = "actor.onnx"
 METADATA_FILE: str = "metadata.json"
 FORMAT_VERSION: int = 1
 BACKENDS: tuple[str, ...] = ("torchscript", "onnxruntime")
 # Largest difference allowed between the ONNX Runtime and TorchScript outputs of the same actor (float32).
 BACKEND_PARITY_TOL: float = 1e-4
+ONNX_INPUTS: tuple[str, ...] = ("obs", "history")
+ONNX_OUTPUTS: tuple[str, ...] = ("action", "latent", "logits")
 
 
 class BundleError(RuntimeError):
@@ -54,13 +60,17 @@ def resolve_bundle_path(name_or_path: str | Path) -> Path:
     path = Path(name_or_path).expanduser()
     if not path.is_dir():
         path = POLICIES_DIR / str(name_or_path)
-    if not (path / METADATA_FILE).is_file() or not (path / ACTOR_FILE).is_file():
+    if not (path / METADATA_FILE).is_file() or not ((path / ACTOR_FILE).is_file() or (path / ONNX_FILE).is_file()):
         available = sorted(p.name for p in POLICIES_DIR.glob("*") if (p / METADATA_FILE).is_file())
         raise BundleError(
-            f"no policy bundle at '{name_or_path}' (need {METADATA_FILE} and {ACTOR_FILE}); "
+            f"no policy bundle at '{name_or_path}' (need {METADATA_FILE} and {ACTOR_FILE} or {ONNX_FILE}); "
             f"bundles in {POLICIES_DIR}: {', '.join(available) or 'none'}"
         )
     return path
+
+
+def file_sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def contract() -> dict:
@@ -82,15 +92,83 @@ def contract() -> dict:
     }
 
 
+class TorchScriptActor:
+    """`actor.pt` run with TorchScript: (action, latent, logits) as numpy arrays. Imports torch."""
+
+    def __init__(self, file: Path, threads: int | None = None) -> None:
+        try:
+            import torch  # noqa: PLC0415 - only this backend needs torch; the onboard image has none
+        except ImportError:
+            raise BundleError("inference backend 'torchscript' needs torch, which is not installed "
+                              "(the onboard image has none): use inference backend 'onnxruntime'") from None
+        if not file.is_file():
+            raise BundleError(f"bundle {file.parent} has no {ACTOR_FILE}: run it with inference backend 'onnxruntime'")
+        if threads is not None:
+            torch.set_num_threads(threads)
+        try:
+            self.module = torch.jit.load(str(file), map_location="cpu").eval()
+        except (OSError, ValueError, RuntimeError) as exc:
+            raise BundleError(f"cannot read {file}: {exc}") from exc
+        self._torch = torch
+
+    def __call__(self, obs: np.ndarray, history: np.ndarray) -> list[np.ndarray]:
+        """(action, latent, logits) for float32 obs (B, OBS_DIM) and history (B, H, OBS_DIM)."""
+        torch = self._torch
+        with torch.no_grad():
+            return [t.numpy() for t in self.module(torch.from_numpy(obs), torch.from_numpy(history))]
+
+
+class OnnxRuntimeActor:
+    """`actor.onnx` run with ONNX Runtime on the CPU: same call as TorchScriptActor, no torch."""
+
+    def __init__(self, file: Path, threads: int | None = None) -> None:
+        try:
+            import onnxruntime as ort  # noqa: PLC0415 - a training machine may run torchscript only
+        except ImportError:
+            raise BundleError("inference backend 'onnxruntime' needs: pip install onnxruntime") from None
+        if not file.is_file():
+            raise BundleError(f"bundle {file.parent} has no {ONNX_FILE}; write it from {ACTOR_FILE} with "
+                              f"`python -m impaired_loco.train.export --add-onnx {file.parent}` (needs torch and onnx)")
+        options = ort.SessionOptions()
+        # One thread by default: batch-1 inference is fastest there and leaves the other cores alone.
+        options.intra_op_num_threads = 1 if threads is None else threads
+        options.inter_op_num_threads = 1
+        try:
+            self._session = ort.InferenceSession(str(file), options, providers=["CPUExecutionProvider"])
+        except Exception as exc:  # noqa: BLE001 - ONNX Runtime raises its own untyped errors for bad files
+            raise BundleError(f"cannot load {file} with ONNX Runtime: {exc}") from exc
+        # A bundle without estimator ignores the history, and the ONNX graph then has no such input.
+        self._takes_history = any(i.name == "history" for i in self._session.get_inputs())
+
+    def __call__(self, obs: np.ndarray, history: np.ndarray) -> list[np.ndarray]:
+        """(action, latent, logits) for float32 obs (B, OBS_DIM) and history (B, H, OBS_DIM)."""
+        feeds = {"obs": obs, "history": history} if self._takes_history else {"obs": obs}
+        return self._session.run(list(ONNX_OUTPUTS), feeds)
+
+
+def check_model_files(path: Path, metadata: dict) -> None:
+    """Refuse model files other than those the bundle's ONNX export was checked against (metadata "onnx")."""
+    record = metadata.get("onnx")
+    if record is None:
+        return  # a bundle written before ONNX exports: actor.pt only (the onnxruntime backend refuses it)
+    for key, name in (("sha256", ONNX_FILE), ("actor_pt_sha256", ACTOR_FILE)):
+        file = path / name
+        if file.is_file() and file_sha256(file) != record[key]:
+            raise BundleError(
+                f"{file} is not the file the bundle's ONNX export was checked against (its SHA-256 differs from "
+                f"metadata.json's 'onnx' entry); re-export: python -m impaired_loco.train.export --add-onnx {path}"
+            )
+
+
 class PolicyBundle:
     """A loaded bundle, ready to act at batch size 1 (the robot) or B (evaluation)."""
 
-    def __init__(self, path: Path, metadata: dict, actor: torch.jit.ScriptModule, backend: str = "torchscript") -> None:
+    def __init__(self, path: Path, metadata: dict, actor: TorchScriptActor | OnnxRuntimeActor,
+                 backend: str = "torchscript") -> None:
         self.path = path
         self.metadata = metadata
         self.actor = actor
         self.backend = backend
-        self._onnx = _OnnxActor(actor, int(metadata["history_length"])) if backend == "onnxruntime" else None
         self.name = metadata.get("name", path.name)
         self.has_estimator: bool = bool(metadata.get("estimator", False))
         self.command_ranges = np.array(metadata["command_ranges"], dtype=np.float64)  # (3, 2): vx, vy, yaw
@@ -99,20 +177,21 @@ class PolicyBundle:
         self.history_length = int(metadata["history_length"])
 
     @classmethod
-    def load(cls, name_or_path: str | Path, backend: str = "torchscript") -> "PolicyBundle":
-        """Load and check a bundle; `backend` runs it with TorchScript or ONNX Runtime (see BACKENDS).
+    def load(cls, name_or_path: str | Path, backend: str = "torchscript", threads: int | None = None) -> "PolicyBundle":
+        """Load and check a bundle; `backend` runs it with TorchScript (actor.pt) or ONNX Runtime (actor.onnx).
+
+        `threads`: inference threads (torch's are process-wide); None leaves the library's default.
 
         Raises:
-            BundleError: when files are missing, the contract differs from this code, or the backend
-                is unknown, not installed, or disagrees with TorchScript.
+            BundleError: when files are missing or not the checked ones, the contract differs from this code,
+                or the backend is unknown or not installed.
         """
         if backend not in BACKENDS:
             raise BundleError(f"unknown inference backend '{backend}'; valid: {', '.join(BACKENDS)}")
         path = resolve_bundle_path(name_or_path)
         try:
             metadata = json.loads((path / METADATA_FILE).read_text())
-            actor = torch.jit.load(str(path / ACTOR_FILE), map_location="cpu")
-        except (OSError, ValueError, RuntimeError) as exc:
+        except (OSError, ValueError) as exc:
             raise BundleError(f"cannot read bundle {path}: {exc}") from exc
         expected = contract()
         mismatched = [k for k, v in expected.items() if metadata.get(k) != v]
@@ -121,64 +200,22 @@ class PolicyBundle:
                 f"bundle {path} was exported for a different robot spec or observation "
                 f"(mismatched: {', '.join(mismatched)}); re-export it with this code"
             )
-        actor.eval()
+        check_model_files(path, metadata)
+        if backend == "onnxruntime":
+            actor: TorchScriptActor | OnnxRuntimeActor = OnnxRuntimeActor(path / ONNX_FILE, threads)
+        else:
+            actor = TorchScriptActor(path / ACTOR_FILE, threads)
         return cls(path, metadata, actor, backend)
 
-    @torch.no_grad()
     def act(self, obs: np.ndarray, history: np.ndarray) -> PolicyOutput:
         """Run estimator + policy. obs (OBS_DIM,) or (B, OBS_DIM); history (H, OBS_DIM) or (B, H, OBS_DIM)."""
         single = obs.ndim == 1
         o = np.atleast_2d(obs).astype(np.float32)
         h = (history[None] if single else history).astype(np.float32)
-        if self._onnx is not None:
-            action, latent, logits = self._onnx(o, h)
-        else:
-            action, latent, logits = (t.numpy() for t in self.actor(torch.from_numpy(o), torch.from_numpy(h)))
+        action, latent, logits = self.actor(o, h)
         exp = np.exp(logits - logits.max(axis=-1, keepdims=True))
         prob = exp / exp.sum(axis=-1, keepdims=True)
         out = [t.astype(np.float64) for t in (action, latent, prob)]
         if single:
             out = [t[0] for t in out]
         return PolicyOutput(*out)
-
-
-class _OnnxActor:
-    """`actor` converted to an ONNX Runtime session (one thread, as batch-1 inference wants), parity-checked."""
-
-    def __init__(self, actor: torch.jit.ScriptModule, history_length: int) -> None:
-        try:
-            import onnxruntime as ort  # noqa: PLC0415 - optional backend
-        except ImportError:
-            raise BundleError("inference backend 'onnxruntime' needs: pip install onnx onnxruntime") from None
-        obs = torch.randn(2, obs_mod.OBS_DIM)
-        history = torch.randn(2, history_length, obs_mod.OBS_DIM)
-        buffer = io.BytesIO()
-        try:
-            with warnings.catch_warnings():
-                # The TorchScript-based exporter is the one that takes a ScriptModule; its deprecation notices
-                # are known (torch is pinned, and a test checks the conversion) and would only clutter the log.
-                warnings.simplefilter("ignore")
-                torch.onnx.export(actor, (obs, history), buffer, dynamo=False, input_names=["obs", "history"],
-                                  output_names=["action", "latent", "logits"],
-                                  dynamic_axes={"obs": {0: "batch"}, "history": {0: "batch"}})
-        except Exception as exc:  # noqa: BLE001 - any exporter failure means this backend cannot run the bundle
-            raise BundleError(f"cannot convert the bundle to ONNX: {exc}") from exc
-        options = ort.SessionOptions()
-        options.intra_op_num_threads = 1
-        options.inter_op_num_threads = 1
-        self._session = ort.InferenceSession(buffer.getvalue(), options, providers=["CPUExecutionProvider"])
-        # A bundle without estimator ignores the history, and the ONNX graph then has no such input.
-        self._takes_history = any(i.name == "history" for i in self._session.get_inputs())
-        with torch.no_grad():
-            reference = [t.numpy() for t in actor(obs, history)]
-        outputs = self(obs.numpy(), history.numpy())
-        if [a.shape for a in outputs] != [b.shape for b in reference]:
-            raise BundleError("ONNX Runtime and TorchScript outputs differ in shape")
-        worst = max(float(np.abs(a - b).max(initial=0.0)) for a, b in zip(outputs, reference))
-        if worst > BACKEND_PARITY_TOL:
-            raise BundleError(f"ONNX Runtime disagrees with TorchScript by {worst:.2e} (> {BACKEND_PARITY_TOL:g})")
-
-    def __call__(self, obs: np.ndarray, history: np.ndarray) -> list[np.ndarray]:
-        """(action, latent, logits) for float32 obs (B, OBS_DIM) and history (B, H, OBS_DIM)."""
-        feeds = {"obs": obs, "history": history} if self._takes_history else {"obs": obs}
-        return self._session.run(None, feeds)

@@ -18,7 +18,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-import torch
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist
 from impaired_loco_interfaces.msg import FootContacts, JointCommand, JointStatusEstimate
@@ -66,9 +65,10 @@ class PolicyNode(Node):
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
 
-        torch.set_num_threads(self.config.torch_threads)
         try:
-            self.bundle = PolicyBundle.load(self.config.policy, backend=self.config.inference_backend)
+            # No torch import here: with onnxruntime (the default) the node runs where torch is not installed.
+            self.bundle = PolicyBundle.load(self.config.policy, backend=self.config.inference_backend,
+                                            threads=self.config.torch_threads)
         except BundleError as exc:
             raise StartupError(str(exc)) from None
         warm_up(self.bundle, self.bundle.history_length)
