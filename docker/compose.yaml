@@ -1,39 +1,88 @@
-# Simulation, policy and trial recorder as three containers on one host, talking ROS 2 over the host network.
-# They use the onboard image (full ROS 2 Jazzy from apt) because `ros2 run` exists only there.
-#   ROS_DOMAIN_ID=42 docker compose -f docker/compose.yaml up --build
-# The node executables are written by the engineers who own those packages; see README.md "Status".
-# Not run on the development machine (no Docker engine there): see docker/README.md.
+# The stack as containers of one image (docker/Dockerfile.onboard, built once by the `policy` service), on the
+# host's network. Run from the repository root; docs/real_go1.md ("Running the stack in containers") has the
+# whole recipe (host setup, CAN, what each variable does).
+#   docker compose -f docker/compose.yaml build
+#   docker compose -f docker/compose.yaml --profile robot up      # hw_bridge + policy + fault_manager + recorder
+#   docker compose -f docker/compose.yaml --profile sim up        # the same with sim instead of hw_bridge
+#   docker compose -f docker/compose.yaml down                    # SIGTERM: the bag closes, the bridge damps
+# Each service runs its node executable directly under tini (the image's entrypoint), never `ros2 run`, so the
+# stop signal reaches the node. The commands start the nodes as `python -m impaired_loco_controller.cli bringup`
+# and bringup.launch.py do (same executables, parameter files and overrides; test_onboard_image.py compares).
+# Not run on the development machine (no Docker engine there): docker/README.md says what was checked.
 
-x-ros-node: &ros-node
+x-onboard: &onboard
   image: impaired-loco/onboard:latest
-  build:
-    context: ..
-    dockerfile: docker/Dockerfile.onboard
-  # DDS discovery over the host's interfaces; the same ROS_DOMAIN_ID as any host tools that should see them.
+  # Only `policy` builds the image; the others use it and must not try to pull it from a registry.
+  pull_policy: never
+  # UDP to the robot (192.168.123.0/24), DDS discovery and SocketCAN interfaces all live in the host's network
+  # namespace.
   network_mode: host
-  # FastDDS uses shared memory between participants it sees on the same host: share the IPC namespace.
+  # FastDDS moves data between participants on one host through shared memory (/dev/shm): share the host's IPC
+  # namespace, and run as the host user so that its segments can be opened by `ros2 topic echo` run outside.
   ipc: host
+  user: "${HOST_UID:-1000}:${HOST_GID:-1000}"
+  # Real time: SCHED_FIFO for the nodes' threads. CAP_SYS_NICE for a root user; the rtprio limit is what lets the
+  # non-root user above set SCHED_FIFO (up to 99); memlock: pages of a real-time process stay in RAM.
+  cap_add: [SYS_NICE]
+  ulimits:
+    rtprio: 99
+    memlock: -1
+  working_dir: /opt/impaired_loco
   environment:
     ROS_DOMAIN_ID: ${ROS_DOMAIN_ID:-42}
-    MUJOCO_GL: osmesa
+    # LOCALHOST: the graph stays on this computer. SUBNET (with ROS_STATIC_PEERS for an operator laptop) to
+    # reach it from the LAN; host networking would otherwise expose the domain to every machine on it.
+    ROS_AUTOMATIC_DISCOVERY_RANGE: ${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}
+    ROS_STATIC_PEERS: ${ROS_STATIC_PEERS:-}
+    ROS_PYTHON_CHECK_FIELDS: "1"
+    # Writable places for a user that may have no home in the image.
+    ROS_LOG_DIR: /tmp/ros_log
+    MPLCONFIGDIR: /tmp/matplotlib
+  volumes:
+    - ../policies:/opt/impaired_loco/policies:ro
+  # SIGTERM (tini forwards it), then this long before SIGKILL: the recorder closes its bag, a bridge damps.
+  stop_signal: SIGTERM
+  stop_grace_period: 15s
   restart: "no"
 
 services:
-  sim:
-    <<: *ros-node
-    command: ["ros2", "run", "go1_sim_bridge", "sim_bridge_node"]
-
   policy:
-    <<: *ros-node
-    command: ["ros2", "run", "impaired_loco_controller", "policy_node"]
-    depends_on: [sim]
-    volumes:
-      - ../policies:/opt/impaired_loco/policies:ro
+    <<: *onboard
+    build:
+      context: ..
+      dockerfile: docker/Dockerfile.onboard
+    pull_policy: build
+    command: [ros2_ws/install/impaired_loco_controller/lib/impaired_loco_controller/policy_node, --ros-args,
+              --params-file, ros2_ws/install/impaired_loco_controller/share/impaired_loco_controller/config/policy_node.yaml,
+              -p, "policy:=${POLICY:-go1_fault_aware}", -p, "autostart:=false", -p, "realtime_priority:=10"]
+
+  fault_manager:
+    <<: *onboard
+    command: [ros2_ws/install/impaired_loco_controller/lib/impaired_loco_controller/fault_manager, --ros-args,
+              --params-file, ros2_ws/install/impaired_loco_controller/share/impaired_loco_controller/config/fault_manager.yaml]
 
   recorder:
-    <<: *ros-node
-    command: ["ros2", "run", "impaired_loco_controller", "trial_recorder"]
-    depends_on: [sim]
-    working_dir: /opt/impaired_loco
+    <<: *onboard
+    command: [ros2_ws/install/impaired_loco_controller/lib/impaired_loco_controller/trial_recorder, --ros-args,
+              --params-file, ros2_ws/install/impaired_loco_controller/share/impaired_loco_controller/config/trial_recorder.yaml]
     volumes:
+      - ../policies:/opt/impaired_loco/policies:ro
       - ../bags:/opt/impaired_loco/bags
+
+  # The real Go1 over low-level UDP (or MIT CAN motors with TRANSPORT=can and can0 up on the host). Starts in
+  # damping; TORQUE_LIMIT_SCALE 0.3 for the first sessions (docs/real_go1.md, "Safety first").
+  hw_bridge:
+    <<: *onboard
+    profiles: [robot]
+    command: [ros2_ws/install/go1_hw_bridge/lib/go1_hw_bridge/hw_bridge_node, --ros-args,
+              --params-file, ros2_ws/install/go1_hw_bridge/share/go1_hw_bridge/config/hw_bridge.yaml,
+              -p, "transport:=${TRANSPORT:-udp}", -p, "udp.robot_ip:=${GO1_IP:-192.168.123.10}",
+              -p, "udp.robot_port:=${GO1_PORT:-8007}", -p, "udp.local_port:=${LOCAL_PORT:-8080}",
+              -p, "safety.torque_limit_scale:=${TORQUE_LIMIT_SCALE:-0.3}",
+              -p, "loop.realtime_priority:=${BRIDGE_RT_PRIORITY:-80}"]
+
+  sim:
+    <<: *onboard
+    profiles: [sim]
+    command: [chrt, --fifo, "10", ros2_ws/install/go1_sim_bridge/lib/go1_sim_bridge/sim_bridge_node, --ros-args,
+              --params-file, ros2_ws/install/go1_sim_bridge/share/go1_sim_bridge/config/sim_bridge.yaml]

@@ -1,45 +1,72 @@
 """Bring up a simulated trial on a full ROS 2 install: sim bridge, fault manager, policy node, recorder.
 
     ros2 launch impaired_loco_controller bringup.launch.py [policy:=go1_fault_aware] [autostart:=false]
-        [record:=true] [output_dir:=bags/my_trial]
+        [record:=true] [output_dir:=bags/my_trial] [realtime:=true]
 
-The pip world has no `launch`; there `python -m impaired_loco_controller.cli bringup` starts the same nodes
-with the same parameter files (impaired_loco_controller/cli.py, bringup_specs).
+The nodes, parameter files and overrides come from the project CLI's `bringup` (impaired_loco_controller.cli,
+bringup_specs), given these arguments as its options: `python -m impaired_loco_controller.cli bringup` in the
+pip world and this file start the same nodes with the same parameters by construction, defaults included.
+realtime:=true (the CLI's default) runs the sim bridge under `chrt --fifo` and the policy node at SCHED_FIFO
+where this user may (root, CAP_SYS_NICE or an rtprio limit), as the CLI does.
 """
 
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
-from launch.conditions import IfCondition
-from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
-from launch_ros.substitutions import FindPackageShare
 
-CONTROLLER = "impaired_loco_controller"
+from impaired_loco_controller import cli
+from impaired_loco_controller.processes import NodeSpec, config_path
+
+ARGUMENTS = {  # launch argument -> description; defaults are the CLI's
+    "policy": "policy bundle: a name under policies/ or a directory",
+    "autostart": "true: stand up and walk without ~/stand and ~/walk",
+    "record": "record the trial with trial_recorder",
+    "output_dir": "bag directory; empty = bags/trial_<UTC time>",
+    "realtime": "SCHED_FIFO for the sim bridge and the policy node where allowed",
+}
 
 
-def config(package: str, filename: str) -> PathJoinSubstitution:
-    return PathJoinSubstitution([FindPackageShare(package), "config", filename])
+def cli_defaults() -> dict[str, str]:
+    """The CLI's `bringup` defaults, as launch argument strings."""
+    args = cli.parser().parse_args(["bringup"])
+    values = {"policy": args.policy, "autostart": args.autostart, "record": args.record,
+              "output_dir": args.out or "", "realtime": args.realtime}
+    return {k: str(v).lower() if isinstance(v, bool) else str(v) for k, v in values.items()}
+
+
+def cli_argv(value: dict[str, str]) -> list[str]:
+    """The `bringup` command line that these launch argument values stand for."""
+    argv = ["bringup", "--policy", value["policy"]]
+    if value["autostart"].lower() == "true":
+        argv.append("--autostart")
+    if value["record"].lower() != "true":
+        argv.append("--no-record")
+    if value["output_dir"]:
+        argv += ["--out", value["output_dir"]]
+    if value["realtime"].lower() != "true":
+        argv.append("--no-realtime")
+    return argv
+
+
+def node(spec: NodeSpec) -> Node:
+    parameters = [str(config_path(spec.package, spec.params_file))] if spec.params_file else []
+    if spec.params:
+        parameters.append(dict(spec.params))
+    prefix = f"chrt --fifo {spec.realtime_priority}" if spec.realtime_priority > 0 else None
+    return Node(package=spec.package, executable=spec.executable, output="screen", parameters=parameters,
+                arguments=list(spec.extra_args), prefix=prefix)
+
+
+def nodes(context) -> list[Node]:
+    value = {name: LaunchConfiguration(name).perform(context) for name in ARGUMENTS}
+    return [node(spec) for spec in cli.bringup_specs(cli.parser().parse_args(cli_argv(value)))]
 
 
 def generate_launch_description() -> LaunchDescription:
-    policy = LaunchConfiguration("policy")
-    autostart = LaunchConfiguration("autostart")
-    record = LaunchConfiguration("record")
-    output_dir = LaunchConfiguration("output_dir")
+    defaults = cli_defaults()
     return LaunchDescription([
-        DeclareLaunchArgument("policy", default_value="go1_fault_aware",
-                              description="policy bundle: a name under policies/ or a directory"),
-        DeclareLaunchArgument("autostart", default_value="false",
-                              description="true: stand up and walk without ~/stand and ~/walk"),
-        DeclareLaunchArgument("record", default_value="true", description="record the trial with trial_recorder"),
-        DeclareLaunchArgument("output_dir", default_value="",
-                              description="bag directory; empty = bags/trial_<UTC time>"),
-        Node(package="go1_sim_bridge", executable="sim_bridge_node", output="screen",
-             parameters=[config("go1_sim_bridge", "sim_bridge.yaml")]),
-        Node(package=CONTROLLER, executable="fault_manager", output="screen",
-             parameters=[config(CONTROLLER, "fault_manager.yaml")]),
-        Node(package=CONTROLLER, executable="policy_node", output="screen",
-             parameters=[config(CONTROLLER, "policy_node.yaml"), {"policy": policy, "autostart": autostart}]),
-        Node(package=CONTROLLER, executable="trial_recorder", output="screen", condition=IfCondition(record),
-             parameters=[config(CONTROLLER, "trial_recorder.yaml"), {"output_dir": output_dir}]),
+        *(DeclareLaunchArgument(name, default_value=defaults[name], description=text)
+          for name, text in ARGUMENTS.items()),
+        OpaqueFunction(function=nodes),
     ])
