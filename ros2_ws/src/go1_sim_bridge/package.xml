@@ -8,18 +8,22 @@
   <license>BSD-3-Clause</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
-  <exec_depend>std_srvs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
-  <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>impaired_loco_interfaces</exec_depend>
   <exec_depend>impaired_loco_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
+  <!-- pip-only: impaired-loco mujoco pillow
+       Installed from requirements-onboard.txt (with requirements-onboard.lock; requirements.txt in the pip
+       world), never by rosdep: these have no rosdep key, or one that names an apt copy (python3-can,
+       python3-matplotlib) which pip then could not replace ("installed by debian"). impaired-loco is this
+       repository's core package (pip install -e .). -->
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-yaml</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
