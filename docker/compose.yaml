@@ -12,8 +12,6 @@
 
 x-onboard: &onboard
   image: impaired-loco/onboard:latest
-  # Only `policy` builds the image; the others use it and must not try to pull it from a registry.
-  pull_policy: never
   # UDP to the robot (192.168.123.0/24), DDS discovery and SocketCAN interfaces all live in the host's network
   # namespace.
   network_mode: host
@@ -51,18 +49,19 @@ services:
     build:
       context: ..
       dockerfile: docker/Dockerfile.onboard
-    pull_policy: build
     command: [ros2_ws/install/impaired_loco_controller/lib/impaired_loco_controller/policy_node, --ros-args,
               --params-file, ros2_ws/install/impaired_loco_controller/share/impaired_loco_controller/config/policy_node.yaml,
               -p, "policy:=${POLICY:-go1_fault_aware}", -p, "autostart:=false", -p, "realtime_priority:=10"]
 
   fault_manager:
     <<: *onboard
+    pull_policy: never  # the image `policy` builds; not in any registry
     command: [ros2_ws/install/impaired_loco_controller/lib/impaired_loco_controller/fault_manager, --ros-args,
               --params-file, ros2_ws/install/impaired_loco_controller/share/impaired_loco_controller/config/fault_manager.yaml]
 
   recorder:
     <<: *onboard
+    pull_policy: never  # the image `policy` builds; not in any registry
     command: [ros2_ws/install/impaired_loco_controller/lib/impaired_loco_controller/trial_recorder, --ros-args,
               --params-file, ros2_ws/install/impaired_loco_controller/share/impaired_loco_controller/config/trial_recorder.yaml]
     volumes:
@@ -73,6 +72,7 @@ services:
   # damping; TORQUE_LIMIT_SCALE 0.3 for the first sessions (docs/real_go1.md, "Safety first").
   hw_bridge:
     <<: *onboard
+    pull_policy: never  # the image `policy` builds; not in any registry
     profiles: [robot]
     command: [ros2_ws/install/go1_hw_bridge/lib/go1_hw_bridge/hw_bridge_node, --ros-args,
               --params-file, ros2_ws/install/go1_hw_bridge/share/go1_hw_bridge/config/hw_bridge.yaml,
@@ -83,6 +83,7 @@ services:
 
   sim:
     <<: *onboard
+    pull_policy: never  # the image `policy` builds; not in any registry
     profiles: [sim]
     command: [chrt, --fifo, "10", ros2_ws/install/go1_sim_bridge/lib/go1_sim_bridge/sim_bridge_node, --ros-args,
               --params-file, ros2_ws/install/go1_sim_bridge/share/go1_sim_bridge/config/sim_bridge.yaml]
