@@ -1,6 +1,7 @@
 """Image build step: stop when apt's Python packages differ from the [apt] pins of requirements-onboard.lock.
 
-    python3 docker/check_apt_pins.py requirements-onboard.lock        (with the system python3, after apt)
+    /usr/bin/python3 docker/check_apt_pins.py requirements-onboard.lock   (after apt: apt's versions)
+    python3 docker/check_apt_pins.py requirements-onboard.lock            (in the venv, after pip: none shadowed)
 
 pip, in the venv with system site packages, takes those pins as constraints: a pin that differs from apt's
 version would make it install a second copy over apt's (what ROS's own tools were built and tested with). A
@@ -27,7 +28,7 @@ def main(lock: str) -> int:
         except metadata.PackageNotFoundError:
             found = "not installed"
         if found != pin["version"]:
-            bad.append(f"{pin['name']}: apt ({pin['deb']}) has {found}, the lock pins {pin['version']}")
+            bad.append(f"{pin['name']}: {found} here (apt package {pin['deb']}), the lock pins {pin['version']}")
     for line in bad:
         print(f"check_apt_pins: {line}", file=sys.stderr)
     if bad:

@@ -125,8 +125,8 @@ def test_check_apt_pins_passes_on_matching_versions_and_names_the_ones_that_diff
     bad.write_text("# [apt]\nnumpy==0.1  # apt python3-numpy 1:0.1-1\nnot-a-package==1.0  # apt python3-nap 1.0-1\n")
     assert check_apt_pins.main(str(bad)) == 1
     err = capsys.readouterr().err
-    assert f"numpy: apt (python3-numpy) has {numpy}, the lock pins 0.1" in err
-    assert "not-a-package: apt (python3-nap) has not installed" in err
+    assert f"numpy: {numpy} here (apt package python3-numpy), the lock pins 0.1" in err
+    assert "not-a-package: not installed here (apt package python3-nap)" in err
 
 
 def test_onboard_image_runs_nodes_under_tini_without_torch():
