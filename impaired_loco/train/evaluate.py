@@ -483,6 +483,14 @@ def main(argv: list[str] | None = None) -> int:
               f"max {t['fault_max_rmse']:.3f} ({t['worst_condition']}), falls {t['falls']}/{t['episodes']}, "
               f"estimator {t['estimator_accuracy']}, false alarms {_false_alarm_rate(res)}"
               + (f", grid {res['grid']['passed']}/{res['grid']['cells']}" if "grid" in res else ""))
+    # EVAL.md compares every shipped bundle: those not evaluated now come in with their eval.json.
+    if args.out == policy_bundle.POLICIES_DIR and args.bundles:
+        done = {r["bundle"] for r in results}
+        for path in sorted(policy_bundle.POLICIES_DIR.glob("*/eval.json")):
+            other = json.loads(path.read_text())
+            if other.get("bundle") not in done and "table" in other:
+                results.append(other)
+        results.sort(key=lambda r: r["bundle"])
     args.out.mkdir(parents=True, exist_ok=True)
     plots = plot_traces([r["table"][HEADLINE_VARIANT] for r in results], args.out)
     write_markdown(results, args.out / "EVAL.md", plots)
