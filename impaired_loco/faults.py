@@ -197,6 +197,15 @@ class FaultTable:
         return describe_faults(self._mode, self._lock)
 
 
+def remove_torque(
+    kp: np.ndarray, kd: np.ndarray, tau: np.ndarray, modes: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The zero-torque fault alone: kp = kd = tau = 0 on ZERO_TORQUE joints (new arrays). `apply_faults` and the
+    hardware bridge's damping (where a locked joint is not emulated: that would be a stiff hold) share it."""
+    zero = np.asarray(modes) == FaultMode.ZERO_TORQUE
+    return np.where(zero, 0.0, kp), np.where(zero, 0.0, kd), np.where(zero, 0.0, tau)
+
+
 def apply_faults(
     q: np.ndarray,
     dq: np.ndarray,
@@ -218,12 +227,11 @@ def apply_faults(
         torque_limit is TORQUE_LIMIT, with LOCK_TORQUE_LIMIT on locked joints.
     """
     modes = np.asarray(modes)
-    zero = modes == FaultMode.ZERO_TORQUE
     locked = modes == FaultMode.LOCKED
     q_out = np.where(locked, lock_positions, q)
     dq_out = np.where(locked, 0.0, dq)
-    kp_out = np.where(zero, 0.0, np.where(locked, spec.LOCK_KP, kp))
-    kd_out = np.where(zero, 0.0, np.where(locked, spec.LOCK_KD, kd))
-    tau_out = np.where(zero | locked, 0.0, tau)
+    kp_out, kd_out, tau_out = remove_torque(
+        np.where(locked, spec.LOCK_KP, kp), np.where(locked, spec.LOCK_KD, kd), np.where(locked, 0.0, tau), modes
+    )
     torque_limit = np.where(locked, spec.LOCK_TORQUE_LIMIT, spec.TORQUE_LIMIT)
     return q_out, dq_out, kp_out, kd_out, tau_out, torque_limit

@@ -54,7 +54,8 @@ hw_bridge:
       clamp_positions: true
       # rad kept clear of those limits.
       position_margin: 0.0
-      # Fraction of robot_spec.TORQUE_LIMIT (23.7 / 23.7 / 35.55 N m) allowed per joint, (0, 1]. Start low on a new robot.
+      # Fraction of robot_spec.TORQUE_LIMIT (23.7 / 23.7 / 35.55 N m) allowed per joint, (0, 1]. On a real robot start
+      # from config/hw_bridge_real_go1.yaml (0.3); this file is the emulator's.
       torque_limit_scale: 1.0
       # Gain caps (N m/rad, N m s/rad). kp 300 = robot_spec.LOCK_KP, so that a locked-joint fault can be emulated.
       kp_max: 300.0
@@ -75,6 +76,9 @@ hw_bridge:
       lie_down_duration: 2.0
       # rad between /joint_commands targets and the measured joints beyond which enable_commands refuses to switch.
       handover_max_error: 0.3
+      # s a /joint_commands stamp may lie ahead of this clock before the command is refused (older than
+      # command_timeout is refused too: a replayed bag, a wrong clock).
+      future_tolerance: 0.05
 
     loop:
       # Low-level loop rate (1 / robot_spec.LOWLEVEL_DT).

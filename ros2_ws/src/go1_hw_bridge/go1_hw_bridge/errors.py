@@ -3,7 +3,8 @@
 Two families, because the 500 Hz loop treats them differently:
 
 * `TransientError`: one packet, frame or send went wrong; the loop counts it under `counter` and carries on
-  with the next cycle (the robot-state watchdog catches it if it never stops).
+  with the next cycle (the robot-state watchdog catches it if it never stops). Those with `damps` (the robot is
+  not in low-level mode, its state stream restarted) also send the robot to damping until an operator's request.
 * everything else derived from `BridgeError`: the bridge cannot run as configured (bad parameters, no socket,
   no bus); it stops at start-up with the message.
 """
@@ -27,6 +28,7 @@ class TransientError(BridgeError):
     """Worth retrying next cycle; `counter` is the diagnostics counter it increments."""
 
     counter: str = "transient_errors"
+    damps: bool = False
 
 
 class ProtocolError(TransientError):
@@ -43,6 +45,13 @@ class BadHeaderError(ProtocolError):
     """Wrong head bytes or level flag."""
 
     counter = "bad_header"
+
+
+class WrongLevelError(BadHeaderError):
+    """A LowState whose levelFlag is not low-level: the robot is not in low-level mode."""
+
+    counter = "wrong_level"
+    damps = True
 
 
 class BadCrcError(ProtocolError):
@@ -65,6 +74,25 @@ class StaleStateError(ProtocolError):
     """A state older than one already received (a delayed or reordered packet)."""
 
     counter = "stale_state"
+
+
+class FrozenStateError(StaleStateError):
+    """The same tick again: a repeated packet or a frozen stream, not a new measurement."""
+
+    counter = "frozen_state"
+
+
+class TickJumpError(StaleStateError):
+    """A tick further ahead than the time since the last state explains (a forged or corrupted counter)."""
+
+    counter = "tick_jump"
+
+
+class StateLossError(ProtocolError):
+    """The state stream restarted (the robot's counter ran out of order for long): re-synced, but in damping."""
+
+    counter = "tick_resyncs"
+    damps = True
 
 
 class MotorFaultError(TransientError):

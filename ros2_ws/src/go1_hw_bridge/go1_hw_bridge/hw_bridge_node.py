@@ -5,7 +5,8 @@ each send; ROS callbacks only hand commands, faults and requests to the supervis
 
 Subscribes /joint_commands (JointCommand, sensor QoS), /faults (FaultState, transient local).
 Publishes /joint_states, /imu/data, /foot_contacts (each state received), /diagnostics (1 Hz).
-Services (std_srvs/Trigger): /estop, /estop_reset; ~/stand_up, ~/lie_down, ~/damp, ~/enable_commands;
+Services (std_srvs/Trigger): /estop, /estop_reset; ~/stand_up, ~/lie_down, ~/damp, ~/enable_commands,
+~/handover (follow the one other publisher of /joint_commands);
 transport can only: ~/enter_motor_mode, ~/exit_motor_mode, ~/set_zero (in damping only).
 """
 
@@ -29,6 +30,7 @@ from std_srvs.srv import Trigger
 
 from impaired_loco import robot_spec as spec
 from impaired_loco.command import JointTargets
+from impaired_loco.refusals import RefusalLog
 
 from go1_hw_bridge import settings
 from go1_hw_bridge.errors import BridgeError
@@ -51,6 +53,30 @@ NORMAL_COUNTERS = frozenset({"cycles_without_state", "cycles", "express_cycles"}
 UNITLESS_TIMING = frozenset({"rate_hz", "overruns", "skipped_cycles", "cpu_fraction"})  # the rest are seconds
 
 
+def publisher_id(info: dict) -> bytes:
+    """The DDS GID of a message's publisher, from rclpy's message info (empty when the middleware gives none)."""
+    gid = info.get("publisher_gid") if isinstance(info, dict) else None
+    data = gid.get("data") if isinstance(gid, dict) else gid
+    return bytes(data) if data is not None else b""
+
+
+def motor_report(state: RobotState | None) -> dict[str, str]:
+    """Motor temperatures and error modes for /diagnostics, in normal running too."""
+    if state is None:
+        return {"motor_temperatures_c": "unknown", "motor_temperature_max_c": "nan", "motor_errors": "unknown"}
+    out = {"motor_errors": "none"}
+    if state.motor_error is not None and np.any(state.motor_error != 0):
+        out["motor_errors"] = ", ".join(f"{spec.JOINT_SHORT_NAMES[i]} {int(e):#04x}"
+                                        for i, e in enumerate(state.motor_error) if e)
+    t = state.temperature
+    if t is None or not np.any(np.isfinite(t)):
+        out.update(motor_temperatures_c="unknown", motor_temperature_max_c="nan")
+    else:
+        out["motor_temperatures_c"] = " ".join(f"{spec.JOINT_SHORT_NAMES[i]}={v:.0f}" for i, v in enumerate(t))
+        out["motor_temperature_max_c"] = f"{np.nanmax(t):.0f}"
+    return out
+
+
 def make_transport(config: settings.HwBridgeConfig) -> Transport:
     if config.transport == "udp":
         return SdkUdpTransport(config.udp)
@@ -67,8 +93,10 @@ class HwBridgeNode(Node):
             self.declare_parameter(name, default, read_only)
         self.config = settings.from_parameters({n: self.get_parameter(n).value for n in settings.defaults()})
         self.transport = make_transport(self.config)
-        self.supervisor = Supervisor(self.config.supervisor, SafetyLayer(self.config.safety),
+        self.supervisor = Supervisor(self.config.supervisor,
+                                     SafetyLayer(self.config.safety, wire=getattr(self.transport, "wire_image", None)),
                                      cycle_period=1.0 / self.config.loop.rate_hz)
+        self._refusals = RefusalLog("/joint_commands")
 
         self._joint_pub = self.create_publisher(JointState, "/joint_states", SENSOR_QOS)
         self._imu_pub = self.create_publisher(Imu, "/imu/data", SENSOR_QOS)
@@ -121,11 +149,18 @@ class HwBridgeNode(Node):
                 )
 
     # --- inputs (executor thread) -------------------------------------------------------------------------
-    def _on_command(self, msg: JointCommand) -> None:
+    def _on_command(self, msg: JointCommand, info: dict) -> None:
         received = time.monotonic()
         targets = JointTargets.from_arrays(msg.q, msg.dq, msg.kp, msg.kd, msg.tau)
-        if self.supervisor.submit_command(targets, received) is None and self.supervisor.mode is Mode.COMMAND:
-            self.loop.wake()  # express cycle: only a command that will be sent is worth one
+        stamp_age = (self.get_clock().now().nanoseconds - (msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)) * 1e-9
+        refused = self.supervisor.submit_command(targets, received, source=publisher_id(info), stamp_age=stamp_age)
+        if refused is None:
+            if self.supervisor.mode is Mode.COMMAND:
+                self.loop.wake()  # express cycle: only a command that will be sent is worth one
+            return
+        line = self._refusals.note(*refused)
+        if line is not None:
+            self.get_logger().warning(line)
 
     def _on_faults(self, msg: FaultState) -> None:
         now_ros = self.get_clock().now().nanoseconds * 1e-9
@@ -228,9 +263,13 @@ class HwBridgeNode(Node):
             problems.append("low-level loop stopped")
         if "internal_errors" in grew:
             problems.append(f"loop errors: {self.loop.last_error}")
+        motors = motor_report(self.loop.last_state)
         if problems:
             level = DiagnosticStatus.ERROR
         else:
+            hottest = float(motors["motor_temperature_max_c"])
+            if hottest >= self.loop.gate.config.temperature_warn:
+                problems.append(f"motor temperature {hottest:.0f} C")
             if grew:
                 problems.append("new: " + ", ".join(f"{k} +{counts[k]}" for k in grew))
             if timing["period_jitter_p99"] > JITTER_TARGET:
@@ -249,6 +288,10 @@ class HwBridgeNode(Node):
             "last_event": sup["last_event"],
             "power_protect_count": str(sup["power_count"]),
             "realtime": self._realtime,
+            "command_source": sup["command_source"],
+            "command_publishers": str(sup["command_publishers"]),
+            "last_state_refusal": self.loop.last_refusal or "none",
+            **motors,
         }
         for k, v in timing.items():
             if k in UNITLESS_TIMING:

@@ -10,10 +10,16 @@ Between deadlines the loop also wakes when a new /joint_commands message arrives
 ("express" cycle): the policy's command then reaches the robot within the wake-up latency instead of waiting up
 to a period. Express cycles keep the deadline schedule and are not in the period statistics.
 
-One cycle: receive the newest robot state and publish it (a few tens of microseconds, so that ROS sees the state
-at once), ask the supervisor for the targets (watchdogs, safety layer), send them. An express cycle only does
-the last two. Transient transport errors are counted and the loop goes on; any other exception
-in a cycle is counted, reported and answered with damping: the loop thread never dies while the bridge runs.
+Express cycles are at least `min(period, LOWLEVEL_DT)` apart: a flood of commands costs the loop its callbacks, not
+its schedule, and never makes it send faster than twice the 500 Hz rate.
+
+One cycle: receive the newest robot state, pass it through the plausibility gate (impaired_loco.plausibility,
+the same for every transport: a refused state is neither published nor used, and per its cause damps) and
+publish it (a few tens of microseconds, so that ROS sees the state at once), ask the supervisor for the targets
+(watchdogs, safety layer), send them. An express cycle only does the last two. Transient transport errors are
+counted and the loop goes on (those marked `damps` also damp); any other exception in a cycle is counted,
+reported and answered with damping that only an operator leaves: the loop thread never dies while the bridge
+runs, and never resumes on its own what it was doing when the error came.
 """
 
 from __future__ import annotations
@@ -32,6 +38,7 @@ import numpy as np
 
 from impaired_loco import robot_spec as spec
 from impaired_loco.command import JointTargets
+from impaired_loco.plausibility import StateGate
 
 from go1_hw_bridge.errors import TransientError
 from go1_hw_bridge.signals import RobotState
@@ -160,6 +167,7 @@ class LowLevelLoop:
         config: LoopConfig,
         on_error: Callable[[str], None] = lambda text: None,
         clock: Callable[[], float] = time.monotonic,
+        gate: StateGate | None = None,
     ) -> None:
         problems = config.problems()
         if problems:
@@ -174,6 +182,11 @@ class LowLevelLoop:
         self.command_latency = Ring(config.stats_window)
         self.cycle_time = Ring(config.stats_window)
         self.last_error = ""
+        self.gate = gate or StateGate()
+        self.last_state: RobotState | None = None  # the newest plausible state (diagnostics)
+        self.last_refusal = ""  # why the newest refused state was refused
+        self._express_gap = min(1.0 / config.rate_hz, spec.LOWLEVEL_DT)
+        self._last_express = -math.inf
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="go1_lowlevel_loop", daemon=True)
         self._sent_seq: int | None = None
@@ -212,9 +225,10 @@ class LowLevelLoop:
                 self._last_wake = woke
                 self.lateness.add(woke - deadline)
                 self.counters["cycles"] += 1
-            elif self.supervisor.command_seq == self._sent_seq:
-                continue  # woken for a command a deadline cycle has already sent
+            elif self.supervisor.command_seq == self._sent_seq or woke - self._last_express < self._express_gap:
+                continue  # already sent, or an express cycle just ran: the next deadline sends the newest
             else:
+                self._last_express = woke
                 self.counters["express_cycles"] += 1
             self._cycle(woke, on_deadline)
             if on_deadline:
@@ -230,7 +244,7 @@ class LowLevelLoop:
         try:
             state = None
             if on_deadline:  # an express cycle only sends the new command; the next deadline reads the robot
-                state = self._receive(now)
+                state = self._plausible(self._receive(now))
                 if state is not None:
                     t_read = self._clock()
                     self._publish(state)
@@ -245,6 +259,24 @@ class LowLevelLoop:
             self.last_error = f"{type(err).__name__}: {err}"
             self._on_error(traceback.format_exc())
             self._send_damping()
+            try:
+                self.supervisor.trip("loop_errors", f"low-level loop error: {self.last_error}")
+            except Exception as trip_err:  # noqa: BLE001 - damping was sent; the next cycle tries again
+                self.last_error += f"; and recording it: {trip_err}"
+
+    def _plausible(self, state: RobotState | None) -> RobotState | None:
+        if state is None:
+            return None
+        finding = state.implausible(self.gate)
+        if finding is None:
+            self.last_state = state
+            return state
+        self.counters["invalid_state"] += 1
+        self.counters[f"invalid_{finding.cause}"] += 1
+        self.last_refusal = f"robot state refused: {finding.message}"
+        if finding.damp:
+            self.supervisor.trip("implausible_state_trips", self.last_refusal + ": damping")
+        return None
 
     def _send_damping(self) -> None:
         try:
@@ -258,6 +290,9 @@ class LowLevelLoop:
             return self.transport.receive(now)
         except TransientError as err:
             self.transport.counters[err.counter] += 1
+            if err.damps:
+                self.gate.forget()
+                self.supervisor.trip(f"{err.counter}_trips", f"{err}")
             return None
 
     def _send(self, targets: JointTargets) -> None:

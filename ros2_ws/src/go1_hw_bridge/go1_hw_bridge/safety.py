@@ -2,12 +2,12 @@
 
 Every cycle, whatever the source of the targets (policy, stand-up ramp, damping), `SafetyLayer.filter`:
 
-1. clamps position targets into robot_spec's SAFE_POSITION_LOWER/UPPER (minus a margin), velocity targets to
-   VELOCITY_LIMIT, and kp/kd to their maxima;
-2. limits torque per joint to TORQUE_LIMIT x `torque_limit_scale`: the feed-forward is clamped, the stiffness
-   term kp (q* - q) is bounded by moving q* towards the measured q, and if the predicted total still exceeds
-   the limit, the feed-forward and then the position error are scaled back (never beyond zero: the layer only
-   takes away what was asked for, it never adds a push of its own). The damping term is left alone;
+1-2. enforces the stack's torque invariant (impaired_loco.safety.limit_targets, shared with the sim bridge):
+   q* inside robot_spec's SAFE_POSITION_LOWER/UPPER (minus a margin, the clamp applied last), |dq*| within
+   VELOCITY_LIMIT, kp/kd capped, and |kp (q* - q) + kd (dq* - dq) + tau| within TORQUE_LIMIT x
+   `torque_limit_scale` for the measured state, the velocity term included, on the values the transport's wire
+   carries (`wire`, its quantization). The state given here is plausible (impaired_loco.plausibility has
+   refused the others before the supervisor sees them);
 3. runs the SDK's PowerProtect (facts 1.6): P = sum |tauEst * dq| over the 12 motors against 100 W x factor,
    with its counter (up 1 per cycle over, down 1 per cycle under; trip above 5);
 4. checks the trunk tilt against `tilt_limit`.
@@ -25,6 +25,7 @@ import numpy as np
 
 from impaired_loco import robot_spec as spec
 from impaired_loco.command import JointTargets
+from impaired_loco.safety import Limits, WireImage, limit_targets, static_caps
 
 from go1_hw_bridge.signals import RobotState
 
@@ -60,6 +61,10 @@ class SafetyConfig:
             out.append(f"tilt_limit_deg must be in [0, 180] (0 = off), got {self.tilt_limit_deg}")
         return out
 
+    @property
+    def limits(self) -> Limits:
+        return Limits.of(self.torque_limit_scale, self.position_margin, self.kp_max, self.kd_max)
+
     def position_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         return spec.SAFE_POSITION_LOWER + self.position_margin, spec.SAFE_POSITION_UPPER - self.position_margin
 
@@ -92,59 +97,41 @@ class SafetyLayer:
     """Stateful only for PowerProtect's counter. `counters` counts the cycles each limit acted in; trips are
     counted by the supervisor, once per trip."""
 
-    def __init__(self, config: SafetyConfig) -> None:
+    def __init__(self, config: SafetyConfig, wire: WireImage | None = None) -> None:
+        """`wire`: what the transport's encoding makes of a command (None = exact), so that the torque bound
+        holds for what the motor decodes, not only for the floats handed to the transport."""
         problems = config.problems()
         if problems:
             raise ValueError("; ".join(problems))
         self.config = config
-        self._lower, self._upper = config.position_bounds()
-        self._torque_limit = config.torque_limit
+        self._limits = config.limits
+        self._wire = wire
         self._power_limit = config.power_limit
         self._tilt_limit = math.radians(config.tilt_limit_deg) if config.tilt_limit_deg > 0.0 else math.inf
         self.power_count = 0
         self.counters: Counter[str] = Counter()
 
     def filter(self, targets: JointTargets, state: RobotState | None) -> SafetyResult:
-        """Limit `targets` for the measured `state` (None before the first one: only the static clamps)."""
-        c, limit = self.config, self._torque_limit
-        q, dq, tau = targets.q, targets.dq, targets.tau
-        kp = np.minimum(targets.kp, c.kp_max)
-        kd = np.minimum(targets.kd, c.kd_max)
-        self._count("gain_clamped", not (np.array_equal(kp, targets.kp) and np.array_equal(kd, targets.kd)))
-        if c.clamp_positions:
-            q = self._clip("position_clamped", q, self._lower, self._upper)
-        dq = self._clip("velocity_clamped", dq, -spec.VELOCITY_LIMIT, spec.VELOCITY_LIMIT)
-        q_static, tau_in = q, tau
-        tau = np.clip(tau, -limit, limit)
-        power = math.nan
-        trip = None
-        if state is not None:
-            q, tau = self._limit_torque(q, dq, kp, kd, tau, state)
-            power = float(np.sum(np.abs(state.tau_est * state.dq)))
-            trip = self._power_protect(power) or self._tilt(state)
-        self._count("torque_limited", not (np.array_equal(q, q_static) and np.array_equal(tau, tau_in)))
-        return SafetyResult(JointTargets(q, dq, kp, kd, tau), trip, power)
+        """Limit `targets` for the measured, plausible `state` (None before the first one: the static caps),
+        and run the trip checks on that state."""
+        out = self.limit(targets, state)
+        if state is None:
+            return SafetyResult(out, None, math.nan)
+        power = float(np.sum(np.abs(state.tau_est * state.dq)))
+        return SafetyResult(out, self._power_protect(power) or self._tilt(state), power)
 
-    def _limit_torque(self, q, dq, kp, kd, tau, state: RobotState) -> tuple[np.ndarray, np.ndarray]:
-        limit = self._torque_limit
-        stiff = kp > 0.0
-        band = np.where(stiff, limit / np.where(stiff, kp, 1.0), np.inf)
-        q = np.where(stiff, np.clip(q, state.q - band, state.q + band), q)
-        predicted = kp * (q - state.q) + kd * (dq - state.dq) + tau
-        excess = np.abs(predicted) - limit
-        over = excess > 0.0
-        if not over.any():
-            return q, tau
-        sign = np.sign(predicted)
-        # Take the feed-forward back first, but only the part pushing the same way as the excess.
-        ff_back = np.where(over, np.minimum(excess, np.maximum(sign * tau, 0.0)), 0.0)
-        tau = tau - sign * ff_back
-        excess = excess - ff_back
-        # Then the position error, again only up to removing it.
-        stiff_push = np.maximum(sign * kp * (q - state.q), 0.0)
-        pos_back = np.where(over & stiff, np.minimum(np.maximum(excess, 0.0), stiff_push), 0.0)
-        q = q - sign * pos_back / np.where(stiff, kp, 1.0)
-        return q, tau
+    def limit(self, targets: JointTargets, state: RobotState | None) -> JointTargets:
+        """The torque invariant alone (no trip checks, no PowerProtect counting)."""
+        capped = static_caps(targets, self._limits)
+        self._count("gain_clamped", not (np.array_equal(capped.kp, targets.kp) and np.array_equal(capped.kd, targets.kd)))
+        self._count("position_clamped", not np.array_equal(capped.q, targets.q))
+        self._count("velocity_clamped", not np.array_equal(capped.dq, targets.dq))
+        if state is None:
+            return capped
+        out = limit_targets(capped, self._limits, state.q, state.dq, self._wire)
+        self._count("torque_limited", not all(np.array_equal(getattr(out, f), getattr(capped, f))
+                                              for f in ("q", "dq", "kp", "kd", "tau")))
+        return out
 
     def _power_protect(self, power: float) -> Trip | None:
         # SDK Safety::PowerProtect, step by step (facts 1.6).
@@ -168,11 +155,6 @@ class SafetyLayer:
             limit = self.config.tilt_limit_deg
             return Trip("tilt", f"tilt {math.degrees(tilt):.0f} deg over the {limit:.0f} deg limit")
         return None
-
-    def _clip(self, counter: str, value: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
-        out = np.clip(value, lower, upper)
-        self._count(counter, not np.array_equal(out, value))
-        return out
 
     def _count(self, counter: str, acted: bool) -> None:
         if acted:

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from impaired_loco.command import JointTargets
+from impaired_loco.plausibility import Finding, StateGate
 
 __all__ = ["JointTargets", "RobotState"]
 
@@ -31,23 +32,19 @@ class RobotState:
     acc: np.ndarray | None = None  # (3,) m/s^2, IMU frame, includes gravity
     foot_force: np.ndarray | None = None  # (4,) N, leg order
     tick: int | None = None  # the robot's own counter (Go1 LowState.tick)
+    motor_error: np.ndarray | None = None  # per motor, 0 = fine, else its error (Go1: the mode byte; CAN: the code)
 
-    def problem(self) -> str | None:
-        """None when every value present is finite (and the quaternion has a length), else why not."""
-        present = [v for v in (self.q, self.dq, self.tau_est, self.quaternion, self.gyro, self.acc, self.foot_force)
-                   if v is not None]
-        if not np.isfinite(np.concatenate(present)).all():  # one check per cycle; the name only when it fails
-            for name in ("q", "dq", "tau_est", "quaternion", "gyro", "acc", "foot_force"):
-                value = getattr(self, name)
-                if value is not None and not np.all(np.isfinite(value)):
-                    return f"{name} contains NaN or inf"
-        if self.quaternion is not None and not np.linalg.norm(self.quaternion) > 0.5:
-            return f"quaternion {self.quaternion.tolist()} is not a rotation"
-        return None
+    def implausible(self, gate: StateGate) -> Finding | None:
+        """What `gate` (impaired_loco.plausibility, the one checker of every transport) finds wrong, or None."""
+        return gate.check(self.stamp, self.q, self.dq, quaternion=self.quaternion, foot_force=self.foot_force,
+                          temperature=self.temperature, motor_error=self.motor_error, tau_est=self.tau_est)
 
     def tilt(self) -> float | None:
         """Angle between the trunk's z axis and the vertical (rad); None without an IMU."""
         if self.quaternion is None:
             return None
-        w, x, y, z = self.quaternion / np.linalg.norm(self.quaternion)
+        norm = np.linalg.norm(self.quaternion)
+        if not (np.isfinite(norm) and norm > 0.0):
+            return None
+        w, x, y, z = self.quaternion / norm
         return math.acos(min(1.0, max(-1.0, 1.0 - 2.0 * (x * x + y * y))))

@@ -10,13 +10,22 @@ Modes (the bridge starts in DAMPING and only an explicit request leaves it):
 `handover_max_error` of the measured joints, so that switching never makes the robot jump; from HOLD the command
 must also be stiff on every joint (a passive or damping command would drop the standing robot).
 
+One command source: every command carries its publisher's id (the node passes the DDS publisher GID).
+`enable_commands` needs exactly one publisher with a fresh command and follows that one from then on; commands
+of any other publisher are refused and counted (`foreign_commands`), never followed. `handover` (in COMMAND)
+switches to the one other publisher with a fresh command, under the same jump check. Commands whose stamp is
+older than `command_timeout` or more than `future_tolerance` ahead are refused (a replayed bag, a wrong clock).
+
 Everything that goes wrong ends in DAMPING (kp 0, kd DAMPING_KD, tau 0), is counted, and is kept as the last
 event: no command for `command_timeout` while in COMMAND; no robot state for `state_timeout` (any mode); a
-command or fault message that does not validate (any mode); a safety trip (power protection, tilt). The last
+command or fault message that does not validate (any mode); a safety trip (power protection, tilt); an
+implausible robot state, a loss of the state stream or an error in the loop (`trip`, called by the loop). Only an
+operator's request leaves DAMPING: nothing re-enables itself when the state comes back. The last
 command is never held. `estop` also latches: every request except `damp` is refused until `estop_reset`.
 
-Faults (impaired_loco.faults.apply_faults) act on every active source (ramps, hold, policy); damping is never
-altered by them, so that the safe state stays safe. The torque limit apply_faults returns for a locked joint
+Faults (impaired_loco.faults.apply_faults) act on every active source (ramps, hold, policy). In damping only
+the zero-torque fault acts (impaired_loco.faults.remove_torque: kp = kd = 0 on that joint, as in training and the
+sim bridge); a locked joint is not emulated there, since that would be a stiff hold. The torque limit apply_faults returns for a locked joint
 (a jammed gearbox in simulation) is not used: a real motor cannot exceed the safety layer's limit.
 The safety layer filters every output, damping included.
 """
@@ -33,9 +42,9 @@ import numpy as np
 
 from impaired_loco import robot_spec as spec
 from impaired_loco.command import JointTargets
-from impaired_loco.faults import FaultMode, apply_faults, describe_faults, validate_fault_arrays
+from impaired_loco.faults import FaultMode, apply_faults, describe_faults, remove_torque, validate_fault_arrays
 
-from go1_hw_bridge.safety import SafetyLayer
+from go1_hw_bridge.safety import SafetyLayer, SafetyResult
 from go1_hw_bridge.signals import RobotState
 
 
@@ -47,7 +56,11 @@ class Mode(enum.Enum):
     COMMAND = "command"
 
 
-REQUESTS: tuple[str, ...] = ("stand_up", "lie_down", "damp", "enable_commands", "estop", "estop_reset")
+REQUESTS: tuple[str, ...] = (
+    "stand_up", "lie_down", "damp", "enable_commands", "handover", "estop", "estop_reset",
+)
+ANONYMOUS: bytes = b""  # source id of a caller without one (in-process use)
+MAX_SOURCES: int = 8  # publishers remembered for enable_commands / handover (oldest forgotten first)
 
 
 @dataclass(frozen=True)
@@ -57,12 +70,13 @@ class SupervisorConfig:
     stand_up_duration: float = 2.0  # s, ramp from the measured pose to DEFAULT_JOINT_POS
     lie_down_duration: float = 2.0  # s, ramp from the measured pose to LYING_JOINT_POS
     handover_max_error: float = 0.3  # rad between command and measured position allowed by enable_commands
+    future_tolerance: float = 0.05  # s a command's stamp may lie ahead of our clock (clock offset between hosts)
 
     def problems(self) -> list[str]:
         return [
             f"{name} must be a positive number, got {getattr(self, name)}"
             for name in ("command_timeout", "state_timeout", "stand_up_duration", "lie_down_duration",
-                         "handover_max_error")
+                         "handover_max_error", "future_tolerance")
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0.0)
         ] + [
             f"{name} must be at least 5 ms (a few loop cycles), got {getattr(self, name)}"
@@ -118,27 +132,61 @@ class Supervisor:
         self._command: JointTargets | None = None
         self._command_time = -math.inf
         self.command_seq = 0
+        self.source: bytes | None = None  # the publisher followed, once enable_commands has chosen one
+        self._latest: dict[bytes, tuple[JointTargets, float]] = {}  # newest valid command of each publisher
         self._ramp: _Ramp | None = None
         n = spec.NUM_JOINTS
         self._fault_mode = np.zeros(n, dtype=np.uint8)
         self._fault_lock = np.full(n, np.nan)
         self._fault_expiry = np.full(n, math.inf)
+        self._now = -math.inf
+        self._candidate: bytes = ANONYMOUS
         self.counters: Counter[str] = Counter()
         self.events: deque[str] = deque(maxlen=64)  # drained by the node for its log
         self.last_event = "started in damping"
 
     # --- inputs (ROS threads) ---------------------------------------------------------------------------
-    def submit_command(self, targets: JointTargets, now: float) -> str | None:
-        """Store a /joint_commands message; an invalid one is rejected and sends the robot to damping."""
-        problem = targets.problem()
+    def submit_command(self, targets: JointTargets, now: float, source: bytes = ANONYMOUS,
+                       stamp_age: float = 0.0) -> tuple[str, str] | None:
+        """Store a /joint_commands message from publisher `source`, stamped `stamp_age` s ago.
+
+        Returns None when stored as the command followed (or to be chosen by enable_commands), else
+        (counter, why refused). An invalid command of the followed publisher (or of any, before one is
+        followed) also sends the robot to damping; others' are refused without touching the robot."""
+        kind, problem = "invalid_commands", targets.problem()
+        if problem is None and not stamp_age <= self.config.command_timeout:
+            kind, problem = "stale_commands", f"stamped {stamp_age:.3f} s ago (timeout {self.config.command_timeout} s)"
+        elif problem is None and stamp_age < -self.config.future_tolerance:
+            kind, problem = "future_commands", f"stamped {-stamp_age:.3f} s in the future"
         with self._lock:
+            foreign = self.source is not None and source != self.source
+            if problem is None:
+                self._remember(source, targets, now)
+            if foreign:
+                self.counters["foreign_commands"] += 1
+                return "foreign_commands", problem or "from a publisher other than the one followed (~/handover)"
             if problem is not None:
-                self.counters["invalid_commands"] += 1
-                self._to_damping(f"rejected /joint_commands: {problem}")
-                return problem
+                self.counters[kind] += 1
+                if kind == "invalid_commands":
+                    self._to_damping(f"rejected /joint_commands: {problem}")
+                return kind, problem
             self._command, self._command_time = targets, now
             self.command_seq += 1
         return None
+
+    def _remember(self, source: bytes, targets: JointTargets, now: float) -> None:
+        self._latest.pop(source, None)
+        if len(self._latest) >= MAX_SOURCES:
+            self._latest.pop(next(iter(self._latest)))
+        self._latest[source] = (targets, now)
+
+    def trip(self, counter: str, message: str) -> None:
+        """Something outside the supervisor went wrong (implausible state, state stream lost, loop error):
+        count it and go to damping, which only an operator's request leaves."""
+        with self._lock:
+            self.counters[counter] += 1
+            if self.mode is not Mode.DAMPING or self.last_event != message:
+                self._to_damping(message)
 
     def set_faults(
         self, mode: np.ndarray, lock: np.ndarray, duration: np.ndarray, elapsed: np.ndarray, now: float
@@ -186,10 +234,15 @@ class Supervisor:
             refusal = self._refusal(name, now)
             if refusal is not None:
                 return False, refusal
-            if name == "enable_commands":
+            if name in ("enable_commands", "handover"):
+                command = self._command
+                self.source, (self._command, self._command_time) = self._candidate, self._latest[self._candidate]
+                if self._command is not command:
+                    self.command_seq += 1
                 self.mode, self._ramp = Mode.COMMAND, None
-                self._event("following /joint_commands")
-                return True, "following /joint_commands"
+                who = f"publisher {self.source.hex()[:16] or 'anonymous'}"
+                self._event(f"following /joint_commands from {who}" + (" (handover)" if name == "handover" else ""))
+                return True, f"following /joint_commands from {who}"
             # From where the joints are, inside the safe limits (a lying Go1's calves rest beyond the SDK limit).
             start = np.clip(self.state.q, *self.safety.config.position_bounds())
             stand = name == "stand_up"
@@ -210,22 +263,33 @@ class Supervisor:
             "stand_up": (Mode.DAMPING, Mode.LIE_DOWN),
             "lie_down": (Mode.STAND_UP, Mode.HOLD, Mode.COMMAND),
             "enable_commands": (Mode.DAMPING, Mode.HOLD),
+            "handover": (Mode.COMMAND,),
         }[name]
         if self.mode not in allowed:
             return f"{name} is not possible in mode {self.mode.value} (only from {', '.join(m.value for m in allowed)})"
         tilt, limit = self.state.tilt(), self.safety.config.tilt_limit_deg
         if tilt is not None and limit > 0.0 and math.degrees(tilt) > limit:
             return f"the trunk is tilted {math.degrees(tilt):.0f} deg (limit {limit:.0f} deg)"
-        if name != "enable_commands":
+        if name not in ("enable_commands", "handover"):
             return None
-        age = now - self._command_time
-        if self._command is None or age > self.config.command_timeout:
-            return f"no fresh /joint_commands (last {age:.2f} s ago)" if self._command else "no /joint_commands yet"
-        stiff = self._command.kp > 0.0
-        if self.mode is Mode.HOLD and not stiff.all():
+        fresh = [s for s, (_, t) in self._latest.items()
+                 if now - t <= self.config.command_timeout and (name == "enable_commands" or s != self.source)]
+        if len(fresh) != 1:
+            if fresh:
+                return (f"{len(fresh)} publishers send /joint_commands: stop all but one (only one source is "
+                        "followed)")
+            if not self._latest:
+                return "no /joint_commands yet"
+            age = now - max(t for _, t in self._latest.values())
+            return (f"no fresh /joint_commands (last {age:.2f} s ago)" if name == "enable_commands"
+                    else "no other publisher sends fresh /joint_commands")
+        self._candidate = fresh[0]
+        command = self._latest[self._candidate][0]
+        stiff = command.kp > 0.0
+        if self.mode in (Mode.HOLD, Mode.COMMAND) and not stiff.all():
             limp = spec.JOINT_SHORT_NAMES[int(np.argmin(stiff))]
-            return f"/joint_commands has kp 0 on {limp}: switching from hold would drop the robot"
-        error = np.where(stiff, np.abs(self._command.q - self.state.q), 0.0)
+            return f"/joint_commands has kp 0 on {limp}: switching from {self.mode.value} would drop the robot"
+        error = np.where(stiff, np.abs(command.q - self.state.q), 0.0)
         worst = int(np.argmax(error))
         if error[worst] > self.config.handover_max_error:
             return (
@@ -238,6 +302,7 @@ class Supervisor:
     def step(self, now: float, new_state: RobotState | None) -> CycleOutput:
         """Targets for this cycle; `new_state` is a state received since the last call, if any."""
         with self._lock:
+            self._now = now
             if new_state is not None:
                 self.state = new_state
             self._watch(now)
@@ -247,7 +312,7 @@ class Supervisor:
                 self.counters[f"{result.trip.kind}_trips"] += 1
                 self._to_damping(result.trip.message)
                 raw, seq = self._damping(), None
-                result = self.safety.filter(raw, None)  # static clamps only: PowerProtect counted this cycle
+                result = SafetyResult(self.safety.limit(raw, self.state if self.state_ok else None), None, result.power)
             command_time = self._command_time if seq is not None else None
             return CycleOutput(result.targets, self.mode, seq, command_time, result.power)
 
@@ -295,7 +360,10 @@ class Supervisor:
         return JointTargets(q, dq, kp, kd, tau)
 
     def _damping(self) -> JointTargets:
-        return JointTargets.damping(None if self.state is None else self.state.q)
+        t = JointTargets.damping(None if self.state is None else self.state.q)
+        modes = np.where(self._fault_expiry > self._now, self._fault_mode, FaultMode.NORMAL)
+        kp, kd, tau = remove_torque(t.kp, t.kd, t.tau, modes)
+        return JointTargets(t.q, t.dq, kp, kd, tau)
 
     def _to_damping(self, reason: str) -> None:
         self.mode, self._ramp = Mode.DAMPING, None
@@ -317,6 +385,8 @@ class Supervisor:
                 "state_age": math.inf if self.state is None else now - self.state.stamp,
                 "command_age": now - self._command_time,
                 "commands_received": self.command_seq,
+                "command_source": "none" if self.source is None else (self.source.hex()[:16] or "anonymous"),
+                "command_publishers": len(self._latest),
                 "faults": describe_faults(modes, self._fault_lock),
                 "last_event": self.last_event,
                 "counters": dict(self.counters),

@@ -7,9 +7,9 @@ a state is returned once every motor has answered, stamped with the oldest reply
 watchdog sees a motor that went quiet.
 
 Bad input is counted per frame and the cycle goes on: error frames and read failures (`bus_errors`), replies
-of a length no firmware sends (`bad_length`), frames from ids no joint has (`unknown_id`), replies carrying a
-motor error code (`motor_faults`: the reply is not used, so a motor in error looks lost and the watchdog ends
-in damping). Send failures are counted per frame (`send_errors`); cycles with a value outside the motors'
+of a length no firmware sends (`bad_length`), frames from ids no joint has (`unknown_id`). A reply carrying a
+motor error code is counted (`motor_faults`) and its code goes into the state's `motor_error`, its temperature
+into `temperature`: the loop's plausibility gate then damps. Send failures are counted per frame (`send_errors`); cycles with a value outside the motors'
 MIT ranges (clamped when packed) as `range_clamped`.
 
 Entering and leaving motor mode and setting the zero are never done implicitly: `request_special` queues the
@@ -122,6 +122,7 @@ class _Latest:
     dq: np.ndarray = field(default_factory=lambda: np.zeros(N))
     tau: np.ndarray = field(default_factory=lambda: np.zeros(N))
     temperature: np.ndarray = field(default_factory=lambda: np.full(N, np.nan))
+    error: np.ndarray = field(default_factory=lambda: np.zeros(N, dtype=np.int64))
 
 
 class MitCanTransport:
@@ -189,7 +190,7 @@ class MitCanTransport:
         self._new = False
         return RobotState(
             stamp=float(latest.time.min()), q=latest.q.copy(), dq=latest.dq.copy(), tau_est=latest.tau.copy(),
-            temperature=latest.temperature.copy(),
+            temperature=latest.temperature.copy(), motor_error=latest.error.copy(),
         )
 
     def _handle(self, bus: int, msg: can.Message, now: float) -> None:
@@ -204,13 +205,13 @@ class MitCanTransport:
         if joint is None:
             self.counters["unknown_id"] += 1
             return
+        latest = self._latest
         if reply.error:
             self.counters["motor_faults"] += 1
             what = MOTOR_ERRORS.get(reply.error, f"error code {reply.error}")
             self.last_error = f"{spec.JOINT_SHORT_NAMES[joint]}: {what}"
-            return
+        latest.error[joint] = reply.error
         d = self._direction[joint]
-        latest = self._latest
         latest.q[joint] = d * reply.p + self._offset[joint]
         latest.dq[joint] = d * reply.v
         latest.tau[joint] = d * reply.t
@@ -239,6 +240,23 @@ class MitCanTransport:
                 self._buses[self.config.joint_bus[j]].send(msg, timeout=self.config.send_timeout)
             except (can.CanError, OSError):
                 self.counters["send_errors"] += 1
+
+    def wire_image(self, t: JointTargets) -> JointTargets:
+        """What the motors decode from `t`: each value clamped into the MIT ranges and quantized as
+        `pack_command` packs it, back in the joint frame."""
+        d, offset, r = self._direction, self._offset, self._ranges
+        p, v, tau = d * (t.q - offset), d * t.dq, d * t.tau
+
+        def quantized(x: np.ndarray, lo: float, hi: float, bits: int) -> np.ndarray:
+            steps = (1 << bits) - 1
+            u = np.floor((np.clip(x, lo, hi) - lo) * steps / (hi - lo))
+            return u * (hi - lo) / steps + lo
+
+        return JointTargets(
+            d * quantized(p, r.p_min, r.p_max, 16) + offset, d * quantized(v, r.v_min, r.v_max, 12),
+            quantized(t.kp, r.kp_min, r.kp_max, 12), quantized(t.kd, r.kd_min, r.kd_max, 12),
+            d * quantized(tau, r.t_min, r.t_max, 12),
+        )
 
     def close(self) -> None:
         for bus in self._buses:

@@ -10,9 +10,14 @@ What the SDK lets us see of bad input (measured against the binding, see test_tr
   Several queued packets are consumed by one call; the newest wins (the others are neither used nor counted: a
   bad packet followed by another before the next cycle's read does not show in the counters).
 * An oversized datagram is cut to 807 bytes by `recv`: it passes if those bytes are a valid LowState.
-* It neither checks values nor order: NaN/inf and older-than-seen packets (delayed, reordered) are caught
-  here, with the robot's `tick` counter (wrap-around safe; a robot that restarts its counter is followed after
-  `TICK_RESYNC` consecutive old ticks).
+* It checks neither the level flag, nor values, nor order. Here: a levelFlag other than low-level damps
+  (`WrongLevelError`); values are left to impaired_loco.plausibility (the loop's one gate for every transport;
+  the motor's mode byte becomes `motor_error` unless it is servo or damping); order with the robot's `tick`
+  (wrap-around safe): the same tick again is a frozen stream (`FrozenStateError`), an older one stale, one
+  further ahead than the time since the last state allows at the fastest documented tick rate (us) is refused
+  (`TickJumpError`) and not adopted. A robot that restarted its counter (`TICK_RESYNC` refused packets in a row
+  that advance among themselves) is re-synced to, with a `StateLossError`: the bridge damps until an operator
+  re-enables.
 * A local port that cannot be bound is only printed by the SDK, which then sends from a random port: the port
   is checked here first.
 """
@@ -32,17 +37,23 @@ from impaired_loco.command import JointTargets
 from go1_hw_bridge.errors import (
     BadCrcError,
     ConfigError,
-    InvalidStateError,
+    FrozenStateError,
     ProtocolError,
     SendError,
     StaleStateError,
+    StateLossError,
+    TickJumpError,
     TransportOpenError,
+    WrongLevelError,
 )
-from go1_hw_bridge.go1_protocol import LEVEL_LOW, MODE_SERVO
+from go1_hw_bridge.go1_protocol import KD_SCALE, KP_SCALE, LEVEL_LOW, MODE_DAMPING, MODE_SERVO, TAU_SCALE
 from go1_hw_bridge.signals import RobotState
 
 RECV_OK, RECV_NOTHING, RECV_CRC = 0, -1, -3  # UDP::Recv() return codes (-2 is a timeout, blocking mode only)
-TICK_RESYNC: int = 50  # consecutive "older" ticks after which the robot is taken to have restarted its counter
+TICK_RESYNC: int = 50  # refused ticks in a row, advancing among themselves, taken as a restarted counter
+TICK_RATE_MAX: float = 1e6  # ticks/s: the SDK documents tick in ms (go1 branch) or us (v3.8.0); allow the faster
+TICK_SLACK: float = 0.1  # s added to the time since the last state when bounding a tick's advance
+MOTOR_MODES_OK: frozenset[int] = frozenset({MODE_SERVO, MODE_DAMPING})  # others: overheat 0x08, unknown
 N = spec.NUM_JOINTS
 
 
@@ -101,7 +112,9 @@ class SdkUdpTransport:
         # pybind returns references into the C++ arrays: writing a field of these writes the command.
         self._motors = self._cmd.motorCmd[:N]
         self._last_tick: int | None = None
-        self._older_in_a_row = 0
+        self._last_tick_time = 0.0
+        self._refused_tick: tuple[int, float] | None = None
+        self._refused_in_a_row = 0
 
     def receive(self, now: float) -> RobotState | None:
         code = self._udp.Recv()
@@ -114,7 +127,11 @@ class SdkUdpTransport:
             raise ProtocolError(f"UDP.Recv() returned {code}")
         self._udp.GetRecv(self._state)
         s = self._state
+        if s.levelFlag != LEVEL_LOW:
+            raise WrongLevelError(f"LowState levelFlag {s.levelFlag:#04x}, not low-level {LEVEL_LOW:#04x}: is the "
+                                  "robot in low-level mode?")
         motors = s.motorState[:N]
+        modes = np.array([m.mode for m in motors])
         imu = s.imu
         state = RobotState(
             stamp=now,
@@ -127,22 +144,50 @@ class SdkUdpTransport:
             acc=np.array(imu.accelerometer, dtype=np.float64),
             foot_force=np.maximum(np.array(s.footForce, dtype=np.float64) * self.config.foot_force_scale, 0.0),
             tick=int(s.tick),
+            motor_error=np.where(np.isin(modes, list(MOTOR_MODES_OK)), 0, modes),
         )
-        problem = state.problem()
-        if problem is not None:
-            raise InvalidStateError(f"LowState rejected: {problem}")
-        self._check_order(state.tick)
+        self._check_order(state.tick, now)
         return state
 
-    def _check_order(self, tick: int) -> None:
+    def _advance_ok(self, tick: int, since: int, since_time: float, now: float) -> int:
+        """0 when `tick` is `since` again, 1 when a plausible advance over the time between, -1 otherwise."""
+        diff = (tick - since) & 0xFFFFFFFF
+        if diff == 0:
+            return 0
+        return 1 if diff <= (max(now - since_time, 0.0) + TICK_SLACK) * TICK_RATE_MAX else -1
+
+    def _check_order(self, tick: int, now: float) -> None:
         last = self._last_tick
-        if last is not None and ((tick - last) & 0xFFFFFFFF) > 0x7FFFFFFF:
-            self._older_in_a_row += 1
-            if self._older_in_a_row < TICK_RESYNC:
-                raise StaleStateError(f"LowState tick {tick} is older than {last} (delayed or reordered)")
-            self.counters["tick_resyncs"] += 1
-        self._older_in_a_row = 0
-        self._last_tick = tick
+        verdict = 1 if last is None else self._advance_ok(tick, last, self._last_tick_time, now)
+        if verdict == 1:
+            self._last_tick, self._last_tick_time, self._refused_in_a_row = tick, now, 0
+            return
+        if verdict == 0:
+            raise FrozenStateError(f"LowState tick {tick} again: a repeated packet or a frozen stream")
+        previous = self._refused_tick
+        run = previous is not None and self._advance_ok(tick, previous[0], previous[1], now) == 1
+        self._refused_in_a_row = self._refused_in_a_row + 1 if run else 1
+        self._refused_tick = (tick, now)
+        if self._refused_in_a_row >= TICK_RESYNC:
+            self._last_tick, self._last_tick_time, self._refused_in_a_row = tick, now, 0
+            raise StateLossError(f"LowState ticks restarted ({TICK_RESYNC} in a row out of order, now {tick}): "
+                                 "re-synced; damping until an operator re-enables")
+        if ((tick - last) & 0xFFFFFFFF) > 0x7FFFFFFF:
+            raise StaleStateError(f"LowState tick {tick} is older than {last} (delayed or reordered)")
+        raise TickJumpError(f"LowState tick {tick} is {(tick - last) & 0xFFFFFFFF} ahead of {last}, more than "
+                            f"{now - self._last_tick_time:.3f} s explain: refused")
+
+    def wire_image(self, t: JointTargets) -> JointTargets:
+        """What the motor board decodes from `t`: the LowCmd's float fields hold float32, and the SDK packs Kp, Kd,
+        tau as int16 fixed point, truncating the float32 product toward zero (go1_protocol)."""
+        def f32(v: np.ndarray) -> np.ndarray:
+            return v.astype(np.float32)
+
+        def fixed(v: np.ndarray, scale: float) -> np.ndarray:
+            return np.clip(np.trunc(f32(v) * np.float32(scale)), -32768, 32767).astype(np.float64) / scale
+
+        return JointTargets(f32(t.q).astype(np.float64), f32(t.dq).astype(np.float64), fixed(t.kp, KP_SCALE),
+                            fixed(t.kd, KD_SCALE), fixed(t.tau, TAU_SCALE))
 
     def send(self, targets: JointTargets) -> None:
         q, dq, kp, kd, tau = (v.tolist() for v in (targets.q, targets.dq, targets.kp, targets.kd, targets.tau))

@@ -63,7 +63,7 @@ def test_stiffness_term_is_bounded_by_moving_the_target_towards_the_joint():
     q_far = s.q + 2.0  # kp 60 * 2 rad = 120 N m asked for
     out = layer.filter(targets(q=q_far, kp=60.0), s).targets
     torque = 60.0 * (out.q - s.q)
-    np.testing.assert_allclose(np.abs(torque), spec.TORQUE_LIMIT, rtol=1e-12)
+    np.testing.assert_allclose(np.abs(torque), spec.TORQUE_LIMIT, rtol=1e-8)
     assert np.all(np.sign(out.q - s.q) == 1.0)  # still pulls the same way
     assert layer.counters["torque_limited"] == 1
 
@@ -78,11 +78,14 @@ def test_limit_only_takes_away_what_was_asked():
     assert np.all(np.abs(predicted) <= spec.TORQUE_LIMIT + 1e-9)
     assert np.all(out.tau <= 0.0) and np.all(out.tau >= -10.0)  # feed-forward reduced, never reversed
     assert np.all(out.q <= s.q + 1e-12)  # position error reduced, never reversed
-    # pure damping beyond the limit is left to the motor: nothing to take back
+    # damping beyond the limit is limited too (the velocity term counts): dq* follows the joint, kd stays
     fast = state(dq=np.full(N, 10.0))
     damp = layer.filter(JointTargets.damping(fast.q), fast).targets
     np.testing.assert_array_equal(damp.tau, 0.0)
     np.testing.assert_array_equal(damp.kd, spec.DAMPING_KD)
+    np.testing.assert_array_equal(damp.kp, 0.0)
+    torque = spec.DAMPING_KD * (damp.dq - fast.dq)
+    assert np.all(np.abs(torque) <= spec.TORQUE_LIMIT) and np.all(np.abs(torque) > 0.99 * spec.TORQUE_LIMIT)
 
 
 def test_power_protect_follows_the_sdk_counter():

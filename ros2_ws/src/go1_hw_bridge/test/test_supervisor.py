@@ -157,7 +157,7 @@ def test_non_finite_command_is_rejected_and_damps(sup, bad):
     cmd = policy()
     cmd.q[FL_CALF] = bad
     problem = sup.submit_command(cmd, 0.01)
-    assert problem is not None and "FL_calf" in problem
+    assert problem is not None and "FL_calf" in problem[1]
     out = sup.step(0.012, robot(0.012))
     assert out.mode is Mode.DAMPING and is_damping(out.targets) and np.all(np.isfinite(out.targets.q))
     assert sup.counters["invalid_commands"] == 1
@@ -166,7 +166,7 @@ def test_non_finite_command_is_rejected_and_damps(sup, bad):
 def test_negative_gain_is_rejected(sup):
     cmd = policy()
     cmd.kd[0] = -1.0
-    assert "negative" in sup.submit_command(cmd, 0.0)
+    assert "negative" in sup.submit_command(cmd, 0.0)[1]
 
 
 def test_estop_latches_until_reset(sup):
@@ -206,14 +206,17 @@ def test_tilt_trip_damps_and_blocks_standing(sup):
     assert not ok and "tilted" in msg
 
 
-def test_faults_act_on_active_sources_but_never_on_damping(sup):
+def test_faults_act_on_active_sources_and_zero_torque_also_on_damping(sup):
     mode = np.zeros(N, dtype=np.uint8)
     mode[FL_CALF], mode[RR_HIP] = FaultMode.ZERO_TORQUE, FaultMode.LOCKED
     lock = np.full(N, np.nan)
     lock[RR_HIP] = -0.2
     assert sup.set_faults(mode, lock, np.zeros(N), np.zeros(N), 0.0) is None
     damp = sup.step(0.0, robot(0.0)).targets
-    assert is_damping(damp)  # zero-torque would have removed the FL_calf damping
+    # One zero-torque semantic (impaired_loco.faults): no kd on FL_calf even in damping; no stiff lock there
+    assert damp.kp[FL_CALF] == 0.0 and damp.kd[FL_CALF] == 0.0 and damp.tau[FL_CALF] == 0.0
+    others = np.setdiff1d(np.arange(N), [FL_CALF])
+    assert np.all(damp.kp == 0.0) and np.all(damp.kd[others] == spec.DAMPING_KD)
     sup.request("stand_up", 0.0)
     sup.step(2.0, robot(2.0))
     hold = sup.step(2.1, robot(2.1)).targets

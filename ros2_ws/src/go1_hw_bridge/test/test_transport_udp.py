@@ -12,7 +12,18 @@ import pytest
 from impaired_loco import robot_spec as spec
 
 from go1_hw_bridge import go1_protocol as p
-from go1_hw_bridge.errors import BadCrcError, ConfigError, InvalidStateError, StaleStateError, TransportOpenError
+from impaired_loco.plausibility import StateGate
+
+from go1_hw_bridge.errors import (
+    BadCrcError,
+    ConfigError,
+    FrozenStateError,
+    StaleStateError,
+    StateLossError,
+    TickJumpError,
+    TransportOpenError,
+    WrongLevelError,
+)
 from go1_hw_bridge.signals import JointTargets
 from go1_hw_bridge.transport_udp import TICK_RESYNC, SdkUdpTransport, UdpConfig
 
@@ -99,18 +110,51 @@ def test_corrupted_truncated_and_oversized(pair):
     assert transport.receive(0.0) is None
 
 
-def test_non_finite_values_are_rejected(pair):
+def test_non_finite_values_reach_the_plausibility_gate(pair):
     transport, robot = pair
+    gate = StateGate()
     fields = low_state(tick=1)
     fields.q[4] = np.nan
     robot.send(p.encode_low_state(fields))
-    with pytest.raises(InvalidStateError):
-        transport.receive(0.0)
+    finding = transport.receive(0.0).implausible(gate)
+    assert finding.cause == "non_finite" and finding.damp and "FL_thigh" in finding.message
     fields = low_state(tick=2)
     fields.quaternion = np.zeros(4)
     robot.send(p.encode_low_state(fields))
-    with pytest.raises(InvalidStateError, match="quaternion"):
+    assert transport.receive(0.0).implausible(gate).cause == "quaternion_norm"
+
+
+def test_wrong_level_flag_and_motor_modes(pair):
+    transport, robot = pair
+    packet = bytearray(p.encode_low_state(low_state(tick=1)))
+    packet[2] = 0x00  # not low-level
+    packet[803:807] = p.packet_crc(bytes(packet)).to_bytes(4, "little")
+    robot.send(bytes(packet))
+    with pytest.raises(WrongLevelError) as err:
         transport.receive(0.0)
+    assert err.value.damps
+    fields = low_state(tick=2)
+    fields.motor_mode[5] = 0x08  # FL_calf overheat
+    robot.send(p.encode_low_state(fields))
+    s = transport.receive(0.0)
+    assert s.motor_error[5] == 0x08 and np.count_nonzero(s.motor_error) == 1
+    finding = s.implausible(StateGate())
+    assert finding.cause == "motor_error" and "FL_calf" in finding.message and finding.damp
+
+
+def test_frozen_and_forged_ticks_are_refused_without_losing_the_live_stream(pair):
+    transport, robot = pair
+    robot.send(p.encode_low_state(low_state(tick=1000)))
+    assert transport.receive(0.0).tick == 1000
+    robot.send(p.encode_low_state(low_state(tick=1000)))  # the same packet again: frozen
+    with pytest.raises(FrozenStateError):
+        transport.receive(0.002)
+    robot.send(p.encode_low_state(low_state(tick=(1000 + 0x7FFFFF00) & 0xFFFFFFFF)))  # one forged tick
+    with pytest.raises(TickJumpError):
+        transport.receive(0.004)
+    for k in range(1, 60):  # the live stream goes on, nothing discarded
+        robot.send(p.encode_low_state(low_state(tick=1000 + 2 * k)))
+        assert transport.receive(0.004 + 0.002 * k).tick == 1000 + 2 * k
 
 
 def test_delayed_states_are_stale_and_a_restarted_robot_is_followed(pair):
@@ -127,8 +171,11 @@ def test_delayed_states_are_stale_and_a_restarted_robot_is_followed(pair):
         with pytest.raises(StaleStateError):
             transport.receive(0.0)
     robot.send(p.encode_low_state(low_state(tick=TICK_RESYNC)))
-    assert transport.receive(0.0).tick == TICK_RESYNC
-    assert transport.counters["tick_resyncs"] == 1
+    with pytest.raises(StateLossError) as err:  # re-synced, but the bridge damps (never re-syncs into driving)
+        transport.receive(0.0)
+    assert err.value.damps
+    robot.send(p.encode_low_state(low_state(tick=TICK_RESYNC + 1)))
+    assert transport.receive(0.0).tick == TICK_RESYNC + 1
 
 
 def test_tick_wrap_around_is_not_stale(pair):
