@@ -18,4 +18,7 @@ case ":${CMAKE_PREFIX_PATH:-}:" in *":$VIRTUAL_ENV:"*) ;; *) export CMAKE_PREFIX
 case $- in *u*) set +u; source "$_il_root/ros2_ws/install/setup.bash"; set -u ;; *) source "$_il_root/ros2_ws/install/setup.bash" ;; esac
 # Without a display MuJoCo renders offscreen on the CPU (needs libosmesa6).
 if [ -z "${MUJOCO_GL:-}" ] && [ -z "${DISPLAY:-}" ] && [ -z "${WAYLAND_DISPLAY:-}" ]; then export MUJOCO_GL=osmesa; fi
+# Jazzy's rclpy does not check field sizes unless asked: without this a publisher filling 11 values into a
+# float64[12] sends a 12th read from past the list. Every project process checks them (processes.py, launch files).
+export ROS_PYTHON_CHECK_FIELDS=1
 unset _il_root

@@ -65,7 +65,9 @@ def random_domain() -> int:
 class FakeGo1(threading.Thread):
     """Answers each LowCmd with a LowState of `q`, `dq`, `tau_est`, `quaternion`; `replying` False drops them;
     packets put in `inject` are sent instead of the next replies, each one alone (nothing else reaches the bridge
-    before it has read it: see `_let_the_bridge_read_it`).
+    before it has read it: see `_let_the_bridge_read_it`). An entry may be a function of the current state packet,
+    called when it is sent: a packet meant to be current must carry the tick of then, not of when it was queued
+    (the fake goes on answering meanwhile, and an older tick is rightly stale to the bridge).
 
     `commands` holds (arrival time, command): the time the kernel queued the datagram, on time.monotonic()'s clock,
     not the time this thread read it (on a loaded machine it can be tens of milliseconds behind)."""
@@ -81,7 +83,7 @@ class FakeGo1(threading.Thread):
         self.tau_est = np.zeros(N)
         self.quaternion = np.array([1.0, 0.0, 0.0, 0.0])
         self.replying = True
-        self.inject: deque[bytes] = deque()
+        self.inject: deque[bytes | Callable[[bytes], bytes]] = deque()
         self.commands: deque[tuple[float, p.MotorCommands]] = deque(maxlen=50_000)
         self.counters: Counter[str] = Counter()
         self.tick = 0
@@ -135,7 +137,8 @@ class FakeGo1(threading.Thread):
             if self._hold:
                 self._hold -= 1
             elif self.inject:
-                self.sock.sendto(self.inject.popleft(), peer)
+                packet = self.inject.popleft()
+                self.sock.sendto(packet(self.state_packet()) if callable(packet) else packet, peer)
                 self._let_the_bridge_read_it()
             else:
                 self.sock.sendto(self.state_packet(), peer)

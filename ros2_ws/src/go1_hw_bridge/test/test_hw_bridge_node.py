@@ -211,26 +211,35 @@ def test_nan_command_is_rejected_and_damps(rig):
     assert is_damping(fake.commands[-1][1])
 
 
-# Known flake, cause not found yet: once in about six clean-clone runs stale_state read 6 instead of 3 (the
-# other counters exact). One rerun, so that CI stays honest about real failures without hiding this one.
-@pytest.mark.flaky(reruns=1)
+def _corrupted(good: bytes) -> bytes:
+    bad = bytearray(good)
+    bad[400] ^= 0x04
+    return bytes(bad)
+
+
+def _resealed(good: bytes, offset: int, value: bytes) -> bytes:
+    bad = bytearray(good)
+    bad[offset: offset + len(value)] = value
+    bad[803:807] = p.packet_crc(bytes(bad)).to_bytes(4, "little")
+    return bytes(bad)
+
+
 def test_bad_and_missing_low_states_are_counted_and_end_in_damping(rig):
     fake, probe, launch, _ = rig
     launch()
     stand_up(probe)
-    good = fake.state_packet()
-    corrupted = bytearray(good)
-    corrupted[400] ^= 0x04
-    old = bytearray(good)  # tick 0: older than any the bridge has seen
-    old[755:759] = (0).to_bytes(4, "little")
-    old[803:807] = p.packet_crc(bytes(old)).to_bytes(4, "little")
-    nan = bytearray(good)
-    nan[75 + 1: 75 + 5] = np.float32(np.nan).tobytes()
-    nan[803:807] = p.packet_crc(bytes(nan)).to_bytes(4, "little")
     mark = probe.diagnostics_seen()
-    for packet in (bytes(corrupted), good[:700], good + bytes(100), bytes(old), bytes(nan)) * 3:
+    # Built when sent, from the state packet of then: each carries the current tick unless it is meant not to
+    # (built earlier, the oversized one came out stale once the fake had answered on: the old flake).
+    packets = (
+        _corrupted,  # bad CRC
+        lambda good: good[:700],  # truncated: bad CRC
+        lambda good: good + bytes(100),  # oversized: cut to 807 bytes by recv, a valid state
+        lambda good: _resealed(good, 755, (0).to_bytes(4, "little")),  # tick 0: older than any seen
+    )
+    for packet in packets * 3:
         fake.inject.append(packet)  # the fake sends each alone, once the bridge has read the one before
-    expected = {"bad_crc": 6, "stale_state": 3, "invalid_state": 3}
+    expected = {"bad_crc": 6, "stale_state": 3}
 
     def counted(values) -> dict[str, int]:
         return {k: int(values.get(k, 0)) for k in expected}
@@ -241,6 +250,13 @@ def test_bad_and_missing_low_states_are_counted_and_end_in_damping(rig):
     assert counted(values) == expected, message
     assert level == DiagnosticStatus.WARN and values["mode"] == "hold", message  # a few bad packets: carry on
     assert not fake.inject
+    # A CRC-valid NaN joint position is a robot reporting the impossible: damping at once, counted.
+    mark = probe.diagnostics_seen()
+    fake.inject.append(lambda good: _resealed(good, 75 + 1, np.float32(np.nan).tobytes()))
+    level, message, values = probe.wait_bridge_status(
+        lambda level, message, values: int(values.get("invalid_non_finite", 0)) >= 1, after=mark)
+    assert values["mode"] == "damping" and int(values["implausible_state_trips"]) == 1, message
+    assert "FR_hip q is nan" in values["last_state_refusal"]
     mark = probe.diagnostics_seen()
     fake.replying = False  # the robot goes quiet
     level, message, values = probe.wait_bridge_status(lambda level, *_: level == DiagnosticStatus.ERROR, after=mark)
@@ -250,7 +266,8 @@ def test_bad_and_missing_low_states_are_counted_and_end_in_damping(rig):
     assert is_damping(fake.commands[-1][1])
     mark = probe.diagnostics_seen()
     fake.replying = True
-    probe.wait_bridge_status(lambda level, *_: level != DiagnosticStatus.ERROR, after=mark)
+    level, message, values = probe.wait_bridge_status(lambda level, *_: level != DiagnosticStatus.ERROR, after=mark)
+    assert values["mode"] == "damping"  # the state is back; nothing re-enables itself
     assert probe.call("/hw_bridge/stand_up").success
 
 

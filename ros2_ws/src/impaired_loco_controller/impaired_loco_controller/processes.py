@@ -107,6 +107,7 @@ def isolated_env(domain_id: int | None = None, base: Mapping[str, str] | None = 
     # Domain ids 1..100: 0 is everybody's default, and above 101 the DDS port numbers overflow on Linux.
     env["ROS_DOMAIN_ID"] = str(random.randint(1, 100) if domain_id is None else domain_id)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["ROS_PYTHON_CHECK_FIELDS"] = "1"  # a wrong-length array is refused at publish (rclpy skips the check by default)
     return env
 
 

@@ -8,7 +8,7 @@ with the same parameter files (impaired_loco_controller/cli.py, bringup_specs).
 """
 
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
+from launch.actions import DeclareLaunchArgument, SetEnvironmentVariable
 from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
@@ -27,6 +27,8 @@ def generate_launch_description() -> LaunchDescription:
     record = LaunchConfiguration("record")
     output_dir = LaunchConfiguration("output_dir")
     return LaunchDescription([
+        # rclpy checks array sizes at publish only when asked (a short list would send memory past it).
+        SetEnvironmentVariable("ROS_PYTHON_CHECK_FIELDS", "1"),
         DeclareLaunchArgument("policy", default_value="go1_fault_aware",
                               description="policy bundle: a name under policies/ or a directory"),
         DeclareLaunchArgument("autostart", default_value="false",

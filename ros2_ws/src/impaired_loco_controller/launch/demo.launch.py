@@ -16,6 +16,7 @@ from launch.actions import (
     ExecuteProcess,
     IncludeLaunchDescription,
     RegisterEventHandler,
+    SetEnvironmentVariable,
 )
 from launch.event_handlers import OnProcessExit
 from launch.events import Shutdown
@@ -41,6 +42,8 @@ def generate_launch_description() -> LaunchDescription:
         output="screen",
     )
     return LaunchDescription([
+        # rclpy checks array sizes at publish only when asked (a short list would send memory past it).
+        SetEnvironmentVariable("ROS_PYTHON_CHECK_FIELDS", "1"),
         DeclareLaunchArgument("policy", default_value="go1_fault_aware",
                               description="policy bundle: a name under policies/ or a directory"),
         DeclareLaunchArgument("fault", default_value="FL_calf:zero_torque", description="JOINT:MODE, or none"),
