@@ -105,8 +105,24 @@ class StateGate:
             self._last = (stamp, np.array(q, dtype=np.float64))
         return finding
 
+    def _plainly_fine(self, stamp, q, dq, temperature, motor_error, tau_est) -> bool:
+        # One cheap pass for the common case (500 Hz); comparisons with NaN are False, so NaN fails it too.
+        ok = bool(np.all((q >= self._lower) & (q <= self._upper) & (np.abs(dq) <= self._vmax)))
+        if ok and tau_est is not None:
+            ok = math.isfinite(float(tau_est.sum()))
+        if ok and motor_error is not None:
+            ok = not motor_error.any()
+        if ok and temperature is not None:
+            ok = not bool(np.any(temperature > self.config.temperature_max))
+        if ok and self._last is not None:
+            t0, q0 = self._last
+            ok = bool(np.all(np.abs(q - q0) <= self._vmax * max(stamp - t0, spec.LOWLEVEL_DT) + self.config.jump_slack))
+        return ok
+
     def _hard(self, stamp, q, dq, temperature, motor_error, tau_est) -> Finding | None:
         q, dq = np.asarray(q, dtype=np.float64), np.asarray(dq, dtype=np.float64)
+        if self._plainly_fine(stamp, q, dq, temperature, motor_error, tau_est):
+            return None
         names = spec.JOINT_SHORT_NAMES
         for label, value in (("q", q), ("dq", dq), ("tau_est", tau_est)):
             if value is not None and not np.all(np.isfinite(value)):
@@ -145,13 +161,13 @@ class StateGate:
         c = self.config
         if quaternion is not None:
             quaternion = np.asarray(quaternion, dtype=np.float64)
-            norm = float(np.linalg.norm(quaternion)) if np.all(np.isfinite(quaternion)) else math.nan
+            norm = math.sqrt(float(quaternion @ quaternion))
             if not abs(norm - 1.0) <= c.quaternion_tolerance:
                 return "quaternion_norm", f"IMU quaternion norm {norm:.3g}, not a rotation"
         if foot_force is not None:
             foot_force = np.asarray(foot_force, dtype=np.float64)
             bad = ~(np.abs(foot_force) <= c.foot_force_max)
-            if bad.any():
+            if bad.any():  # NaN is bad too
                 i = _first(bad)
                 return "foot_force", f"{spec.FOOT_NAMES[i]} force {foot_force[i]:.0f} N beyond {c.foot_force_max:.0f} N"
         return None

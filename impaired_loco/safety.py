@@ -17,6 +17,7 @@ apply; a caller with an implausible state (impaired_loco.plausibility) sends dam
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -66,47 +67,57 @@ def motor_torque(t: JointTargets, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
     return t.kp * (t.q - q) + t.kd * (t.dq - dq) + t.tau
 
 
+def _clip(x: np.ndarray, lo, hi) -> np.ndarray:
+    return np.minimum(np.maximum(x, lo), hi)  # np.clip costs several times more on 12 values (500 Hz loop)
+
+
 def static_caps(t: JointTargets, limits: Limits) -> JointTargets:
     """The caps that need no state. Non-finite entries become the safe value (0, or the range's middle for q*):
     callers refuse such commands before, this only keeps the invariant unconditional."""
-    mid = 0.5 * (limits.position_lower + limits.position_upper)
-    q = np.clip(np.where(np.isfinite(t.q), t.q, mid), limits.position_lower, limits.position_upper)
-    dq = np.clip(np.nan_to_num(t.dq, nan=0.0), -spec.VELOCITY_LIMIT, spec.VELOCITY_LIMIT)
-    kp = np.clip(np.nan_to_num(t.kp, nan=0.0), 0.0, limits.kp_max)
-    kd = np.clip(np.nan_to_num(t.kd, nan=0.0), 0.0, limits.kd_max)
-    tau = np.clip(np.nan_to_num(t.tau, nan=0.0), -limits.torque_limit, limits.torque_limit)
-    return JointTargets(q, dq, kp, kd, tau)
+    q, dq, kp, kd, tau = t.q, t.dq, t.kp, t.kd, t.tau
+    if not math.isfinite(float(q.sum() + dq.sum() + kp.sum() + kd.sum() + tau.sum())):  # NaN, inf or overflow
+        q = np.where(np.isfinite(q), q, 0.5 * (limits.position_lower + limits.position_upper))
+        dq, kp, kd, tau = (np.nan_to_num(v, nan=0.0) for v in (dq, kp, kd, tau))
+    return JointTargets(_clip(q, limits.position_lower, limits.position_upper),
+                        _clip(dq, -spec.VELOCITY_LIMIT, spec.VELOCITY_LIMIT), _clip(kp, 0.0, limits.kp_max),
+                        _clip(kd, 0.0, limits.kd_max), _clip(tau, -limits.torque_limit, limits.torque_limit))
 
 
 def limit_targets(t: JointTargets, limits: Limits, q_meas: np.ndarray | None = None,
-                  dq_meas: np.ndarray | None = None, wire: WireImage | None = None) -> JointTargets:
+                  dq_meas: np.ndarray | None = None, wire: WireImage | None = None, capped: bool = False) -> JointTargets:
     """`t` made to satisfy the invariant of the module docstring. `q_meas`, `dq_meas`: a plausible measured state
-    (finite, near the range), or None for the static caps only. `wire`: the transport's rounding (None = exact)."""
-    t = static_caps(t, limits)
+    (finite, near the range), or None for the static caps only. `wire`: the transport's rounding (None = exact).
+    `capped`: `t` is already `static_caps(t, limits)` (saves the 500 Hz loop doing it twice)."""
+    if not capped:
+        t = static_caps(t, limits)
     if q_meas is None or dq_meas is None:
         return t
     image = wire or (lambda x: x)
     lo, hi, limit = limits.position_lower, limits.position_upper, limits.torque_limit
     q, dq, kp, kd, tau = t.q, t.dq, t.kp, t.kd, t.tau
     total = kp * (q - q_meas) + kd * (dq - dq_meas) + tau
+    if not np.any(np.abs(total) > AIM * limit):  # the common case: only the wire's rounding is left to check
+        seen = image(t)
+        if not np.any(np.abs(motor_torque(seen, q_meas, dq_meas)) > limit):
+            return t
     excess = np.abs(total) - AIM * limit
-    if np.any(np.abs(total) > limit):
+    if np.any(excess > 0.0):
         sign = np.sign(total)
         back = np.where(excess > 0.0, np.minimum(excess, np.maximum(sign * tau, 0.0)), 0.0)
         tau, excess = tau - sign * back, excess - back
         # Position error: q* towards the measured joint, but never outside the range.
         stiff = kp > 0.0
-        anchor = np.clip(q_meas, lo, hi)
+        anchor = _clip(q_meas, lo, hi)
         push = np.maximum(sign * kp * (q - anchor), 0.0)
         back = np.where((excess > 0.0) & stiff, np.minimum(excess, push), 0.0)
         q, excess = q - sign * back / np.where(stiff, kp, 1.0), excess - back
         # Velocity error: dq* towards the measured velocity (inside the velocity limit).
         damped = kd > 0.0
-        v_anchor = np.clip(dq_meas, -spec.VELOCITY_LIMIT, spec.VELOCITY_LIMIT)
+        v_anchor = _clip(dq_meas, -spec.VELOCITY_LIMIT, spec.VELOCITY_LIMIT)
         push = np.maximum(sign * kd * (dq - v_anchor), 0.0)
         back = np.where((excess > 0.0) & damped, np.minimum(excess, push), 0.0)
         dq = dq - sign * back / np.where(damped, kd, 1.0)
-    out = JointTargets(np.clip(q, lo, hi), np.clip(dq, -spec.VELOCITY_LIMIT, spec.VELOCITY_LIMIT), kp, kd, tau)
+    out = JointTargets(_clip(q, lo, hi), _clip(dq, -spec.VELOCITY_LIMIT, spec.VELOCITY_LIMIT), kp, kd, tau)
     # What is left over comes from anchors outside the range (a joint beyond its limit) and the wire's rounding:
     # scale the joint's whole law down, on the values the motor will decode.
     for _ in range(SCALE_TRIES):

@@ -95,3 +95,23 @@ hw_bridge:
       # bridge would preempt the emulator and the policy node it is tested with. Needs root, CAP_SYS_NICE or an
       # rtprio limit (`ulimit -r`); without, the node warns and runs normally.
       realtime_priority: 0
+
+    plausibility:
+      # A robot state that fails these is not published nor used (impaired_loco.plausibility); the cause is counted
+      # (invalid_<cause> on /diagnostics). Joint values, motor errors and temperature damp at once; IMU and foot
+      # force after soft_limit in a row.
+      # rad beyond robot_spec POSITION_LOWER/UPPER (URDF) a reported joint may be.
+      position_margin: 0.15
+      # x robot_spec VELOCITY_LIMIT a reported joint velocity may reach.
+      velocity_factor: 1.5
+      # rad a joint may move between two states beyond what velocity limit x time explains.
+      jump_slack: 0.05
+      # | |quaternion| - 1 | allowed.
+      quaternion_tolerance: 0.1
+      # N per foot (after udp.foot_force_scale).
+      foot_force_max: 1000.0
+      # deg C: a hotter motor is not driven (damping); /diagnostics warns from temperature_warn.
+      temperature_max: 85.0
+      temperature_warn: 70.0
+      # consecutive states with a bad IMU or foot force before damping.
+      soft_limit: 5

@@ -30,6 +30,7 @@ from std_srvs.srv import Trigger
 
 from impaired_loco import robot_spec as spec
 from impaired_loco.command import JointTargets
+from impaired_loco.plausibility import StateGate
 from impaired_loco.refusals import RefusalLog
 
 from go1_hw_bridge import settings
@@ -37,11 +38,12 @@ from go1_hw_bridge.errors import BridgeError
 from go1_hw_bridge.loop import LoopConfig, LowLevelLoop, Transport, set_realtime_priority
 from go1_hw_bridge.safety import SafetyLayer
 from go1_hw_bridge.signals import RobotState
-from go1_hw_bridge.supervisor import REQUESTS, Mode, Supervisor
+from go1_hw_bridge.supervisor import AMBIGUOUS, REQUESTS, Mode, Supervisor
 from go1_hw_bridge.transport_can import SPECIAL_REQUESTS, MitCanTransport, bus_load
 from go1_hw_bridge.transport_udp import SdkUdpTransport
 
 DIAGNOSTICS_PERIOD = 1.0  # s
+COMMAND_TOPIC = "/joint_commands"
 ERROR_LOG_PERIOD = 5.0  # s between repeated loop-error log lines
 JITTER_TARGET = 0.0005  # s, period jitter p99 above which /diagnostics warns
 BUS_LOAD_WARN = 0.8  # fraction of a CAN bus's bandwidth
@@ -96,13 +98,15 @@ class HwBridgeNode(Node):
         self.supervisor = Supervisor(self.config.supervisor,
                                      SafetyLayer(self.config.safety, wire=getattr(self.transport, "wire_image", None)),
                                      cycle_period=1.0 / self.config.loop.rate_hz)
-        self._refusals = RefusalLog("/joint_commands")
+        self._refusals = RefusalLog(COMMAND_TOPIC)
+        self._command_publisher_count = -1
+        self._command_publishers: list[tuple[bytes, str]] = []  # (GID, node) of each /joint_commands publisher
 
         self._joint_pub = self.create_publisher(JointState, "/joint_states", SENSOR_QOS)
         self._imu_pub = self.create_publisher(Imu, "/imu/data", SENSOR_QOS)
         self._feet_pub = self.create_publisher(FootContacts, "/foot_contacts", SENSOR_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE_QOS)
-        self.create_subscription(JointCommand, "/joint_commands", self._on_command, SENSOR_QOS)
+        self.create_subscription(JointCommand, COMMAND_TOPIC, self._on_command, SENSOR_QOS)
         self.create_subscription(FaultState, "/faults", self._on_faults, FAULTS_QOS)
         self.create_service(Trigger, "/estop", self._service("estop"))
         self.create_service(Trigger, "/estop_reset", self._service("estop_reset"))
@@ -121,7 +125,7 @@ class HwBridgeNode(Node):
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics, clock=wall)
         self.loop = LowLevelLoop(self.transport, self.supervisor, self._publish_state, self.config.loop,
-                                 on_error=self._on_loop_error)
+                                 on_error=self._on_loop_error, gate=StateGate(self.config.plausibility))
         self.loop.start()
         priority = self.config.loop.realtime_priority
         if priority:
@@ -153,7 +157,8 @@ class HwBridgeNode(Node):
         received = time.monotonic()
         targets = JointTargets.from_arrays(msg.q, msg.dq, msg.kp, msg.kd, msg.tau)
         stamp_age = (self.get_clock().now().nanoseconds - (msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)) * 1e-9
-        refused = self.supervisor.submit_command(targets, received, source=publisher_id(info), stamp_age=stamp_age)
+        source = self._command_source(info)
+        refused = self.supervisor.submit_command(targets, received, source=source, stamp_age=stamp_age)
         if refused is None:
             if self.supervisor.mode is Mode.COMMAND:
                 self.loop.wake()  # express cycle: only a command that will be sent is worth one
@@ -161,6 +166,22 @@ class HwBridgeNode(Node):
         line = self._refusals.note(*refused)
         if line is not None:
             self.get_logger().warning(line)
+
+    def _command_source(self, info: dict) -> bytes:
+        """The sender's GID: from the message info where rclpy gives it, else from the graph (Jazzy: the topic's
+        only publisher; AMBIGUOUS while several publish, since their messages cannot be told apart)."""
+        gid = publisher_id(info)
+        if gid:
+            return gid
+        count = self.count_publishers(COMMAND_TOPIC)  # ~25 us; the full query only when the count changed
+        if count != self._command_publisher_count:
+            self._refresh_publishers()
+        return self._command_publishers[0][0] if len(self._command_publishers) == 1 else AMBIGUOUS
+
+    def _refresh_publishers(self) -> None:
+        infos = self.get_publishers_info_by_topic(COMMAND_TOPIC)
+        self._command_publishers = [(bytes(i.endpoint_gid), f"{i.node_namespace.rstrip('/')}/{i.node_name}") for i in infos]
+        self._command_publisher_count = len(infos)
 
     def _on_faults(self, msg: FaultState) -> None:
         now_ros = self.get_clock().now().nanoseconds * 1e-9
@@ -242,6 +263,7 @@ class HwBridgeNode(Node):
 
     # --- diagnostics (executor thread) ----------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:
+        self._refresh_publishers()  # a publisher swapped for another between two commands keeps the count
         for event in self.supervisor.drain_events():
             self.get_logger().info(event)
         now = time.monotonic()
@@ -267,6 +289,9 @@ class HwBridgeNode(Node):
         if problems:
             level = DiagnosticStatus.ERROR
         else:
+            if len(self._command_publishers) > 1:
+                problems.append(f"{len(self._command_publishers)} publishers on {COMMAND_TOPIC}: none is followed while "
+                                "their messages cannot be told apart")
             hottest = float(motors["motor_temperature_max_c"])
             if hottest >= self.loop.gate.config.temperature_warn:
                 problems.append(f"motor temperature {hottest:.0f} C")
@@ -289,7 +314,7 @@ class HwBridgeNode(Node):
             "power_protect_count": str(sup["power_count"]),
             "realtime": self._realtime,
             "command_source": sup["command_source"],
-            "command_publishers": str(sup["command_publishers"]),
+            "command_publishers": ", ".join(f"{name} ({gid.hex()[:16]})" for gid, name in self._command_publishers) or "none",
             "last_state_refusal": self.loop.last_refusal or "none",
             **motors,
         }

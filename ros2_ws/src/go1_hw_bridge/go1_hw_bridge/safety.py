@@ -128,9 +128,8 @@ class SafetyLayer:
         self._count("velocity_clamped", not np.array_equal(capped.dq, targets.dq))
         if state is None:
             return capped
-        out = limit_targets(capped, self._limits, state.q, state.dq, self._wire)
-        self._count("torque_limited", not all(np.array_equal(getattr(out, f), getattr(capped, f))
-                                              for f in ("q", "dq", "kp", "kd", "tau")))
+        out = limit_targets(capped, self._limits, state.q, state.dq, self._wire, capped=True)
+        self._count("torque_limited", out is not capped)
         return out
 
     def _power_protect(self, power: float) -> Trip | None:

@@ -10,6 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
+from impaired_loco.plausibility import PlausibilityConfig
+
 from go1_hw_bridge.errors import ConfigError
 from go1_hw_bridge.loop import LoopConfig
 from go1_hw_bridge.safety import SafetyConfig
@@ -28,19 +30,20 @@ class HwBridgeConfig:
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
     loop: LoopConfig = field(default_factory=LoopConfig)
+    plausibility: PlausibilityConfig = field(default_factory=PlausibilityConfig)
 
     def problems(self) -> list[str]:
         out = [] if self.transport in TRANSPORTS else [
             f"transport must be one of {', '.join(TRANSPORTS)}, got '{self.transport}'"
         ]
         # Only the transport in use is validated: a udp robot need not carry a valid CAN layout.
-        sections = ["safety", "supervisor", "loop"] + ([self.transport] if self.transport in TRANSPORTS else [])
+        sections = ["safety", "supervisor", "loop", "plausibility"] + ([self.transport] if self.transport in TRANSPORTS else [])
         for name in sections:
             out += [f"{name}: {p}" for p in getattr(self, name).problems()]
         return out
 
 
-SECTIONS: tuple[str, ...] = ("udp", "can", "safety", "supervisor", "loop")
+SECTIONS: tuple[str, ...] = ("udp", "can", "safety", "supervisor", "loop", "plausibility")
 
 
 def _ros_value(value: Any) -> Any:

@@ -10,7 +10,9 @@ Modes (the bridge starts in DAMPING and only an explicit request leaves it):
 `handover_max_error` of the measured joints, so that switching never makes the robot jump; from HOLD the command
 must also be stiff on every joint (a passive or damping command would drop the standing robot).
 
-One command source: every command carries its publisher's id (the node passes the DDS publisher GID).
+One command source: every command carries its publisher's id (the node passes the DDS publisher GID; where
+rclpy's message info has none, as on Jazzy, the GID of the topic's only publisher, or AMBIGUOUS while there
+are several: then no command is followed).
 `enable_commands` needs exactly one publisher with a fresh command and follows that one from then on; commands
 of any other publisher are refused and counted (`foreign_commands`), never followed. `handover` (in COMMAND)
 switches to the one other publisher with a fresh command, under the same jump check. Commands whose stamp is
@@ -60,6 +62,7 @@ REQUESTS: tuple[str, ...] = (
     "stand_up", "lie_down", "damp", "enable_commands", "handover", "estop", "estop_reset",
 )
 ANONYMOUS: bytes = b""  # source id of a caller without one (in-process use)
+AMBIGUOUS: bytes = b"\x00several"  # source id when the middleware cannot tell which of several publishers sent it
 MAX_SOURCES: int = 8  # publishers remembered for enable_commands / handover (oldest forgotten first)
 
 
@@ -283,6 +286,8 @@ class Supervisor:
             age = now - max(t for _, t in self._latest.values())
             return (f"no fresh /joint_commands (last {age:.2f} s ago)" if name == "enable_commands"
                     else "no other publisher sends fresh /joint_commands")
+        if fresh[0] == AMBIGUOUS:
+            return "several publishers on /joint_commands and no way to tell their messages apart: stop all but one"
         self._candidate = fresh[0]
         command = self._latest[self._candidate][0]
         stiff = command.kp > 0.0

@@ -184,7 +184,8 @@ class SdkUdpTransport:
             return v.astype(np.float32)
 
         def fixed(v: np.ndarray, scale: float) -> np.ndarray:
-            return np.clip(np.trunc(f32(v) * np.float32(scale)), -32768, 32767).astype(np.float64) / scale
+            scaled = np.trunc(f32(v) * np.float32(scale))
+            return np.minimum(np.maximum(scaled, -32768.0), 32767.0).astype(np.float64) / scale
 
         return JointTargets(f32(t.q).astype(np.float64), f32(t.dq).astype(np.float64), fixed(t.kp, KP_SCALE),
                             fixed(t.kd, KD_SCALE), fixed(t.tau, TAU_SCALE))

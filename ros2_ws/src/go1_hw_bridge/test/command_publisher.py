@@ -1,7 +1,8 @@
 """A stand-in for the policy node: publishes /joint_commands at a fixed rate until killed.
 
-    python command_publisher.py [--rate 50] [--kp 35] [--nan-after N]
-Holds robot_spec.DEFAULT_JOINT_POS with kp/kd; with --nan-after N the N-th and later messages carry a NaN.
+    python command_publisher.py [--rate 50] [--kp 35] [--nan-after N] [--q-offset RAD] [--stamp-age S]
+Holds robot_spec.DEFAULT_JOINT_POS (+ --q-offset) with kp/kd; with --nan-after N the N-th and later messages
+carry a NaN; --stamp-age S stamps each message S seconds in the past (a replayed bag).
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ import argparse
 import time
 
 import rclpy
+from rclpy.duration import Duration
 from impaired_loco_interfaces.msg import JointCommand
 from impaired_loco_ros.qos import SENSOR_QOS
 
@@ -21,12 +23,14 @@ def main() -> None:
     ap.add_argument("--rate", type=float, default=50.0)
     ap.add_argument("--kp", type=float, default=spec.POLICY_KP)
     ap.add_argument("--nan-after", type=int, default=0)
+    ap.add_argument("--q-offset", type=float, default=0.0)
+    ap.add_argument("--stamp-age", type=float, default=0.0)
     args = ap.parse_args()
     rclpy.init()
     node = rclpy.create_node("command_publisher")
     pub = node.create_publisher(JointCommand, "/joint_commands", SENSOR_QOS)
     msg = JointCommand()
-    msg.q = spec.DEFAULT_JOINT_POS.copy()
+    msg.q = spec.DEFAULT_JOINT_POS + args.q_offset
     msg.kp[:] = args.kp
     msg.kd[:] = spec.POLICY_KD
     period, sent = 1.0 / args.rate, 0
@@ -37,7 +41,7 @@ def main() -> None:
             sent += 1
             if args.nan_after and sent >= args.nan_after:
                 msg.q[5] = float("nan")
-            msg.header.stamp = node.get_clock().now().to_msg()
+            msg.header.stamp = (node.get_clock().now() - Duration(seconds=args.stamp_age)).to_msg()
             pub.publish(msg)
             deadline += period
             time.sleep(max(0.0, deadline - time.monotonic()))

@@ -177,6 +177,42 @@ def test_stand_up_then_follow_commands_and_sigkill_of_the_publisher_damps_within
     assert values["mode"] == "damping" and int(values["command_timeouts"]) == 1 and "no /joint_commands" in message
 
 
+def test_a_second_publisher_is_never_followed_and_stale_stamps_are_refused(rig):
+    fake, probe, launch, publisher = rig
+    launch()
+    stand_up(probe)
+    replay = publisher("--rate", "50", "--stamp-age", "2.0")  # a replayed bag: stamps two seconds old
+    deadline = time.monotonic() + 30.0
+    while int(probe.bridge_status()[2].get("stale_commands", 0)) == 0:
+        assert time.monotonic() < deadline
+    refused = probe.call("/hw_bridge/enable_commands")
+    assert not refused.success and "/joint_commands" in refused.message
+    stop(replay)
+    first = publisher("--rate", "50")
+    enable(probe)
+    t_second = time.monotonic()
+    second = publisher("--rate", "50", "--q-offset", "0.05")  # a rogue node joins
+    while True:
+        level, message, values = probe.bridge_status()
+        if values["mode"] == "damping":
+            break
+        assert time.monotonic() < deadline, message
+    assert int(values["foreign_commands"]) >= 1 and "command" in values["last_event"]
+    fake.wait_until(time.monotonic())
+    rogue_q = spec.DEFAULT_JOINT_POS + 0.05
+    assert not any(np.allclose(c.q[:N], rogue_q, atol=1e-3) for _, c in fake.since(t_second))  # never followed
+    level, message, values = probe.bridge_status()
+    assert "2 publishers" in message and level == DiagnosticStatus.WARN, message
+    refused = probe.call("/hw_bridge/enable_commands")
+    assert not refused.success and "several publishers" in refused.message
+    stop(first)  # the operator stops the old one: the new one is the only source and can be chosen
+    while not probe.call("/hw_bridge/enable_commands").success:
+        assert time.monotonic() < deadline
+    values = probe.bridge_status()[2]
+    assert values["mode"] == "command" and values["command_source"] != "none"
+    stop(second)
+
+
 def test_estop_latches_damping_until_reset(rig):
     fake, probe, launch, _ = rig
     launch()
@@ -314,6 +350,9 @@ def test_can_transport_node_in_process():
         Parameter("transport", value="can"), Parameter("can.interface", value="virtual"),
         Parameter("can.channels", value=[channel]), Parameter("can.joint_bus", value=[0] * N),
         Parameter("can.motor_ids", value=list(range(1, N + 1))),
+        # Calibrated as on a robot: the motors' p = 0 is the lying pose (uncalibrated, p = 0 puts every calf at
+        # 0 rad, outside its range: the plausibility gate would rightly refuse every state).
+        Parameter("can.zero_offset", value=[float(v) for v in spec.LYING_JOINT_POS]),
         Parameter("supervisor.state_timeout", value=0.25),  # everything shares this process's GIL here
     ]
     from go1_hw_bridge.hw_bridge_node import HwBridgeNode

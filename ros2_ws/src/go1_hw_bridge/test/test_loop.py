@@ -15,7 +15,7 @@ from go1_hw_bridge.errors import BadCrcError
 from go1_hw_bridge.loop import SHUTDOWN_DAMPING_CYCLES, DeadlineClock, LoopConfig, LowLevelLoop
 from go1_hw_bridge.safety import SafetyConfig, SafetyLayer
 from go1_hw_bridge.signals import JointTargets, RobotState
-from go1_hw_bridge.supervisor import Supervisor, SupervisorConfig
+from go1_hw_bridge.supervisor import Mode, Supervisor, SupervisorConfig
 
 N = spec.NUM_JOINTS
 
@@ -132,6 +132,45 @@ def test_transient_errors_are_counted_and_bugs_answered_with_damping():
     assert transport.counters["bad_crc"] >= 5
     assert loop.counters["internal_errors"] == 1 and "scripted bug" in loop.last_error
     assert errors and "RuntimeError" in errors[0]
+    # The error ended in damping the supervisor stays in: a mode it was in does not resume
+    assert sup.mode is Mode.DAMPING and sup.counters["loop_errors"] == 1 and "scripted bug" in sup.last_event
+
+
+def test_a_loop_error_while_following_commands_ends_in_damping_that_stays():
+    armed, raised = threading.Event(), threading.Event()
+
+    def hook(kind):
+        if kind == "send" and armed.is_set() and not raised.is_set():
+            raised.set()
+            raise RuntimeError("scripted bug")
+
+    transport = ScriptedTransport(hook)
+    loop, sup, _ = make_loop(transport)
+    loop.start()
+    try:
+        deadline = time.monotonic() + 30.0
+        while sup.state is None:
+            assert time.monotonic() < deadline
+            time.sleep(0.005)
+        cmd = JointTargets.hold(sup.state.q, 20.0, 0.5)
+        sup.submit_command(cmd, time.monotonic())
+        assert sup.request("enable_commands", time.monotonic())[0]
+        armed.set()
+        while not raised.is_set() or len(transport.sent) < 20:
+            sup.submit_command(cmd, time.monotonic())
+            assert time.monotonic() < deadline
+            time.sleep(0.002)
+        sent_before = len(transport.sent)
+        while len(transport.sent) < sent_before + 20:  # fresh commands keep coming after the error
+            sup.submit_command(cmd, time.monotonic())
+            assert time.monotonic() < deadline
+            time.sleep(0.002)
+        assert sup.mode is Mode.DAMPING and sup.counters["loop_errors"] == 1
+        with transport.lock:
+            last = transport.sent[-1][1]
+        assert np.all(last.kp == 0.0)  # damping, though fresh commands keep coming
+    finally:
+        loop.stop()
 
 
 def test_config_validation():

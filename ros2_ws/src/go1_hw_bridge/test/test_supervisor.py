@@ -263,3 +263,71 @@ def test_unknown_request_status_and_events(sup):
     sup.request("damp", 0.0)
     assert sup.drain_events() == ["damping requested"]
     assert sup.drain_events() == []
+
+
+POLICY, ROGUE = b"policy-gid", b"rogue-gid"
+
+
+def test_one_command_source_rogue_refused_and_counted(sup):
+    sup.step(0.0, robot(0.0))
+    assert sup.submit_command(policy(), 0.0, source=POLICY) is None
+    ok, msg = sup.request("enable_commands", 0.0)
+    assert ok and POLICY.hex()[:16] in msg
+    rogue = policy(q=spec.DEFAULT_JOINT_POS - 0.05)
+    for k in range(82):  # a second publisher joining at the same rate
+        t = 0.001 * (k + 1)
+        assert sup.submit_command(policy(), t, source=POLICY) is None
+        kind, why = sup.submit_command(rogue, t, source=ROGUE)
+        assert kind == "foreign_commands"
+        out = sup.step(t, robot(t))
+        np.testing.assert_allclose(out.targets.q, policy().q)  # never flips to the rogue's target
+    assert sup.counters["foreign_commands"] == 82
+    assert sup.status(0.1)["command_source"] == POLICY.hex()[:16]
+    # A rogue's garbage is refused without dropping the robot
+    nan = policy()
+    nan.q[0] = np.nan
+    assert sup.submit_command(nan, 0.1, source=ROGUE)[0] == "foreign_commands"
+    assert sup.mode is Mode.COMMAND
+
+
+def test_enable_refuses_two_active_publishers_and_handover_switches(sup):
+    sup.step(0.0, robot(0.0))
+    sup.submit_command(policy(), 0.0, source=POLICY)
+    sup.submit_command(policy(), 0.0, source=ROGUE)
+    ok, msg = sup.request("enable_commands", 0.0)
+    assert not ok and "2 publishers" in msg
+    sup.submit_command(policy(), 0.2, source=POLICY)  # the other went quiet
+    sup.step(0.2, robot(0.2))
+    assert sup.request("enable_commands", 0.2)[0]
+    ok, msg = sup.request("handover", 0.2)
+    assert not ok and "no other publisher" in msg
+    new = b"new-policy"
+    sup.submit_command(policy(q=spec.DEFAULT_JOINT_POS + 0.06), 0.21, source=new)
+    assert sup.submit_command(policy(), 0.21, source=POLICY) is None
+    ok, msg = sup.request("handover", 0.21)
+    assert ok and new.hex()[:16] in msg and "handover" in sup.last_event
+    out = sup.step(0.215, robot(0.215))
+    np.testing.assert_allclose(out.targets.q, spec.DEFAULT_JOINT_POS + 0.06)
+    assert sup.submit_command(policy(), 0.216, source=POLICY)[0] == "foreign_commands"
+
+
+def test_stale_and_future_stamps_are_refused(sup):
+    t = commanding(sup)
+    kind, why = sup.submit_command(policy(), t, stamp_age=1.7e9)  # stamped 1970: a replayed bag
+    assert kind == "stale_commands" and "ago" in why
+    kind, why = sup.submit_command(policy(), t, stamp_age=-1.0)
+    assert kind == "future_commands" and "future" in why
+    assert sup.mode is Mode.COMMAND  # refused, not followed; the watchdog damps if nothing fresh comes
+    sup.step(0.11, robot(0.11))
+    assert sup.mode is Mode.DAMPING and sup.counters["command_timeouts"] == 1
+
+
+def test_trip_damps_until_an_operator_request(sup):
+    t = commanding(sup)
+    sup.trip("implausible_state_trips", "robot state refused: FL_calf reported at 1.5 rad")
+    for k in range(1, 50):  # fresh state and commands do not bring it back
+        sup.submit_command(policy(), t + 0.002 * k)
+        out = sup.step(t + 0.002 * k, robot(t + 0.002 * k))
+        assert out.mode is Mode.DAMPING and np.all(out.targets.kp == 0.0)
+    assert sup.counters["implausible_state_trips"] == 1
+    assert sup.request("enable_commands", t + 0.1)[0]

@@ -1,0 +1,67 @@
+"""impaired_loco.plausibility: which reported states a bridge refuses, and which of them damp at once."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from impaired_loco import robot_spec as spec
+from impaired_loco.plausibility import PlausibilityConfig, StateGate
+
+N = spec.NUM_JOINTS
+FL_CALF = spec.resolve_joint("FL_calf").index
+
+
+def check(gate, t=0.0, q=None, dq=None, **kw):
+    q = spec.DEFAULT_JOINT_POS.copy() if q is None else q
+    return gate.check(t, q, np.zeros(N) if dq is None else dq, **kw)
+
+
+def with_value(base, index, value):
+    out = base.copy()
+    out[index] = value
+    return out
+
+
+@pytest.mark.parametrize("q_value, cause", [(1.5, "position_range"), (1e30, "position_range"),
+                                            (np.nan, "non_finite"), (-np.inf, "non_finite")])
+def test_impossible_joint_positions_damp_at_once(q_value, cause):
+    finding = check(StateGate(), q=with_value(spec.DEFAULT_JOINT_POS, FL_CALF, q_value))
+    assert finding.cause == cause and finding.damp and "FL_calf" in finding.message
+
+
+def test_velocity_and_jump():
+    gate = StateGate()
+    assert check(gate, dq=with_value(np.zeros(N), 0, 100.0)).cause == "velocity_limit"
+    assert check(gate, t=0.0) is None
+    jumped = with_value(spec.DEFAULT_JOINT_POS, 1, spec.DEFAULT_JOINT_POS[1] + 3.0 * 0 + 0.3)
+    finding = check(gate, t=0.002, q=jumped)  # 0.3 rad in 2 ms: 150 rad/s
+    assert finding.cause == "position_jump" and finding.damp
+    assert check(gate, t=0.5, q=jumped) is None  # over 0.5 s the velocity limit explains it
+    gate.forget()
+    assert check(gate, t=0.502, q=spec.DEFAULT_JOINT_POS) is None  # no reference after a loss
+
+
+def test_motor_error_and_temperature():
+    gate = StateGate()
+    finding = check(gate, motor_error=with_value(np.zeros(N, dtype=int), FL_CALF, 0x08))
+    assert finding.cause == "motor_error" and "0x08" in finding.message and finding.damp
+    for hot in (120.0, 200.0):
+        assert check(gate, temperature=with_value(np.full(N, 40.0), 2, hot)).cause == "temperature"
+    assert check(gate, temperature=np.full(N, np.nan)) is None  # a transport without sensors
+
+
+def test_imu_and_foot_force_damp_after_a_run():
+    gate = StateGate(PlausibilityConfig(soft_limit=3))
+    big = np.array([1000.0, 0.0, 0.0, 0.0])
+    first = check(gate, quaternion=big)
+    assert first.cause == "quaternion_norm" and not first.damp
+    assert check(gate) is None  # a good one resets the run
+    findings = [check(gate, foot_force=np.array([32767.0, 0, 0, 0])) for _ in range(3)]
+    assert [f.damp for f in findings] == [False, False, True] and findings[0].cause == "foot_force"
+
+
+def test_config_validation():
+    assert PlausibilityConfig().problems() == []
+    with pytest.raises(ValueError, match="soft_limit"):
+        StateGate(PlausibilityConfig(soft_limit=0))
