@@ -39,6 +39,7 @@ from sensor_msgs.msg import Imu, JointState  # noqa: E402
 
 from impaired_loco import robot_spec as spec  # noqa: E402
 from impaired_loco.command import JointTargets  # noqa: E402
+from impaired_loco.refusals import RefusalLog  # noqa: E402
 from impaired_loco.faults import describe_faults  # noqa: E402
 
 from go1_sim_bridge.settings import SimBridgeConfig  # noqa: E402
@@ -104,6 +105,7 @@ class SimBridgeNode(Node):
         self._last_rtf: float | None = None
         self._last_rtf_log = time.monotonic()
         self._command_problem: str | None = None
+        self._refusals = RefusalLog("/joint_commands")
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics, clock=wall)
 
@@ -137,10 +139,18 @@ class SimBridgeNode(Node):
     # --- inputs -------------------------------------------------------------------------------------------
     def _on_command(self, msg: JointCommand) -> None:
         targets = JointTargets.from_arrays(msg.q, msg.dq, msg.kp, msg.kd, msg.tau)
+        capped_before = self.sim.capped_commands
         problem = self.loop.submit(targets)
-        if problem is not None and problem != self._command_problem:
-            self.get_logger().error(f"refused /joint_commands: {problem}; motors in damping until a valid one")
-        elif problem is None and self._command_problem is not None:
+        # Once a second per cause, with the count (a flood of bad commands must not flood the log).
+        line = None
+        if problem is not None:
+            line = self._refusals.note("invalid_commands", f"{problem}; motors in damping until a valid one")
+        elif self.sim.capped_commands != capped_before:
+            line = self._refusals.note("capped_commands", "gains or targets beyond the safety caps, capped "
+                                       f"(kp <= {self.sim.limits.kp_max:g}, kd <= {self.sim.limits.kd_max:g})")
+        if line is not None:
+            self.get_logger().warning(line)
+        if problem is None and self._command_problem is not None:
             self.get_logger().info("valid /joint_commands again")
         self._command_problem = problem
 
@@ -267,6 +277,8 @@ class SimBridgeNode(Node):
             "lockstep": str(self.config.lockstep).lower(),
             "deadline_resyncs": str(self.loop.clock.resyncs),
             "divergences": str(sim.divergences),
+            "capped_commands": str(sim.capped_commands),
+            **{f"refused_{k}": str(v) for k, v in self._refusals.totals.items()},
         }
         if self._video is not None:
             values["video_frames"] = str(self._video.frames_written)

@@ -6,6 +6,9 @@ What one physics step does (every 4 ms, spec.PHYSICS_DT), as the Go1 motor board
   1. pick the targets: the last command while it is younger than `command_timeout` (sim time), else damping
      (kp 0, kd DAMPING_KD, tau 0); a command is never held forever;
   2. pass them through `impaired_loco.faults.apply_faults` (what a faulty motor actually runs);
+  (a command is taken only through `impaired_loco.safety.static_caps`, the caps the hardware bridge applies too:
+  q* in the safe range, |dq*| within VELOCITY_LIMIT, kp <= kp_max, kd <= kd_max, |tau| within TORQUE_LIMIT; the
+  state-dependent torque bound is the motor model's own clamp in step 3, as on the robot's motor boards);
   3. tau = `impaired_loco.model.pd_torque(...)` with the measured q, dq of this step, clamped per joint;
   4. mj_step with tau on the 12 torque motors.
 The model's actuators are plain torque motors in both variants: `training` turns them into PD servos at load,
@@ -30,6 +33,7 @@ from impaired_loco import model as go1
 from impaired_loco import robot_spec as spec
 from impaired_loco.command import JointTargets
 from impaired_loco.faults import FaultMode, apply_faults, validate_fault_arrays
+from impaired_loco.safety import Limits, static_caps
 
 INITIAL_POSES: tuple[str, ...] = ("standing", "lying")
 # Ground-truth sensors of the model used for odometry; the rest (gyro, accelerometer, touch) are what the robot has.
@@ -103,6 +107,8 @@ class Go1Simulator:
         self._command_time = -math.inf
         self._fault_mode = np.zeros(spec.NUM_JOINTS, dtype=np.uint8)
         self._fault_lock = np.full(spec.NUM_JOINTS, np.nan)
+        self.limits = Limits.of()  # the hardware bridge's default caps (go1_hw_bridge SafetyConfig)
+        self.capped_commands = 0  # commands the caps changed (gains, targets beyond the limits)
         self.damping = True
         self._passive_damping = self.model.dof_damping[self.ids.qvel_joints].copy()
         self._set_effective(JointTargets.damping())
@@ -147,7 +153,10 @@ class Go1Simulator:
             if problem is not None:
                 self._command, self._command_time = None, -math.inf
                 return problem
-            self._command, self._command_time = targets, self.time
+            capped = static_caps(targets, self.limits)
+            if not all(np.array_equal(getattr(capped, f), getattr(targets, f)) for f in ("q", "dq", "kp", "kd", "tau")):
+                self.capped_commands += 1
+            self._command, self._command_time = capped, self.time
             if not self.damping:
                 self._set_effective(targets)
         return None
