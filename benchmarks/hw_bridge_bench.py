@@ -13,6 +13,9 @@ From outside: each process's CPU (from /proc), and /joint_states delivery to a s
 -> callback, through DDS).
 
 Configurations: `default` (config/hw_bridge.yaml: normal scheduling, sleep + 0.2 ms spin before each deadline),
+`flood_5khz` (the default bridge, but the followed publisher sends valid commands at 5 kHz, a hundred times the
+policy's rate: issue 9 asks the loop to keep >= 495 Hz and never damp; `published_hz` is what this process
+achieved, `mode_end` and the timeout counters say whether it damped),
 `no_spin` (sleep only: what the spin costs and buys), `sched_fifo` (all bridge threads SCHED_FIFO 80, as on the
 robot). Without the permission for it, `sched_fifo` runs normally: the bridge says so in /diagnostics `realtime`,
 recorded here.
@@ -52,8 +55,11 @@ CONFIGS: dict[str, list[str]] = {
     "default": [],  # config/hw_bridge.yaml: normal scheduling, 0.2 ms spin
     "no_spin": ["loop.spin_s:=0.0"],
     "sched_fifo": ["loop.realtime_priority:=80"],  # what docs/real_go1.md sets on the robot
+    "flood_5khz": [],
 }
-TARGETS = {"period_jitter_p99_ms": 0.5, "state_latency_p99_ms": 1.0, "command_latency_p99_ms": 1.0}
+PUBLISH_HZ: dict[str, float] = {"flood_5khz": 5000.0}  # others: the policy's 50 Hz
+TARGETS = {"period_jitter_p99_ms": 0.5, "state_latency_p99_ms": 1.0, "command_latency_p99_ms": 1.0,
+           "flood_5khz_rate_hz_min": 495.0}
 
 
 def free_port() -> int:
@@ -77,7 +83,9 @@ def cpu_seconds(pid: int) -> float:
 class Harness:
     """The 50 Hz command publisher, a /joint_states latency probe, service calls, diagnostics."""
 
-    def __init__(self, domain: int) -> None:
+    def __init__(self, domain: int, publish_hz: float = 1.0 / spec.CONTROL_DT) -> None:
+        self.publish_hz = publish_hz
+        self.published = 0
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain)
         self.node = rclpy.create_node("hw_bridge_bench", context=self.context)
@@ -110,7 +118,8 @@ class Harness:
                 self.diagnostics.append({kv.key: kv.value for kv in status.values})
 
     def _publish_loop(self) -> None:
-        """What the policy node sends: the standing pose with the policy's gains, at 50 Hz on deadlines."""
+        """What the policy node sends: the standing pose with the policy's gains, at `publish_hz` on deadlines
+        (a flood: a short sleep when behind, so that it neither bursts nor falls far behind)."""
         msg = JointCommand()
         msg.q = spec.DEFAULT_JOINT_POS.copy()
         msg.kp[:] = spec.POLICY_KP
@@ -119,7 +128,8 @@ class Harness:
         while self._publishing.is_set():
             msg.header.stamp = self.node.get_clock().now().to_msg()
             self.pub.publish(msg)
-            deadline += spec.CONTROL_DT
+            self.published += 1
+            deadline += 1.0 / self.publish_hz
             time.sleep(max(0.0, deadline - time.monotonic()))
 
     def start_publishing(self) -> None:
@@ -158,6 +168,7 @@ class Harness:
 
 
 def run_config(name: str, params: list[str], seconds: float) -> dict[str, object]:
+    """One configuration; `name` also picks the command rate (PUBLISH_HZ)."""
     robot_port, local_port, domain = free_port(), free_port(), random.randint(1, 200)
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
@@ -171,7 +182,7 @@ def run_config(name: str, params: list[str], seconds: float) -> dict[str, object
     for param in params:
         args += ["-p", param]
     bridge = subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    harness = Harness(domain)
+    harness = Harness(domain, PUBLISH_HZ.get(name, 1.0 / spec.CONTROL_DT))
     try:
         if not harness.call("/hw_bridge/stand_up").success:
             raise RuntimeError("stand_up refused")
@@ -180,13 +191,17 @@ def run_config(name: str, params: list[str], seconds: float) -> dict[str, object
         time.sleep(0.5)
         response = harness.call("/hw_bridge/enable_commands")
         if not response.success:
-            raise RuntimeError(f"enable_commands refused: {response.message}")
+            diag = harness.diagnostics[-1] if harness.diagnostics else {}
+            raise RuntimeError(f"enable_commands refused: {response.message} (mode {diag.get('mode')}, last event: "
+                               f"{diag.get('last_event')}; last state refusal: {diag.get('last_state_refusal')})")
         harness.delivery.clear()
         cpu0 = {"bridge": cpu_seconds(bridge.pid), "emulator": cpu_seconds(emulator.pid)}
         t0, load0 = time.monotonic(), os.getloadavg()[0]
         seen = len(harness.diagnostics)
+        published0 = harness.published
         time.sleep(seconds)
         wall = time.monotonic() - t0
+        published_hz = (harness.published - published0) / wall
         cpu = {k: (cpu_seconds(p.pid) - cpu0[k]) / wall for k, p in (("bridge", bridge), ("emulator", emulator))}
         diag = harness.latest_diag(after=seen)
         harness.stop_publishing()
@@ -201,7 +216,8 @@ def run_config(name: str, params: list[str], seconds: float) -> dict[str, object
     delivery = np.array(harness.delivery)
     keys = ("rate_hz", "period_jitter_p99_ms", "period_jitter_max_ms", "lateness_p99_ms", "cycle_time_p99_ms",
             "state_latency_p50_ms", "state_latency_p99_ms", "command_latency_p50_ms", "command_latency_p99_ms",
-            "overruns", "skipped_cycles", "cpu_fraction", "mode", "express_cycles", "cycles", "realtime")
+            "overruns", "skipped_cycles", "cpu_fraction", "mode", "express_cycles", "cycles", "realtime",
+            "command_timeouts", "state_timeouts", "commands_received")
     result: dict[str, object] = {k: diag.get(k) for k in keys}
     for k, v in result.items():
         try:
@@ -209,7 +225,8 @@ def run_config(name: str, params: list[str], seconds: float) -> dict[str, object
         except (TypeError, ValueError):
             pass
     result.update({
-        "config": name, "params": params, "seconds": wall,
+        "config": name, "params": params, "seconds": wall, "published_hz": published_hz, "mode_end": diag.get("mode"),
+        "last_event": diag.get("last_event"),
         "bridge_process_cpu": cpu["bridge"], "emulator_process_cpu": cpu["emulator"],
         "joint_states_delivery_p50_ms": float(np.percentile(delivery, 50) * 1e3) if delivery.size else None,
         "joint_states_delivery_p99_ms": float(np.percentile(delivery, 99) * 1e3) if delivery.size else None,
@@ -233,6 +250,8 @@ def table(results: list[dict[str, object]]) -> str:
         ("loop thread CPU (core)", "cpu_fraction", None), ("bridge process CPU (core)", "bridge_process_cpu", None),
         ("emulator process CPU (core)", "emulator_process_cpu", None),
         ("load average (1 min)", "load_average_1min_end", None), ("real-time scheduling", "realtime", None),
+        ("commands published (Hz)", "published_hz", None), ("mode at the end", "mode_end", None),
+        ("command timeouts (damping)", "command_timeouts", None),
     ]
     width = 38
     lines = [f"{'':{width}}" + "".join(f" {r['config']:>14}" for r in results) + "   target"]

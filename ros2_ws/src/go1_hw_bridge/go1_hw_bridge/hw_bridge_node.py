@@ -44,6 +44,7 @@ from go1_hw_bridge.transport_udp import SdkUdpTransport
 
 DIAGNOSTICS_PERIOD = 1.0  # s
 COMMAND_TOPIC = "/joint_commands"
+GRAPH_CHECK_PERIOD = 0.005  # s between checks of who publishes /joint_commands (DDS discovery takes far longer)
 ERROR_LOG_PERIOD = 5.0  # s between repeated loop-error log lines
 JITTER_TARGET = 0.0005  # s, period jitter p99 above which /diagnostics warns
 BUS_LOAD_WARN = 0.8  # fraction of a CAN bus's bandwidth
@@ -100,6 +101,7 @@ class HwBridgeNode(Node):
                                      cycle_period=1.0 / self.config.loop.rate_hz)
         self._refusals = RefusalLog(COMMAND_TOPIC)
         self._command_publisher_count = -1
+        self._graph_checked = -math.inf
         self._command_publishers: list[tuple[bytes, str]] = []  # (GID, node) of each /joint_commands publisher
 
         self._joint_pub = self.create_publisher(JointState, "/joint_states", SENSOR_QOS)
@@ -173,9 +175,11 @@ class HwBridgeNode(Node):
         gid = publisher_id(info)
         if gid:
             return gid
-        count = self.count_publishers(COMMAND_TOPIC)  # ~25 us; the full query only when the count changed
-        if count != self._command_publisher_count:
-            self._refresh_publishers()
+        now = time.monotonic()
+        if now - self._graph_checked >= GRAPH_CHECK_PERIOD:  # ~25 us a query: not for every message of a flood
+            self._graph_checked = now
+            if self.count_publishers(COMMAND_TOPIC) != self._command_publisher_count:
+                self._refresh_publishers()
         return self._command_publishers[0][0] if len(self._command_publishers) == 1 else AMBIGUOUS
 
     def _refresh_publishers(self) -> None:

@@ -13,7 +13,9 @@ What the SDK lets us see of bad input (measured against the binding, see test_tr
 * It checks neither the level flag, nor values, nor order. Here: a levelFlag other than low-level damps
   (`WrongLevelError`); values are left to impaired_loco.plausibility (the loop's one gate for every transport;
   the motor's mode byte becomes `motor_error` unless it is servo or damping); order with the robot's `tick`
-  (wrap-around safe): the same tick again is a frozen stream (`FrozenStateError`), an older one stale, one
+  (wrap-around safe): the same tick with the same joint readings again is a repeated packet or a frozen stream
+  (`FrozenStateError`; the same tick with new readings is a second reply within the board's millisecond, kept),
+  an older one stale, one
   further ahead than the time since the last state allows at the fastest documented tick rate (us) is refused
   (`TickJumpError`) and not adopted. A robot that restarted its counter (`TICK_RESYNC` refused packets in a row
   that advance among themselves) is re-synced to, with a `StateLossError`: the bridge damps until an operator
@@ -115,6 +117,7 @@ class SdkUdpTransport:
         self._last_tick_time = 0.0
         self._refused_tick: tuple[int, float] | None = None
         self._refused_in_a_row = 0
+        self._last_readings: tuple[np.ndarray, np.ndarray] = (np.empty(0), np.empty(0))
 
     def receive(self, now: float) -> RobotState | None:
         code = self._udp.Recv()
@@ -146,7 +149,7 @@ class SdkUdpTransport:
             tick=int(s.tick),
             motor_error=np.where(np.isin(modes, list(MOTOR_MODES_OK)), 0, modes),
         )
-        self._check_order(state.tick, now)
+        self._check_order(state, now)
         return state
 
     def _advance_ok(self, tick: int, since: int, since_time: float, now: float) -> int:
@@ -156,14 +159,19 @@ class SdkUdpTransport:
             return 0
         return 1 if diff <= (max(now - since_time, 0.0) + TICK_SLACK) * TICK_RATE_MAX else -1
 
-    def _check_order(self, tick: int, now: float) -> None:
-        last = self._last_tick
+    def _check_order(self, state: RobotState, now: float) -> None:
+        tick, last = state.tick, self._last_tick
         verdict = 1 if last is None else self._advance_ok(tick, last, self._last_tick_time, now)
+        if verdict == 0:
+            previous = self._last_readings
+            if np.array_equal(previous[0], state.q) and np.array_equal(previous[1], state.dq):
+                raise FrozenStateError(f"LowState tick {tick} again with the same readings: a repeated packet or a "
+                                       "frozen stream")
+            verdict = 1
         if verdict == 1:
             self._last_tick, self._last_tick_time, self._refused_in_a_row = tick, now, 0
+            self._last_readings = (state.q, state.dq)
             return
-        if verdict == 0:
-            raise FrozenStateError(f"LowState tick {tick} again: a repeated packet or a frozen stream")
         previous = self._refused_tick
         run = previous is not None and self._advance_ok(tick, previous[0], previous[1], now) == 1
         self._refused_in_a_row = self._refused_in_a_row + 1 if run else 1
