@@ -200,3 +200,18 @@ def test_validate_fault_arrays():
     assert "unknown fault mode 7 on FR_hip" in validate_fault_arrays(modes, lock)
     assert "12 entries" in validate_fault_arrays(modes[:4], lock)
     assert describe_faults(np.zeros(12), lock) == "none"
+
+
+def test_zero_torque_is_one_semantic_kp_kd_tau_zero():
+    """impaired_loco.faults.remove_torque is what apply_faults (sim bridge, training's PD) and the hardware bridge's
+    damping use: no stiffness, no damping, no feed-forward on the joint, whatever was commanded."""
+    from impaired_loco.faults import remove_torque
+
+    modes = np.zeros(spec.NUM_JOINTS, dtype=np.uint8)
+    modes[FL_CALF] = FaultMode.ZERO_TORQUE
+    kp, kd, tau = np.full(12, 60.0), np.full(12, spec.DAMPING_KD), np.full(12, 2.0)
+    kp_z, kd_z, tau_z = remove_torque(kp, kd, tau, modes)
+    assert kp_z[FL_CALF] == kd_z[FL_CALF] == tau_z[FL_CALF] == 0.0
+    assert np.all(np.delete(kp_z, FL_CALF) == 60.0) and np.all(np.delete(kd_z, FL_CALF) == spec.DAMPING_KD)
+    full = apply_faults(np.zeros(12), np.zeros(12), kp, kd, tau, modes, np.full(12, np.nan))
+    np.testing.assert_array_equal(full[2:5], (kp_z, kd_z, tau_z))
