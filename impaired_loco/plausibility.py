@@ -34,6 +34,10 @@ class PlausibilityConfig:
     position_margin: float = 0.15  # rad beyond robot_spec POSITION_LOWER/UPPER (the URDF's mechanical range)
     velocity_factor: float = 1.5  # x robot_spec.VELOCITY_LIMIT: measured velocity overshoots the rating a little
     jump_slack: float = 0.05  # rad a joint may move beyond velocity limit x time between two states (encoder noise)
+    # s added to the time between two states for the jump check: their stamps are when the bridge read them, and a
+    # loaded computer reads packets that queued up late (the last of a burst wins); a state this much older is
+    # counted lost anyway (the state timeout)
+    jump_time_slack: float = 0.05
     quaternion_tolerance: float = 0.1  # | |quaternion| - 1 | allowed
     foot_force_max: float = 1000.0  # N per foot: ~8x the robot's weight (a landing peaks near 3x)
     temperature_max: float = 85.0  # deg C: a motor hotter than this is not driven
@@ -42,7 +46,7 @@ class PlausibilityConfig:
 
     def problems(self) -> list[str]:
         out = []
-        for name in ("position_margin", "jump_slack", "quaternion_tolerance"):
+        for name in ("position_margin", "jump_slack", "jump_time_slack", "quaternion_tolerance"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0.0):
                 out.append(f"{name} must be >= 0, got {getattr(self, name)}")
         for name in ("velocity_factor", "foot_force_max"):
@@ -116,7 +120,7 @@ class StateGate:
             ok = not bool(np.any(temperature > self.config.temperature_max))
         if ok and self._last is not None:
             t0, q0 = self._last
-            ok = bool(np.all(np.abs(q - q0) <= self._vmax * max(stamp - t0, spec.LOWLEVEL_DT) + self.config.jump_slack))
+            ok = bool(np.all(np.abs(q - q0) <= self._jump_allowed(stamp - t0)))
         return ok
 
     def _hard(self, stamp, q, dq, temperature, motor_error, tau_est) -> Finding | None:
@@ -149,13 +153,17 @@ class StateGate:
                            f"{self._vmax[i]:.1f}", True)
         if self._last is not None:
             t0, q0 = self._last
-            dt = max(stamp - t0, spec.LOWLEVEL_DT)
-            jump = np.abs(q - q0) > self._vmax * dt + self.config.jump_slack
+            dt = stamp - t0
+            jump = np.abs(q - q0) > self._jump_allowed(dt)
             if jump.any():
                 i = _first(jump)
                 return Finding("position_jump", f"{names[i]} jumped {q[i] - q0[i]:+.3f} rad in {dt * 1e3:.0f} ms",
                                True)
         return None
+
+    def _jump_allowed(self, dt: float) -> np.ndarray:
+        # The rated velocity, not the measurement's overshoot allowance: a joint cannot average more over dt.
+        return spec.VELOCITY_LIMIT * (max(dt, 0.0) + self.config.jump_time_slack) + self.config.jump_slack
 
     def _soft(self, quaternion, foot_force) -> tuple[str, str] | None:
         c = self.config

@@ -34,9 +34,14 @@ def test_velocity_and_jump():
     gate = StateGate()
     assert check(gate, dq=with_value(np.zeros(N), 0, 100.0)).cause == "velocity_limit"
     assert check(gate, t=0.0) is None
-    jumped = with_value(spec.DEFAULT_JOINT_POS, 1, spec.DEFAULT_JOINT_POS[1] + 3.0 * 0 + 0.3)
-    finding = check(gate, t=0.002, q=jumped)  # 0.3 rad in 2 ms: 150 rad/s
+    jumped = with_value(spec.DEFAULT_JOINT_POS, 1, spec.DEFAULT_JOINT_POS[1] + 2.0)
+    finding = check(gate, t=0.002, q=jumped)  # 2 rad in 2 ms (+ 50 ms allowance for late reads): > 30 rad/s
     assert finding.cause == "position_jump" and finding.damp
+    late = with_value(spec.DEFAULT_JOINT_POS, 2, spec.DEFAULT_JOINT_POS[2] - 0.153)
+    assert check(StateGate(), t=0.0) is None
+    gate2 = StateGate()
+    check(gate2, t=0.0)
+    assert check(gate2, t=0.003, q=late) is None  # 0.153 rad read 3 ms apart: a burst read late, not a jump
     assert check(gate, t=0.5, q=jumped) is None  # over 0.5 s the velocity limit explains it
     gate.forget()
     assert check(gate, t=0.502, q=spec.DEFAULT_JOINT_POS) is None  # no reference after a loss

@@ -106,6 +106,8 @@ hw_bridge:
       velocity_factor: 1.5
       # rad a joint may move between two states beyond what velocity limit x time explains.
       jump_slack: 0.05
+      # s added to the time between two states in that check: a loaded computer reads queued packets late.
+      jump_time_slack: 0.05
       # | |quaternion| - 1 | allowed.
       quaternion_tolerance: 0.1
       # N per foot (after udp.foot_force_scale).

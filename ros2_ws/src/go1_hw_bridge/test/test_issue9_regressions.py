@@ -71,10 +71,10 @@ def test_one_packet_jump_damps():
     pipe.cycle(state(0.002))
     q = spec.DEFAULT_JOINT_POS.copy()
     thigh = spec.resolve_joint("FL_thigh").index
-    q[thigh] += 1.5  # still inside the thigh's range: only the jump gives it away
+    q[thigh] += 2.0  # still inside the thigh's range: only the jump gives it away
     out = pipe.cycle(state(0.004, q))
     assert pipe.sup.mode is Mode.DAMPING and np.all(out.kp == 0.0) and "jumped" in pipe.sup.last_event
-    report("+1.5 rad in one packet (inside the range)", "damping (position_jump); q* kept in range")
+    report("+2 rad in one packet (inside the range)", "damping (position_jump); q* kept in range")
 
 
 @pytest.mark.parametrize("scale", [1.0, 0.3])
