@@ -106,7 +106,8 @@ def test_missing_executable_and_package_say_what_to_build():
 def test_params_and_env():
     assert format_param(False) == "false" and format_param(0.5) == "0.5" and format_param("a b") == "a b"
     env = isolated_env(42, base={"PATH": "/bin"})
-    assert env == {"PATH": "/bin", "ROS_DOMAIN_ID": "42", "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    assert env == {"PATH": "/bin", "ROS_DOMAIN_ID": "42", "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+                   "ROS_PYTHON_CHECK_FIELDS": "1"}
     assert 1 <= int(isolated_env(base={})["ROS_DOMAIN_ID"]) <= 100
 
 
