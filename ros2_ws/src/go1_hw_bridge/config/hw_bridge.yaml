@@ -54,7 +54,8 @@ hw_bridge:
       clamp_positions: true
       # rad kept clear of those limits.
       position_margin: 0.0
-      # Fraction of robot_spec.TORQUE_LIMIT (23.7 / 23.7 / 35.55 N m) allowed per joint, (0, 1]. Start low on a new robot.
+      # Fraction of robot_spec.TORQUE_LIMIT (23.7 / 23.7 / 35.55 N m) allowed per joint, (0, 1]. On a real robot start
+      # from config/hw_bridge_real_go1.yaml (0.3); this file is the emulator's.
       torque_limit_scale: 1.0
       # Gain caps (N m/rad, N m s/rad). kp 300 = robot_spec.LOCK_KP, so that a locked-joint fault can be emulated.
       kp_max: 300.0
@@ -75,6 +76,9 @@ hw_bridge:
       lie_down_duration: 2.0
       # rad between /joint_commands targets and the measured joints beyond which enable_commands refuses to switch.
       handover_max_error: 0.3
+      # s a /joint_commands stamp may lie ahead of this clock before the command is refused (older than
+      # command_timeout is refused too: a replayed bag, a wrong clock).
+      future_tolerance: 0.05
 
     loop:
       # Low-level loop rate (1 / robot_spec.LOWLEVEL_DT).
@@ -91,3 +95,25 @@ hw_bridge:
       # bridge would preempt the emulator and the policy node it is tested with. Needs root, CAP_SYS_NICE or an
       # rtprio limit (`ulimit -r`); without, the node warns and runs normally.
       realtime_priority: 0
+
+    plausibility:
+      # A robot state that fails these is not published nor used (impaired_loco.plausibility); the cause is counted
+      # (invalid_<cause> on /diagnostics). Joint values, motor errors and temperature damp at once; IMU and foot
+      # force after soft_limit in a row.
+      # rad beyond robot_spec POSITION_LOWER/UPPER (URDF) a reported joint may be.
+      position_margin: 0.15
+      # x robot_spec VELOCITY_LIMIT a reported joint velocity may reach.
+      velocity_factor: 1.5
+      # rad a joint may move between two states beyond what velocity limit x time explains.
+      jump_slack: 0.05
+      # s added to the time between two states in that check: a loaded computer reads queued packets late.
+      jump_time_slack: 0.05
+      # | |quaternion| - 1 | allowed.
+      quaternion_tolerance: 0.1
+      # N per foot (after udp.foot_force_scale).
+      foot_force_max: 1000.0
+      # deg C: a hotter motor is not driven (damping); /diagnostics warns from temperature_warn.
+      temperature_max: 85.0
+      temperature_warn: 70.0
+      # consecutive states with a bad IMU or foot force before damping.
+      soft_limit: 5

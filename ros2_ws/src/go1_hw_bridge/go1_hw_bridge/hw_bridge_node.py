@@ -5,7 +5,8 @@ each send; ROS callbacks only hand commands, faults and requests to the supervis
 
 Subscribes /joint_commands (JointCommand, sensor QoS), /faults (FaultState, transient local).
 Publishes /joint_states, /imu/data, /foot_contacts (each state received), /diagnostics (1 Hz).
-Services (std_srvs/Trigger): /estop, /estop_reset; ~/stand_up, ~/lie_down, ~/damp, ~/enable_commands;
+Services (std_srvs/Trigger): /estop, /estop_reset; ~/stand_up, ~/lie_down, ~/damp, ~/enable_commands,
+~/handover (follow the one other publisher of /joint_commands);
 transport can only: ~/enter_motor_mode, ~/exit_motor_mode, ~/set_zero (in damping only).
 """
 
@@ -29,17 +30,21 @@ from std_srvs.srv import Trigger
 
 from impaired_loco import robot_spec as spec
 from impaired_loco.command import JointTargets
+from impaired_loco.plausibility import StateGate
+from impaired_loco.refusals import RefusalLog
 
 from go1_hw_bridge import settings
 from go1_hw_bridge.errors import BridgeError
 from go1_hw_bridge.loop import LoopConfig, LowLevelLoop, Transport, set_realtime_priority
 from go1_hw_bridge.safety import SafetyLayer
 from go1_hw_bridge.signals import RobotState
-from go1_hw_bridge.supervisor import REQUESTS, Mode, Supervisor
+from go1_hw_bridge.supervisor import AMBIGUOUS, REQUESTS, Mode, Supervisor
 from go1_hw_bridge.transport_can import SPECIAL_REQUESTS, MitCanTransport, bus_load
 from go1_hw_bridge.transport_udp import SdkUdpTransport
 
 DIAGNOSTICS_PERIOD = 1.0  # s
+COMMAND_TOPIC = "/joint_commands"
+GRAPH_CHECK_PERIOD = 0.005  # s between checks of who publishes /joint_commands (DDS discovery takes far longer)
 ERROR_LOG_PERIOD = 5.0  # s between repeated loop-error log lines
 JITTER_TARGET = 0.0005  # s, period jitter p99 above which /diagnostics warns
 BUS_LOAD_WARN = 0.8  # fraction of a CAN bus's bandwidth
@@ -49,6 +54,30 @@ LOOP_STOP_TIMEOUT = 5.0  # s for the loop thread to send its shutdown damping an
 # Counters that grow in normal operation (an express cycle often runs before the robot's reply is in).
 NORMAL_COUNTERS = frozenset({"cycles_without_state", "cycles", "express_cycles"})
 UNITLESS_TIMING = frozenset({"rate_hz", "overruns", "skipped_cycles", "cpu_fraction"})  # the rest are seconds
+
+
+def publisher_id(info: dict) -> bytes:
+    """The DDS GID of a message's publisher, from rclpy's message info (empty when the middleware gives none)."""
+    gid = info.get("publisher_gid") if isinstance(info, dict) else None
+    data = gid.get("data") if isinstance(gid, dict) else gid
+    return bytes(data) if data is not None else b""
+
+
+def motor_report(state: RobotState | None) -> dict[str, str]:
+    """Motor temperatures and error modes for /diagnostics, in normal running too."""
+    if state is None:
+        return {"motor_temperatures_c": "unknown", "motor_temperature_max_c": "nan", "motor_errors": "unknown"}
+    out = {"motor_errors": "none"}
+    if state.motor_error is not None and np.any(state.motor_error != 0):
+        out["motor_errors"] = ", ".join(f"{spec.JOINT_SHORT_NAMES[i]} {int(e):#04x}"
+                                        for i, e in enumerate(state.motor_error) if e)
+    t = state.temperature
+    if t is None or not np.any(np.isfinite(t)):
+        out.update(motor_temperatures_c="unknown", motor_temperature_max_c="nan")
+    else:
+        out["motor_temperatures_c"] = " ".join(f"{spec.JOINT_SHORT_NAMES[i]}={v:.0f}" for i, v in enumerate(t))
+        out["motor_temperature_max_c"] = f"{np.nanmax(t):.0f}"
+    return out
 
 
 def make_transport(config: settings.HwBridgeConfig) -> Transport:
@@ -67,14 +96,19 @@ class HwBridgeNode(Node):
             self.declare_parameter(name, default, read_only)
         self.config = settings.from_parameters({n: self.get_parameter(n).value for n in settings.defaults()})
         self.transport = make_transport(self.config)
-        self.supervisor = Supervisor(self.config.supervisor, SafetyLayer(self.config.safety),
+        self.supervisor = Supervisor(self.config.supervisor,
+                                     SafetyLayer(self.config.safety, wire=getattr(self.transport, "wire_image", None)),
                                      cycle_period=1.0 / self.config.loop.rate_hz)
+        self._refusals = RefusalLog(COMMAND_TOPIC)
+        self._command_publisher_count = -1
+        self._graph_checked = -math.inf
+        self._command_publishers: list[tuple[bytes, str]] = []  # (GID, node) of each /joint_commands publisher
 
         self._joint_pub = self.create_publisher(JointState, "/joint_states", SENSOR_QOS)
         self._imu_pub = self.create_publisher(Imu, "/imu/data", SENSOR_QOS)
         self._feet_pub = self.create_publisher(FootContacts, "/foot_contacts", SENSOR_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE_QOS)
-        self.create_subscription(JointCommand, "/joint_commands", self._on_command, SENSOR_QOS)
+        self.create_subscription(JointCommand, COMMAND_TOPIC, self._on_command, SENSOR_QOS)
         self.create_subscription(FaultState, "/faults", self._on_faults, FAULTS_QOS)
         self.create_service(Trigger, "/estop", self._service("estop"))
         self.create_service(Trigger, "/estop_reset", self._service("estop_reset"))
@@ -93,7 +127,7 @@ class HwBridgeNode(Node):
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics, clock=wall)
         self.loop = LowLevelLoop(self.transport, self.supervisor, self._publish_state, self.config.loop,
-                                 on_error=self._on_loop_error)
+                                 on_error=self._on_loop_error, gate=StateGate(self.config.plausibility))
         self.loop.start()
         priority = self.config.loop.realtime_priority
         if priority:
@@ -121,11 +155,37 @@ class HwBridgeNode(Node):
                 )
 
     # --- inputs (executor thread) -------------------------------------------------------------------------
-    def _on_command(self, msg: JointCommand) -> None:
+    def _on_command(self, msg: JointCommand, info: dict) -> None:
         received = time.monotonic()
         targets = JointTargets.from_arrays(msg.q, msg.dq, msg.kp, msg.kd, msg.tau)
-        if self.supervisor.submit_command(targets, received) is None and self.supervisor.mode is Mode.COMMAND:
-            self.loop.wake()  # express cycle: only a command that will be sent is worth one
+        stamp_age = (self.get_clock().now().nanoseconds - (msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)) * 1e-9
+        source = self._command_source(info)
+        refused = self.supervisor.submit_command(targets, received, source=source, stamp_age=stamp_age)
+        if refused is None:
+            if self.supervisor.mode is Mode.COMMAND:
+                self.loop.wake()  # express cycle: only a command that will be sent is worth one
+            return
+        line = self._refusals.note(*refused)
+        if line is not None:
+            self.get_logger().warning(line)
+
+    def _command_source(self, info: dict) -> bytes:
+        """The sender's GID: from the message info where rclpy gives it, else from the graph (Jazzy: the topic's
+        only publisher; AMBIGUOUS while several publish, since their messages cannot be told apart)."""
+        gid = publisher_id(info)
+        if gid:
+            return gid
+        now = time.monotonic()
+        if now - self._graph_checked >= GRAPH_CHECK_PERIOD:  # ~25 us a query: not for every message of a flood
+            self._graph_checked = now
+            if self.count_publishers(COMMAND_TOPIC) != self._command_publisher_count:
+                self._refresh_publishers()
+        return self._command_publishers[0][0] if len(self._command_publishers) == 1 else AMBIGUOUS
+
+    def _refresh_publishers(self) -> None:
+        infos = self.get_publishers_info_by_topic(COMMAND_TOPIC)
+        self._command_publishers = [(bytes(i.endpoint_gid), f"{i.node_namespace.rstrip('/')}/{i.node_name}") for i in infos]
+        self._command_publisher_count = len(infos)
 
     def _on_faults(self, msg: FaultState) -> None:
         now_ros = self.get_clock().now().nanoseconds * 1e-9
@@ -207,6 +267,7 @@ class HwBridgeNode(Node):
 
     # --- diagnostics (executor thread) ----------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:
+        self._refresh_publishers()  # a publisher swapped for another between two commands keeps the count
         for event in self.supervisor.drain_events():
             self.get_logger().info(event)
         now = time.monotonic()
@@ -228,9 +289,16 @@ class HwBridgeNode(Node):
             problems.append("low-level loop stopped")
         if "internal_errors" in grew:
             problems.append(f"loop errors: {self.loop.last_error}")
+        motors = motor_report(self.loop.last_state)
         if problems:
             level = DiagnosticStatus.ERROR
         else:
+            if len(self._command_publishers) > 1:
+                problems.append(f"{len(self._command_publishers)} publishers on {COMMAND_TOPIC}: none is followed while "
+                                "their messages cannot be told apart")
+            hottest = float(motors["motor_temperature_max_c"])
+            if hottest >= self.loop.gate.config.temperature_warn:
+                problems.append(f"motor temperature {hottest:.0f} C")
             if grew:
                 problems.append("new: " + ", ".join(f"{k} +{counts[k]}" for k in grew))
             if timing["period_jitter_p99"] > JITTER_TARGET:
@@ -249,6 +317,10 @@ class HwBridgeNode(Node):
             "last_event": sup["last_event"],
             "power_protect_count": str(sup["power_count"]),
             "realtime": self._realtime,
+            "command_source": sup["command_source"],
+            "command_publishers": ", ".join(f"{name} ({gid.hex()[:16]})" for gid, name in self._command_publishers) or "none",
+            "last_state_refusal": self.loop.last_refusal or "none",
+            **motors,
         }
         for k, v in timing.items():
             if k in UNITLESS_TIMING:

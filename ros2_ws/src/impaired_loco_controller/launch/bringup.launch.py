@@ -11,7 +11,7 @@ where this user may (root, CAP_SYS_NICE or an rtprio limit), as the CLI does.
 """
 
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.actions import DeclareLaunchArgument, OpaqueFunction, SetEnvironmentVariable
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
@@ -66,6 +66,8 @@ def nodes(context) -> list[Node]:
 def generate_launch_description() -> LaunchDescription:
     defaults = cli_defaults()
     return LaunchDescription([
+        # rclpy checks array sizes at publish only when asked (a short list would send memory past it).
+        SetEnvironmentVariable("ROS_PYTHON_CHECK_FIELDS", "1"),
         *(DeclareLaunchArgument(name, default_value=defaults[name], description=text)
           for name, text in ARGUMENTS.items()),
         OpaqueFunction(function=nodes),
