@@ -45,6 +45,7 @@ def stand_in_modules() -> dict[str, types.ModuleType]:
     modules["launch"].LaunchDescription = Recorded
     modules["launch.actions"].DeclareLaunchArgument = Recorded
     modules["launch.actions"].OpaqueFunction = Recorded
+    modules["launch.actions"].SetEnvironmentVariable = Recorded
     modules["launch.substitutions"].LaunchConfiguration = LaunchConfiguration
     modules["launch_ros.actions"].Node = Recorded
     return modules
@@ -61,6 +62,8 @@ def launch_file(monkeypatch):
     (entities,) = description.args
     declared = {e.args[0]: e.kwargs["default_value"] for e in entities if "default_value" in e.kwargs}
     (opaque,) = [e for e in entities if "function" in e.kwargs]
+    # The CLI's launcher sets field checks for every node (processes.isolated_env); so does the launch file.
+    assert [e.args for e in entities if len(e.args) == 2] == [("ROS_PYTHON_CHECK_FIELDS", "1")]
     return declared, opaque.kwargs["function"]
 
 
