@@ -10,15 +10,19 @@ policy_node:
     # as it is. Read at start-up only.
     inference_backend: onnxruntime
     # true: stand up once the state is steady (autostart_settle), then walk once the stand-up ramp is done.
-    # After any forced damping (stale state, fall) it stays damped: recovery needs ~/stand, ~/walk.
+    # A short state gap only pauses it (a hold); after a forced damping (long gap, fall) it stays damped and
+    # says so: recovery needs ~/stand, ~/walk.
     autostart: false
     # s of continuously fresh joint state, IMU and foot contacts before autostart stands up (a graph that
     # is still discovering its nodes can stall a bridge for tens of ms right after start-up).
     autostart_settle: 1.0
     # s without /cmd_vel before the command falls back to zero (a teleop that died stops the robot).
     cmd_vel_timeout: 0.5
-    # s without joint state (in walk also IMU and foot contacts) before the node damps. At most 0.1.
+    # The ladder (docs/runtime_controller.md): s without joint state (in walk also IMU and foot contacts)
+    # before the node holds its last command (it says so, and resumes when the state is back). At most 0.1.
     state_timeout: 0.05
+    # s without that state before the hold ends in damping. > state_timeout, at most 0.5.
+    state_damp_timeout: 0.25
     # s of the stand-up ramp from the measured pose to the default pose.
     stand_duration: 2.0
     # Nudge the 50 Hz grid (<= 0.1 ms per step) so each step runs just after a joint state arrives.

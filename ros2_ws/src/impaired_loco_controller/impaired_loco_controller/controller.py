@@ -9,8 +9,14 @@ States:
   stand_up -> ramp from the measured pose to robot_spec.DEFAULT_JOINT_POS over `stand_duration` s with the
               stand gains, then hold the default pose.
   walk     -> the policy: ObservationPipeline.observe -> bundle.act -> record_action, q = action_to_target.
-  damping  -> kp = 0, kd = DAMPING_KD, tau = 0: the robot sinks slowly. Entered on request or whenever the
-              input the current state needs goes stale or bad; left only by an explicit request.
+  damping  -> kp = 0, kd = DAMPING_KD, tau = 0: the robot sinks slowly. Entered on request, on a real fault
+              (trunk tilt past FALL_TILT, an implausible state, a non-finite action) or when the input the
+              current state needs has been missing for `state_damp_timeout`; left only by an explicit request.
+
+A ladder, not a cliff (docs/runtime_controller.md argues the thresholds): in stand_up and walk, input older than
+`state_timeout` makes the controller hold its last command (the bridge's PD keeps the targets; the stand-up ramp
+pauses) and say so; it resumes where it was once the input is fresh, and damps only when the gap passes
+`state_damp_timeout`.
 """
 
 from __future__ import annotations
@@ -36,6 +42,8 @@ class Mode(str, enum.Enum):
     DAMPING = "damping"
 
 
+MAX_STATE_DAMP_TIMEOUT = 0.5  # s; the longest hold on stale input the runtime allows (docs/runtime_controller.md)
+
 # Service name (~/<name>) -> the state it requests.
 REQUESTS: dict[str, Mode] = {"passive": Mode.PASSIVE, "stand": Mode.STAND_UP, "walk": Mode.WALK, "damp": Mode.DAMPING}
 
@@ -51,7 +59,8 @@ class ControllerConfig:
     autostart: bool = False  # stand up once the state has settled, then walk once the ramp is done
     autostart_settle: float = 1.0  # s of continuously fresh state before autostart stands up
     cmd_vel_timeout: float = 0.5  # s without /cmd_vel -> zero command
-    state_timeout: float = 0.05  # s without joint state (and, in walk, IMU / foot contacts) -> damping
+    state_timeout: float = 0.05  # s without joint state (and, in walk, IMU / foot contacts) -> hold last command
+    state_damp_timeout: float = 0.25  # s without that input -> damping (the hold's end)
     stand_duration: float = 2.0  # s, stand-up ramp from the measured pose to the default pose
     align_to_state: bool = True  # nudge the 50 Hz grid to run just after a joint state arrives (less latency)
     torch_threads: int = 1  # batch-1 inference is fastest on one thread and leaves the other cores alone
@@ -70,13 +79,18 @@ class ControllerConfig:
         out = []
         if not self.policy.strip():
             out.append("policy must name a bundle under policies/ or a directory")
-        for name in ("cmd_vel_timeout", "state_timeout", "stand_duration", "diagnostics_period", "autostart_settle"):
+        for name in ("cmd_vel_timeout", "state_timeout", "state_damp_timeout", "stand_duration", "diagnostics_period",
+                     "autostart_settle"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 out.append(f"{name} must be a positive number of seconds, got {value}")
         if self.state_timeout > 0.1:
-            # The runtime promises damping within 100 ms of the last joint state.
+            # The runtime promises to stop computing new targets within 100 ms of the last joint state.
             out.append(f"state_timeout must be <= 0.1 s, got {self.state_timeout}")
+        if not self.state_timeout < self.state_damp_timeout <= MAX_STATE_DAMP_TIMEOUT:
+            # A hold longer than half a second lets a trotting robot tip over on the legs it stood on.
+            out.append(f"state_damp_timeout must be > state_timeout ({self.state_timeout}) and "
+                       f"<= {MAX_STATE_DAMP_TIMEOUT} s, got {self.state_damp_timeout}")
         if self.inference_backend not in BACKENDS:
             out.append(f"inference_backend must be one of {', '.join(BACKENDS)}, got '{self.inference_backend}'")
         if self.torch_threads < 1:
@@ -186,12 +200,21 @@ class Reading:
 class Sensors:
     """The latest reading of each input; None until the first one arrives.
 
-    joints: (q, dq); imu: (quat_wxyz, gyro); feet: (foot_force,).
+    joints: (q, dq); imu: (quat_wxyz, gyro); feet: (foot_force,). `invalid`: why the latest state message was
+    refused and when it arrived; it is in force until a valid joint state arrives after it.
     """
 
     joints: Reading | None = None
     imu: Reading | None = None
     feet: Reading | None = None
+    invalid: tuple[str, float] | None = None
+
+    def implausible(self) -> str | None:
+        """Why the newest state message is unusable, or None when the newest one was valid."""
+        if self.invalid is None:
+            return None
+        reason, stamp = self.invalid
+        return reason if self.joints is None or stamp > self.joints.stamp else None
 
 
 def joint_state_to_robot_order(
@@ -243,10 +266,12 @@ def imu_reading(
 
 @dataclass(frozen=True)
 class Event:
-    """A state change and why; `unsafe` when the controller forced it (stale input, fall, bad output)."""
+    """A state change and why; `unsafe` when the controller forced damping (long gap, fall, bad state or output),
+    `warning` for a rung below that (holding the last command on stale input)."""
 
     text: str
     unsafe: bool
+    warning: bool = False
 
 
 @dataclass(frozen=True)
@@ -261,6 +286,7 @@ class StepResult:
     status_prob: np.ndarray | None = None
     latent: np.ndarray | None = None
     events: tuple[Event, ...] = ()  # state changes since the previous step, one log line each
+    held: bool = False  # the command is the last one repeated: the input is stale (the ladder's first rung)
 
 
 class Controller:
@@ -279,11 +305,18 @@ class Controller:
         self._pending_events: list[Event] = []
         self.last_unsafe_reason = ""  # why the controller last forced damping, for diagnostics
         self._last_q = spec.DEFAULT_JOINT_POS.copy()  # what passive/damping commands carry before any state
+        self._hold_since: float | None = None  # since when the command is held on stale input
+        self._held_command: JointTargets | None = None  # what a hold repeats in walk: the last walk command
+        self.holds = 0  # holds since start-up, for diagnostics
+        self.hold_reason = ""  # why the command is held now; "" when it is not
 
-    def set_timeouts(self, cmd_vel_timeout: float, state_timeout: float, stand_duration: float) -> None:
+    def set_timeouts(self, cmd_vel_timeout: float, state_timeout: float, stand_duration: float,
+                     state_damp_timeout: float | None = None) -> None:
         """Runtime parameter change (validated by the node's on-set callback)."""
         self.config.cmd_vel_timeout = cmd_vel_timeout
         self.config.state_timeout = state_timeout
+        if state_damp_timeout is not None:
+            self.config.state_damp_timeout = state_damp_timeout
         self.config.stand_duration = stand_duration
         self.commands.timeout = cmd_vel_timeout
 
@@ -303,6 +336,9 @@ class Controller:
         elif mode is Mode.WALK:
             # A new walk starts from a fresh history, zero last actions and the gait clock at 0.
             self.pipeline.reset()
+            # Until the first walk step, a hold keeps the pose the ramp reached.
+            self._held_command = JointTargets.hold(spec.DEFAULT_JOINT_POS, spec.STAND_KP, spec.STAND_KD)
+        self._hold_since, self.hold_reason = None, ""
         self._pending_events.append(Event(f"{previous.value} -> {mode.value}: {why}", unsafe))
         self.last_unsafe_reason = why if unsafe else ""
 
@@ -359,11 +395,9 @@ class Controller:
             self._last_q = sensors.joints.value[0]
 
         if self.mode in (Mode.STAND_UP, Mode.WALK):
-            stale = self._stale_inputs(sensors, now, self.mode)
-            if stale:
-                self._autostart_pending = False  # never re-stand on its own after losing state
-                self._enter(Mode.DAMPING, now, sensors, f"stale input ({'; '.join(stale)}); call ~/stand to recover",
-                            unsafe=True)
+            held = self._ladder(sensors, now)
+            if held is not None:
+                return held
 
         if self._autostart_pending:
             # Wait for a steady stream, not the first message: right after start-up the graph is still
@@ -386,9 +420,64 @@ class Controller:
                 return result
         return self._result(self._fixed_command(now), sensors)
 
+    def _force_damping(self, now: float, sensors: Sensors, why: str) -> None:
+        if self._autostart_pending:
+            # Never re-stand on its own after a forced damping: the robot sank, and the operator must look first.
+            self._autostart_pending = False
+            why += " (autostart stopped: call ~/stand, then ~/walk once it stands, to go on)"
+        else:
+            why += "; call ~/stand to recover"
+        self._enter(Mode.DAMPING, now, sensors, why, unsafe=True)
+
+    def _ladder(self, sensors: Sensors, now: float) -> StepResult | None:
+        """The safety rungs of stand_up and walk, before anything else: a held command while the input is
+        stale, damping on a long gap or an implausible state; None when the step goes on normally."""
+        problem = sensors.implausible()
+        if problem is not None:
+            self._force_damping(now, sensors, f"implausible state ({problem})")
+            return None
+        stale = self._stale_inputs(sensors, now, self.mode)
+        if not stale:
+            if self._hold_since is not None:
+                gap = now - self._hold_since
+                if self.mode is Mode.STAND_UP:
+                    self._mode_since += gap  # the ramp goes on from where it paused
+                self._pending_events.append(Event(
+                    f"{self.mode.value}: input fresh again after a {gap * 1e3:.0f} ms hold; resuming", unsafe=False,
+                    warning=True))
+                self._hold_since, self.hold_reason = None, ""
+            return None
+        gap = self._input_gap(sensors, now)
+        if gap > self.config.state_damp_timeout:
+            self._force_damping(now, sensors, f"stale input ({'; '.join(stale)}; "
+                                f"> state_damp_timeout {self.config.state_damp_timeout * 1e3:.0f} ms)")
+            return None
+        if self._hold_since is None:
+            self._hold_since = now
+            self.holds += 1
+            self.hold_reason = "; ".join(stale)
+            self._pending_events.append(Event(
+                f"{self.mode.value}: stale input ({self.hold_reason}; > state_timeout "
+                f"{self.config.state_timeout * 1e3:.0f} ms): holding the last command, damping after "
+                f"{self.config.state_damp_timeout * 1e3:.0f} ms", unsafe=False, warning=True))
+        return self._result(self._held(), sensors, held=True)
+
+    def _input_gap(self, sensors: Sensors, now: float) -> float:
+        """Age of the oldest input the current mode needs; infinite when one never arrived."""
+        needed = [sensors.joints] + ([sensors.imu, sensors.feet] if self.mode is Mode.WALK else [])
+        return max(math.inf if r is None else r.age(now) for r in needed)
+
+    def _held(self) -> JointTargets:
+        if self.mode is Mode.STAND_UP:
+            return self._ramp_command(self._hold_since)
+        return self._held_command
+
+    def _ramp_command(self, now: float) -> JointTargets:
+        return JointTargets.hold(self._ramp.target(now - self._mode_since), spec.STAND_KP, spec.STAND_KD)
+
     def _fixed_command(self, now: float) -> JointTargets:
         if self.mode is Mode.STAND_UP:
-            return JointTargets.hold(self._ramp.target(now - self._mode_since), spec.STAND_KP, spec.STAND_KD)
+            return self._ramp_command(now)
         if self.mode is Mode.DAMPING:
             return JointTargets.damping(self._last_q)
         return JointTargets.passive(self._last_q)
@@ -406,8 +495,8 @@ class Controller:
         gravity = projected_gravity(quat[None])[0]
         tilt = math.acos(min(1.0, max(-1.0, -float(gravity[2]))))
         if tilt > spec.FALL_TILT:
-            self._enter(Mode.DAMPING, now, sensors, f"trunk tilted {math.degrees(tilt):.0f} deg "
-                        f"(> {math.degrees(spec.FALL_TILT):.0f}): fallen; call ~/stand to recover", unsafe=True)
+            self._force_damping(now, sensors, f"trunk tilted {math.degrees(tilt):.0f} deg "
+                                f"(> {math.degrees(spec.FALL_TILT):.0f}): fallen")
             return None
         command = self.commands.current(now)
         t0 = time.perf_counter()
@@ -415,13 +504,13 @@ class Controller:
         out = self.actor.act(obs[0], self.pipeline.history[0])
         inference = time.perf_counter() - t0
         if not np.all(np.isfinite(out.action)):
-            self._enter(Mode.DAMPING, now, sensors, "policy produced a non-finite action; call ~/stand to recover",
-                        unsafe=True)
+            self._force_damping(now, sensors, "policy produced a non-finite action")
             return None
         self.pipeline.record_action(out.action[None])
         targets = JointTargets(
             q=action_to_target(out.action), dq=np.zeros(spec.NUM_JOINTS), kp=self.actor.kp.copy(),
             kd=self.actor.kd.copy(), tau=np.zeros(spec.NUM_JOINTS),
         )
+        self._held_command = targets
         return self._result(targets, sensors, inference_time=inference, action=out.action,
                             status_prob=out.status_prob, latent=out.latent)

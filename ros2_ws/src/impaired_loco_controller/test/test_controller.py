@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from impaired_loco import robot_spec as spec
 from impaired_loco.observation import action_to_target
@@ -270,18 +273,40 @@ def test_entering_walk_resets_the_observation_history():
     np.testing.assert_array_equal(history, np.broadcast_to(obs, history.shape))  # a fresh history
 
 
-def test_stale_joint_state_damps_and_stays_damped():
+# --- the ladder: hold on a short gap, damp on a long one or a real fault ------------------------------------
+def test_short_state_gap_in_walk_holds_the_last_command_and_says_so():
+    ctl = make()
+    t = walking(ctl)
+    walked = ctl.step(sensors(t), t)
+    last_state = t
+    t = last_state + 0.06  # 60 ms without joint state: past state_timeout, inside state_damp_timeout
+    result = ctl.step(sensors(last_state), t)
+    assert result.mode is Mode.WALK and result.held
+    assert result.command is walked.command
+    assert len(result.events) == 1 and result.events[0].warning and not result.events[0].unsafe
+    assert "joint state 60 ms old" in result.events[0].text and "holding the last command" in result.events[0].text
+    calls = len(ctl.actor.calls)
+    result = ctl.step(sensors(last_state), t + DT)
+    assert result.held and not result.events  # one line per hold, not one per step
+    assert len(ctl.actor.calls) == calls  # no policy step on a stale state
+    result = ctl.step(sensors(t + 2 * DT), t + 2 * DT)
+    assert result.mode is Mode.WALK and not result.held
+    assert "fresh again" in result.events[0].text and ctl.holds == 1 and ctl.hold_reason == ""
+
+
+def test_long_state_gap_damps_and_stays_damped():
     ctl = make(autostart=True)
     t = walking(ctl)
     last_state = t
+    ctl.step(sensors(last_state), t)
+    t = last_state + 0.1
+    assert ctl.step(sensors(last_state), t).held
+    t = last_state + ctl.config.state_damp_timeout + 0.01
     result = ctl.step(sensors(last_state), t)
-    assert result.mode is Mode.WALK
-    t = last_state + 0.06  # 60 ms without joint state
-    result = ctl.step(sensors(last_state), t)
-    assert result.mode is Mode.DAMPING
+    assert result.mode is Mode.DAMPING and not result.held
     np.testing.assert_array_equal(result.command.kp, 0.0)
     np.testing.assert_array_equal(result.command.kd, spec.DAMPING_KD)
-    assert len(result.events) == 1 and result.events[0].unsafe and "joint state 60 ms old" in result.events[0].text
+    assert len(result.events) == 1 and result.events[0].unsafe and "state_damp_timeout 250 ms" in result.events[0].text
     # Fresh state again: still damped, no re-stand on its own (autostart is spent), no second log line.
     for _ in range(200):
         t += DT
@@ -290,25 +315,93 @@ def test_stale_joint_state_damps_and_stays_damped():
     assert ctl.request("stand", sensors(t), t)[0]
 
 
+def test_forced_damping_during_autostart_says_what_the_operator_must_do():
+    ctl = make(autostart=True, stand_duration=0.5, autostart_settle=0.1)
+    t = 0.0
+    while ctl.step(sensors(t), t).mode is Mode.PASSIVE:
+        t += DT
+    result = ctl.step(sensors(t), t + 0.3)
+    assert result.mode is Mode.DAMPING
+    assert "autostart stopped: call ~/stand, then ~/walk" in result.events[0].text
+
+
 def test_state_just_inside_the_timeout_keeps_walking():
     ctl = make()
     t = walking(ctl)
-    assert ctl.step(sensors(t), t + 0.049).mode is Mode.WALK
+    result = ctl.step(sensors(t), t + 0.049)
+    assert result.mode is Mode.WALK and not result.held
 
 
-def test_stale_imu_or_feet_damps_in_walk():
+def test_stale_imu_or_feet_holds_then_damps_in_walk():
     for field in ("imu_t", "feet_t"):
         ctl = make()
         t = walking(ctl)
-        result = ctl.step(sensors(t, **{field: t - 0.2}), t)
-        assert result.mode is Mode.DAMPING, field
+        assert ctl.step(sensors(t, **{field: t - 0.1}), t).held, field
+        assert ctl.step(sensors(t, **{field: t - 0.3}), t).mode is Mode.DAMPING, field
 
 
 def test_stand_up_ignores_imu_but_not_joint_state():
     ctl = make()
     ctl.request("stand", sensors(0.0), 0.0)
-    assert ctl.step(Sensors(joints=sensors(0.5).joints), 0.5).mode is Mode.STAND_UP
-    assert ctl.step(Sensors(joints=sensors(0.5).joints), 0.6).mode is Mode.DAMPING
+    assert not ctl.step(Sensors(joints=sensors(0.5).joints), 0.5).held
+    assert ctl.step(Sensors(joints=sensors(0.5).joints), 0.6).held
+    assert ctl.step(Sensors(joints=sensors(0.5).joints), 0.8).mode is Mode.DAMPING
+
+
+def test_a_hold_pauses_the_stand_up_ramp_and_it_resumes_where_it_stopped():
+    ctl = make(stand_duration=1.0)
+    ctl.request("stand", sensors(0.0), 0.0)
+    ctl.step(sensors(0.4), 0.4)
+    held = ctl.step(sensors(0.4), 0.5)  # 100 ms gap: hold at the ramp's point at 0.5 s
+    assert held.held
+    np.testing.assert_allclose(held.command.q, ctl._ramp.target(0.5))
+    np.testing.assert_allclose(ctl.step(sensors(0.4), 0.6).command.q, held.command.q)  # frozen while held
+    resumed = ctl.step(sensors(0.65), 0.65)  # fresh after a 150 ms hold: the ramp goes on from 0.5 s
+    assert not resumed.held
+    np.testing.assert_allclose(resumed.command.q, held.command.q)
+    assert not ctl.standing(1.1) and ctl.standing(1.16)  # the ramp ends 150 ms later than planned
+
+
+def test_implausible_state_damps_at_once():
+    ctl = make()
+    t = walking(ctl)
+    ctl.step(sensors(t), t)
+    bad = dataclasses.replace(sensors(t), invalid=("joint state has a non-finite position", t + 0.001))
+    result = ctl.step(bad, t + DT)
+    assert result.mode is Mode.DAMPING and "implausible state" in result.events[0].text
+    # A valid state after the invalid one does not count as invalid any more.
+    ok = dataclasses.replace(sensors(t + 0.002), invalid=("old", t + 0.001))
+    assert ok.implausible() is None
+
+
+@settings(max_examples=200, deadline=None)
+@given(gaps=st.lists(st.floats(min_value=0.0, max_value=0.4), min_size=1, max_size=30))
+def test_every_state_gap_gives_walk_hold_or_damping_by_its_length(gaps):
+    """The ladder for any sequence of gaps: fresh -> walk, past state_timeout -> the last walk command held,
+    past state_damp_timeout -> damping; never a stiff command after that without a request."""
+    ctl = make()
+    t = walking(ctl)
+    last_walk = ctl.step(sensors(t), t).command
+    damped = False
+    for gap in gaps:
+        received = t
+        t += gap
+        gap = t - received  # the age the controller sees, rounding included
+        result = ctl.step(sensors(received), t)
+        if damped or gap > ctl.config.state_damp_timeout:
+            damped = True
+            assert result.mode is Mode.DAMPING
+            np.testing.assert_array_equal(result.command.kp, 0.0)
+        elif gap > ctl.config.state_timeout:
+            assert result.held and result.command is last_walk
+        else:
+            assert result.mode is Mode.WALK and not result.held
+            last_walk = result.command
+
+
+def test_damp_timeout_must_lie_above_the_hold_timeout():
+    assert any("state_damp_timeout" in p for p in ControllerConfig(state_damp_timeout=0.04).problems())
+    assert any("state_damp_timeout" in p for p in ControllerConfig(state_damp_timeout=0.6).problems())
 
 
 def test_fall_damps():
