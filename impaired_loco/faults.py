@@ -227,3 +227,32 @@ def apply_faults(
     tau_out = np.where(zero | locked, 0.0, tau)
     torque_limit = np.where(locked, spec.LOCK_TORQUE_LIMIT, spec.TORQUE_LIMIT)
     return q_out, dq_out, kp_out, kd_out, tau_out, torque_limit
+
+
+def fault_expiry(duration: np.ndarray, elapsed: np.ndarray, now: float) -> np.ndarray:
+    """When each fault of a FaultState ends, on the receiver's clock: `now` + what is left of its duration.
+
+    A bridge expires timed faults itself with this, so a fault stops when its duration is up even if the fault
+    manager that set it has died. `duration` (s, 0 = until cleared) and `elapsed` (s since the fault's onset, on
+    the publisher's clock) are the message's, per joint; inf where the fault has no end.
+
+    Raises:
+        ValueError: when the arrays do not have one entry per joint or hold a non-finite or negative duration.
+    """
+    duration, elapsed = np.asarray(duration, dtype=np.float64), np.asarray(elapsed, dtype=np.float64)
+    if duration.shape != (spec.NUM_JOINTS,) or elapsed.shape != (spec.NUM_JOINTS,):
+        raise ValueError(f"fault durations and onsets must have {spec.NUM_JOINTS} entries")
+    if not (np.all(np.isfinite(duration)) and np.all(duration >= 0.0)):
+        raise ValueError(f"fault durations must be finite and >= 0 (0 = until cleared), got {duration.tolist()}")
+    if not np.all(np.isfinite(elapsed)):
+        raise ValueError("fault onsets must be finite times")
+    return np.where(duration > 0.0, now + duration - elapsed, math.inf)
+
+
+def faults_in_force(
+    mode: np.ndarray, lock_position: np.ndarray, expiry: np.ndarray, now: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """(mode, lock_position) with every fault whose `expiry` (fault_expiry) has passed by `now` cleared."""
+    over = np.asarray(expiry) <= now
+    mode = np.where(over, FaultMode.NORMAL, mode).astype(np.uint8)
+    return mode, np.where(over, np.nan, lock_position)

@@ -29,7 +29,7 @@ import numpy as np
 from impaired_loco import model as go1
 from impaired_loco import robot_spec as spec
 from impaired_loco.command import JointTargets
-from impaired_loco.faults import FaultMode, apply_faults, validate_fault_arrays
+from impaired_loco.faults import FaultMode, apply_faults, describe_faults, faults_in_force, validate_fault_arrays
 
 INITIAL_POSES: tuple[str, ...] = ("standing", "lying")
 # Ground-truth sensors of the model used for odometry; the rest (gyro, accelerometer, touch) are what the robot has.
@@ -103,6 +103,7 @@ class Go1Simulator:
         self._command_time = -math.inf
         self._fault_mode = np.zeros(spec.NUM_JOINTS, dtype=np.uint8)
         self._fault_lock = np.full(spec.NUM_JOINTS, np.nan)
+        self._fault_expiry = np.full(spec.NUM_JOINTS, math.inf)  # sim time each fault ends; inf = until cleared
         self.damping = True
         self._passive_damping = self.model.dof_damping[self.ids.qvel_joints].copy()
         self._set_effective(JointTargets.damping())
@@ -152,16 +153,31 @@ class Go1Simulator:
                 self._set_effective(targets)
         return None
 
-    def set_faults(self, mode: np.ndarray, lock_position: np.ndarray) -> str | None:
-        """Take the faults in force (FaultState arrays). None when taken; else why they were refused (kept old)."""
+    def set_faults(self, mode: np.ndarray, lock_position: np.ndarray, expiry: np.ndarray | None = None) -> str | None:
+        """Take the faults in force (FaultState arrays) and when each ends in sim time (faults.fault_expiry;
+        None = until cleared). A fault whose end has passed is not taken. None when taken; else why they were
+        refused (kept old)."""
         problem = validate_fault_arrays(mode, lock_position)
         if problem is not None:
             return problem
+        expiry = np.full(spec.NUM_JOINTS, math.inf) if expiry is None else np.asarray(expiry, dtype=np.float64)
         with self._lock:
-            self._fault_mode = np.asarray(mode, dtype=np.uint8).copy()
-            self._fault_lock = np.asarray(lock_position, dtype=np.float64).copy()
+            self._fault_mode, self._fault_lock = faults_in_force(mode, lock_position, expiry, self.time)
+            self._fault_expiry = expiry.copy()
             self._set_effective(self._targets())
         return None
+
+    def _expire_faults(self) -> str | None:
+        """Clear the timed faults whose end has come (the lock is held); a message when one ended."""
+        over = (self._fault_mode != FaultMode.NORMAL) & (self._fault_expiry <= self.time)
+        if not over.any():
+            return None
+        self._fault_mode, self._fault_lock = faults_in_force(self._fault_mode, self._fault_lock, self._fault_expiry,
+                                                              self.time)
+        self._set_effective(self._targets())
+        ended = ", ".join(spec.JOINT_SHORT_NAMES[i] for i in np.flatnonzero(over))
+        return (f"fault duration over at t = {self.time:.3f} s: cleared {ended} (the bridge's own expiry); "
+                f"faults in force: {describe_faults(self._fault_mode, self._fault_lock)}")
 
     @property
     def faults(self) -> tuple[np.ndarray, np.ndarray]:
@@ -180,6 +196,7 @@ class Go1Simulator:
         """Advance one physics step; returns the state after it and, on a damping transition, a message."""
         event = None
         with self._lock:
+            expired = self._expire_faults()
             stale = self._command is None or self.command_age() > self.command_timeout
             if stale != self.damping:
                 self.damping = stale
@@ -212,6 +229,8 @@ class Go1Simulator:
                     f"physics diverged at t = {self.time:.3f} s ('{self.model_variant}' model): robot reset to "
                     "its initial pose, damping until the next command"
                 )
+            if expired is not None:
+                event = expired if event is None else f"{event}; {expired}"
             return self.state(), event
 
     def state(self) -> SimState:
