@@ -11,6 +11,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/FootContacts.msg"
   "msg/JointCommand.msg"
   "msg/JointStatusEstimate.msg"
+  "msg/LowState.msg"
   "srv/InjectFault.srv"
   DEPENDENCIES builtin_interfaces std_msgs
 )

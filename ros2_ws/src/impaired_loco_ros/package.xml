@@ -3,11 +3,14 @@
 <package format="3">
   <name>impaired_loco_ros</name>
   <version>0.1.0</version>
-  <description>What every node of the stack shares on the rclpy side: the QoS profiles of docs/INTERFACES.md and one main() lifecycle (init, spin, clean shutdown, startup errors without a traceback).</description>
+  <description>What every node of the stack shares on the rclpy side: the QoS profiles of docs/INTERFACES.md, the robot-state topics every bridge publishes and one main() lifecycle (init, spin, clean shutdown, startup errors without a traceback).</description>
   <maintainer email="maintainers@impaired-loco.example.org">impaired_loco maintainers</maintainer>
   <license>BSD-3-Clause</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>impaired_loco_interfaces</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -4,7 +4,8 @@ Thin ROS wiring: the 500 Hz loop (go1_hw_bridge.loop) runs on its own thread and
 each send; ROS callbacks only hand commands, faults and requests to the supervisor.
 
 Subscribes /joint_commands (JointCommand, sensor QoS), /faults (FaultState, transient local).
-Publishes /joint_states, /imu/data, /foot_contacts (each state received), /diagnostics (1 Hz).
+Publishes /low_state (the controller's input), /joint_states, /imu/data, /foot_contacts (each state received,
+through impaired_loco_ros.state_topics, as the sim bridge), /diagnostics (1 Hz).
 Services (std_srvs/Trigger): /estop, /estop_reset; ~/stand_up, ~/lie_down, ~/damp, ~/enable_commands;
 transport can only: ~/enter_motor_mode, ~/exit_motor_mode, ~/set_zero (in damping only).
 """
@@ -18,13 +19,13 @@ from collections import Counter
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from impaired_loco_interfaces.msg import FaultState, FootContacts, JointCommand
+from impaired_loco_interfaces.msg import FaultState, JointCommand
 from impaired_loco_ros.node_main import run_node
 from impaired_loco_ros.qos import FAULTS_QOS, RELIABLE_QOS, SENSOR_QOS
+from impaired_loco_ros.state_topics import StateTopics
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from sensor_msgs.msg import Imu, JointState
 from std_srvs.srv import Trigger
 
 from impaired_loco import robot_spec as spec
@@ -43,7 +44,9 @@ DIAGNOSTICS_PERIOD = 1.0  # s
 ERROR_LOG_PERIOD = 5.0  # s between repeated loop-error log lines
 JITTER_TARGET = 0.0005  # s, period jitter p99 above which /diagnostics warns
 BUS_LOAD_WARN = 0.8  # fraction of a CAN bus's bandwidth
-IMU_FRAME = "imu"
+# The standard state topics at every state received, as before /low_state: a robot's tools (and the hardware
+# tests) expect them at the loop's rate; the controller takes /low_state.
+STATE_TOPICS_RATE = 0.0
 GIL_SWITCH_INTERVAL = 0.0001  # s
 LOOP_STOP_TIMEOUT = 5.0  # s for the loop thread to send its shutdown damping and end (~20 ms when not loaded)
 # Counters that grow in normal operation (an express cycle often runs before the robot's reply is in).
@@ -70,9 +73,7 @@ class HwBridgeNode(Node):
         self.supervisor = Supervisor(self.config.supervisor, SafetyLayer(self.config.safety),
                                      cycle_period=1.0 / self.config.loop.rate_hz)
 
-        self._joint_pub = self.create_publisher(JointState, "/joint_states", SENSOR_QOS)
-        self._imu_pub = self.create_publisher(Imu, "/imu/data", SENSOR_QOS)
-        self._feet_pub = self.create_publisher(FootContacts, "/foot_contacts", SENSOR_QOS)
+        self._state_topics = StateTopics(self, STATE_TOPICS_RATE)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE_QOS)
         self.create_subscription(JointCommand, "/joint_commands", self._on_command, SENSOR_QOS)
         self.create_subscription(FaultState, "/faults", self._on_faults, FAULTS_QOS)
@@ -85,7 +86,6 @@ class HwBridgeNode(Node):
             for name in SPECIAL_REQUESTS:
                 self.create_service(Trigger, f"~/{name}", self._motor_service(name))
             self._warn_bus_load(self.config.loop)
-        self._init_messages()
 
         self._last_counts: Counter[str] = Counter()
         self._last_error_log = -math.inf
@@ -162,14 +162,6 @@ class HwBridgeNode(Node):
             self.get_logger().warning(f"{name} refused: {response.message}")
 
     # --- outputs (loop thread) ------------------------------------------------------------------------------
-    def _init_messages(self) -> None:
-        # Reused at 500 Hz from the loop thread only; publish() serializes them at once.
-        self._joint_msg = JointState()
-        self._joint_msg.name = list(spec.JOINT_NAMES)
-        self._imu_msg = Imu()
-        self._imu_msg.header.frame_id = IMU_FRAME
-        self._feet_msg = FootContacts()
-
     def _publish_state(self, state: RobotState) -> None:
         try:
             self._publish(state)
@@ -179,25 +171,9 @@ class HwBridgeNode(Node):
             # Ctrl-C shut the context down under the running loop; close() is about to stop it.
 
     def _publish(self, state: RobotState) -> None:
-        stamp = self.get_clock().now().to_msg()
-        j = self._joint_msg
-        j.header.stamp = stamp
-        j.position, j.velocity, j.effort = state.q.tolist(), state.dq.tolist(), state.tau_est.tolist()
-        self._joint_pub.publish(j)
-        if state.quaternion is not None:
-            imu = self._imu_msg
-            imu.header.stamp = stamp
-            o, av, la = imu.orientation, imu.angular_velocity, imu.linear_acceleration
-            o.w, o.x, o.y, o.z = state.quaternion.tolist()
-            av.x, av.y, av.z = state.gyro.tolist()
-            la.x, la.y, la.z = state.acc.tolist()
-            self._imu_pub.publish(imu)
-        if state.foot_force is not None:
-            feet = self._feet_msg
-            feet.header.stamp = stamp
-            feet.force = state.foot_force
-            feet.contact = (state.foot_force > spec.FOOT_CONTACT_FORCE).tolist()
-            self._feet_pub.publish(feet)
+        now = self.get_clock().now()
+        self._state_topics.publish(now.to_msg(), now.nanoseconds * 1e-9, state.q, state.dq, state.tau_est,
+                                   state.quaternion, state.gyro, state.acc, state.foot_force)
 
     def _on_loop_error(self, text: str) -> None:
         now = time.monotonic()

@@ -30,3 +30,6 @@ sim_bridge:
     initial_pose: standing
     # Sim seconds per wall second (ignored in lock-step).
     realtime_factor: 1.0
+    # Hz of /joint_states, /imu/data and /foot_contacts, the state for tools (recorder, rviz); 0 = every
+    # physics step. /low_state, the controller's input, goes out at every step whatever this says.
+    state_topics_rate: 50.0

@@ -31,6 +31,7 @@ class SimBridgeConfig:
     publish_odom: bool = True  # ground-truth /odom (sim only)
     initial_pose: str = "standing"  # "standing" = home keyframe; "lying" = trunk low, LYING_JOINT_POS
     realtime_factor: float = 1.0  # sim seconds per wall second (ignored in lock-step)
+    state_topics_rate: float = 50.0  # Hz of the standard state topics for tools; 0 = every step
 
     # The one parameter a running bridge takes a new value of; the others need a restart.
     RUNTIME: ClassVar[tuple[str, ...]] = ("command_timeout",)
@@ -46,6 +47,8 @@ class SimBridgeConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 out.append(f"{name} must be a positive number, got {value}")
+        if not (math.isfinite(self.state_topics_rate) and self.state_topics_rate >= 0.0):
+            out.append(f"state_topics_rate must be >= 0 Hz (0 = every physics step), got {self.state_topics_rate}")
         for name in ("min_solver_iterations", "video_every_n_steps", "video_width", "video_height"):
             if getattr(self, name) < 1:
                 out.append(f"{name} must be >= 1, got {getattr(self, name)}")

@@ -4,8 +4,8 @@ Thin ROS wiring around go1_sim_bridge.simulator: the physics runs on its own thr
 the robot's state after every physics step; ROS callbacks only hand commands and faults to the simulator.
 
 Subscribes /joint_commands (JointCommand), /faults (FaultState, transient local).
-Publishes at every physics step /joint_states, /imu/data, /foot_contacts, /odom (ground truth, `publish_odom`),
-/clock (when use_sim_time); /diagnostics at 1 Hz.
+Publishes at every physics step /low_state (the controller's input), /odom (ground truth, `publish_odom`), /clock
+(when use_sim_time); /joint_states, /imu/data, /foot_contacts at `state_topics_rate`; /diagnostics at 1 Hz.
 """
 
 from __future__ import annotations
@@ -26,20 +26,20 @@ import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
 from builtin_interfaces.msg import Time  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402
-from impaired_loco_interfaces.msg import FaultState, FootContacts, JointCommand  # noqa: E402
+from impaired_loco_interfaces.msg import FaultState, JointCommand  # noqa: E402
 from impaired_loco_ros.node_main import StartupError, run_node  # noqa: E402
 from impaired_loco_ros.qos import CLOCK_QOS, FAULTS_QOS, RELIABLE_QOS, SENSOR_QOS  # noqa: E402
+from impaired_loco_ros.state_topics import StateTopics  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from rcl_interfaces.msg import SetParametersResult  # noqa: E402
 from rclpy.clock import Clock, ClockType  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rosgraph_msgs.msg import Clock as ClockMsg  # noqa: E402
-from sensor_msgs.msg import Imu, JointState  # noqa: E402
 
 from impaired_loco import robot_spec as spec  # noqa: E402
 from impaired_loco.command import JointTargets  # noqa: E402
-from impaired_loco.faults import describe_faults  # noqa: E402
+from impaired_loco.faults import describe_faults, fault_expiry  # noqa: E402
 
 from go1_sim_bridge.settings import SimBridgeConfig  # noqa: E402
 from go1_sim_bridge.simulator import Go1Simulator, PhysicsLoop, RtfMeter, SimState  # noqa: E402
@@ -50,7 +50,7 @@ DIAGNOSTICS_PERIOD = 1.0  # s (wall clock: diagnostics keep coming while a lock-
 RTF_LOG_PERIOD = 10.0  # s between real-time-factor log lines
 RTF_WARN_FRACTION = 0.9  # WARN on /diagnostics when the sim runs below this fraction of the target pace
 VIEWER_SYNC_STEPS = 4  # sync the viewer every 4 physics steps (62.5 Hz)
-ODOM_FRAME, BASE_FRAME, IMU_FRAME = "odom", "base_link", "imu"
+ODOM_FRAME, BASE_FRAME = "odom", "base_link"
 
 
 
@@ -79,9 +79,7 @@ class SimBridgeNode(Node):
         )
         mujoco.set_mju_user_warning(lambda text: self.get_logger().warning(f"MuJoCo: {text.strip()}"))
 
-        self._joint_pub = self.create_publisher(JointState, "/joint_states", SENSOR_QOS)
-        self._imu_pub = self.create_publisher(Imu, "/imu/data", SENSOR_QOS)
-        self._feet_pub = self.create_publisher(FootContacts, "/foot_contacts", SENSOR_QOS)
+        self._state_topics = StateTopics(self, self.config.state_topics_rate)
         self._odom_pub = self.create_publisher(Odometry, "/odom", SENSOR_QOS) if self.config.publish_odom else None
         self._clock_pub = self.create_publisher(ClockMsg, "/clock", CLOCK_QOS) if self.sim_time else None
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE_QOS)
@@ -147,17 +145,25 @@ class SimBridgeNode(Node):
     def _on_faults(self, msg: FaultState) -> None:
         mode, lock = np.array(msg.mode, dtype=np.uint8), np.array(msg.lock_position, dtype=np.float64)
         before = describe_faults(*self.sim.faults)
-        problem = self.sim.set_faults(mode, lock)
+        # The bridge ends timed faults itself, from onset + duration: a fault stops on time even when the
+        # fault manager that set it has died. Onset is on the fault manager's clock, this node's clock too.
+        elapsed = self.get_clock().now().nanoseconds * 1e-9 - np.array([t.sec + t.nanosec * 1e-9 for t in msg.onset])
+        try:
+            expiry = fault_expiry(np.array(msg.duration), np.where(mode != 0, elapsed, 0.0), self.sim.time)
+            problem = self.sim.set_faults(mode, lock, expiry)
+        except ValueError as err:
+            problem = str(err)
         if problem is not None:
             self.get_logger().error(f"refused /faults: {problem}; keeping {before}", throttle_duration_sec=1.0)
             return
-        now = describe_faults(mode, lock)
+        now = describe_faults(*self.sim.faults)
         if now != before:  # /faults also repeats at 2 Hz: log changes only
-            self.get_logger().info(f"faults in force: {now}")
+            # A restarted fault manager starts with none: its clear is taken (it is the authority) and said.
+            self.get_logger().info(f"faults in force: {now} (were: {before}; set by /faults)")
 
     def _on_event(self, message: str) -> None:
         # One call site per severity: rclpy refuses to log from one site at two severities.
-        if "following commands" in message:
+        if "following commands" in message or "fault duration over" in message:
             self.get_logger().info(message)
         else:
             self.get_logger().warning(message)
@@ -169,11 +175,6 @@ class SimBridgeNode(Node):
     # --- outputs ------------------------------------------------------------------------------------------
     def _init_messages(self) -> None:
         # Messages are reused at 250 Hz; publish() serializes them at once.
-        self._joint_msg = JointState()
-        self._joint_msg.name = list(spec.JOINT_NAMES)
-        self._imu_msg = Imu()
-        self._imu_msg.header.frame_id = IMU_FRAME
-        self._feet_msg = FootContacts()
         self._odom_msg = Odometry()
         self._odom_msg.header.frame_id = ODOM_FRAME
         self._odom_msg.child_frame_id = BASE_FRAME
@@ -185,26 +186,9 @@ class SimBridgeNode(Node):
             if self._clock_pub is not None:
                 self._clock_msg.clock = stamp
                 self._clock_pub.publish(self._clock_msg)
-            j = self._joint_msg
-            j.header.stamp = stamp
-            j.position, j.velocity, j.effort = state.q.tolist(), state.dq.tolist(), state.tau.tolist()
-            self._joint_pub.publish(j)
-
-            imu = self._imu_msg
-            imu.header.stamp = stamp
+            self._state_topics.publish(stamp, stamp.sec + stamp.nanosec * 1e-9, state.q, state.dq, state.tau,
+                                       state.quat_wxyz, state.gyro, state.acc, state.foot_force)
             w, x, y, z = state.quat_wxyz
-            imu.orientation.w, imu.orientation.x, imu.orientation.y, imu.orientation.z = w, x, y, z
-            av, la = imu.angular_velocity, imu.linear_acceleration
-            av.x, av.y, av.z = state.gyro
-            la.x, la.y, la.z = state.acc
-            self._imu_pub.publish(imu)
-
-            feet = self._feet_msg
-            feet.header.stamp = stamp
-            feet.force = state.foot_force
-            feet.contact = state.contact.tolist()
-            self._feet_pub.publish(feet)
-
             if self._odom_pub is not None:
                 odom = self._odom_msg
                 odom.header.stamp = stamp

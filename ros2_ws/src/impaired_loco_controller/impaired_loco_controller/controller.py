@@ -21,6 +21,7 @@ pauses) and say so; it resumes where it was once the input is fresh, and damps o
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import math
 import time
@@ -217,34 +218,6 @@ class Sensors:
         return reason if self.joints is None or stamp > self.joints.stamp else None
 
 
-def joint_state_to_robot_order(
-    names: list[str], position: np.ndarray, velocity: np.ndarray, index_cache: dict[tuple[str, ...], np.ndarray]
-) -> tuple[np.ndarray, np.ndarray]:
-    """Reorder a JointState into robot order; the message may list the joints in any order.
-
-    Raises:
-        ValueError: when a joint is missing, the arrays are short, or a value is not finite.
-    """
-    key = tuple(names)
-    order = index_cache.get(key)
-    if order is None:
-        lookup = {n: i for i, n in enumerate(names)}
-        missing = [n for n in spec.JOINT_NAMES if n not in lookup]
-        if missing:
-            raise ValueError(f"joint state lacks {', '.join(missing)}")
-        order = np.array([lookup[n] for n in spec.JOINT_NAMES])
-        index_cache[key] = order
-    position, velocity = np.asarray(position, dtype=np.float64), np.asarray(velocity, dtype=np.float64)
-    if len(position) != len(names) or len(velocity) != len(names):
-        raise ValueError(
-            f"joint state has {len(names)} names but {len(position)} positions and {len(velocity)} velocities"
-        )
-    q, dq = position[order], velocity[order]
-    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
-        raise ValueError("joint state has a non-finite position or velocity")
-    return q, dq
-
-
 def imu_reading(
     quat_xyzw: tuple[float, float, float, float], gyro: tuple[float, float, float]
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -262,6 +235,44 @@ def imu_reading(
     if norm < 0.5:
         raise ValueError(f"IMU orientation is not a unit quaternion (norm {norm:.3f})")
     return quat / norm, gyro_arr
+
+
+def low_state_sensors(
+    previous: Sensors,
+    stamp: float,
+    position: np.ndarray,
+    velocity: np.ndarray,
+    imu_valid: bool,
+    orientation_xyzw: np.ndarray,
+    gyro: np.ndarray,
+    feet_valid: bool,
+    foot_force: np.ndarray,
+) -> Sensors:
+    """The sensors after one LowState (robot order, received at `stamp`): every reading it carries replaced.
+
+    An implausible message (wrong sizes, a non-finite value, a degenerate quaternion, a negative or non-finite
+    force) changes no reading and is recorded in `invalid`, so the controller damps rather than use it. A
+    reading the bridge does not have (imu_valid / feet_valid false) keeps its previous value, which then ages.
+    """
+    q, dq = np.asarray(position, dtype=np.float64), np.asarray(velocity, dtype=np.float64)
+    try:
+        if q.shape != (spec.NUM_JOINTS,) or dq.shape != (spec.NUM_JOINTS,):
+            raise ValueError(f"low state has {q.shape} positions and {dq.shape} velocities, not {spec.NUM_JOINTS}")
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
+            raise ValueError("joint state has a non-finite position or velocity")
+        imu = previous.imu
+        if imu_valid:
+            x, y, z, w = (float(v) for v in orientation_xyzw)
+            imu = Reading(imu_reading((x, y, z, w), tuple(float(v) for v in gyro)), stamp)
+        feet = previous.feet
+        if feet_valid:
+            force = np.asarray(foot_force, dtype=np.float64)
+            if force.shape != (spec.NUM_LEGS,) or not np.all(np.isfinite(force)):
+                raise ValueError(f"foot force {force.tolist()} is not {spec.NUM_LEGS} finite values")
+            feet = Reading((force,), stamp)
+    except ValueError as exc:
+        return dataclasses.replace(previous, invalid=(str(exc), stamp))
+    return Sensors(joints=Reading((q, dq), stamp), imu=imu, feet=feet, invalid=previous.invalid)
 
 
 @dataclass(frozen=True)

@@ -1,15 +1,18 @@
 """policy_node: runs the student estimator and the policy at 50 Hz on the robot's state (docs/runtime_controller.md).
 
-Thin ROS wiring around controller.Controller. Subscriptions only store the latest reading with its
-receipt time; the control loop runs on its own thread on absolute deadlines (loop_timing.DeadlineLoop),
-not on an rclpy timer, whose period drifts with the executor's load. It never subscribes to /faults: the
-joint status comes from the estimator.
+Thin ROS wiring around controller.Controller. The robot's state comes in one message per bridge tick
+(/low_state), and the subscription callbacks (/low_state, /cmd_vel) only store the latest message with its
+receipt time: checking and converting happen once per control step, on the control thread, so a flood of
+messages costs the executor no more than a take each. The control loop runs on its own thread on absolute
+deadlines (loop_timing.DeadlineLoop), not on an rclpy timer, whose period drifts with the executor's load.
+It never subscribes to /faults: the joint status comes from the estimator.
 """
 
 from __future__ import annotations
 
 import csv
 import dataclasses
+import gc
 import math
 import os
 import sys
@@ -21,11 +24,10 @@ import numpy as np
 import torch
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist
-from impaired_loco_interfaces.msg import FootContacts, JointCommand, JointStatusEstimate
+from impaired_loco_interfaces.msg import JointCommand, JointStatusEstimate, LowState
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from sensor_msgs.msg import Imu, JointState
 from std_srvs.srv import Trigger
 
 from impaired_loco import robot_spec as spec
@@ -36,11 +38,9 @@ from impaired_loco_controller.controller import (
     Controller,
     ControllerConfig,
     Mode,
-    Reading,
     Sensors,
     StepResult,
-    imu_reading,
-    joint_state_to_robot_order,
+    low_state_sensors,
     warm_up,
 )
 from impaired_loco_controller.loop_timing import DeadlineLoop, PhaseAligner, RateMeter, RollingStats
@@ -49,7 +49,10 @@ from impaired_loco_ros.qos import RELIABLE_QOS, SENSOR_QOS
 
 STATS_WINDOW = 500  # control steps (10 s) behind each percentile in /diagnostics
 WARN_THROTTLE_S = 1.0
-TIMING_COLUMNS = ("woke", "mode", "period", "lateness", "missed", "state_age", "inference", "latency")
+TIMING_COLUMNS = ("woke", "mode", "period", "lateness", "missed", "state_age", "inference", "latency", "held")
+# A thread holding the GIL keeps it up to the switch interval (5 ms by default) while the control thread, due
+# now, waits: with the executor busy on incoming messages that was most of the step's latency and jitter.
+GIL_SWITCH_INTERVAL = 0.0002  # s
 
 
 
@@ -82,11 +85,16 @@ class PolicyNode(Node):
         )
 
         # Threads: the executor (callbacks, services, diagnostics) and the control loop. `_lock` guards the
-        # controller; sensor callbacks only replace the immutable `_sensors` snapshot (an atomic assignment
-        # the loop reads), so a state update never waits for a policy step.
+        # controller; the subscription callbacks only replace `_latest_state` / `_latest_cmd` (an atomic
+        # assignment), so a message never waits for a policy step. `_inputs_lock` guards turning them into
+        # `_sensors` and the command filter's input (the loop and the services both do).
         self._lock = threading.Lock()
+        self._inputs_lock = threading.Lock()
         self._sensors = Sensors()
-        self._joint_index_cache: dict[tuple[str, ...], np.ndarray] = {}
+        self._latest_state: tuple[LowState, float] | None = None
+        self._taken_state: tuple[LowState, float] | None = None
+        self._latest_cmd: tuple[Twist, float] | None = None
+        self._taken_cmd: tuple[Twist, float] | None = None
         self._stats_lock = threading.Lock()
         self._inference = RollingStats(STATS_WINDOW)
         self._latency = RollingStats(STATS_WINDOW)
@@ -100,9 +108,7 @@ class PolicyNode(Node):
         if self.bundle.has_estimator:
             self._status_pub = self.create_publisher(JointStatusEstimate, "/joint_status", RELIABLE_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE_QOS)
-        self.create_subscription(JointState, "/joint_states", self._on_joint_state, SENSOR_QOS)
-        self.create_subscription(Imu, "/imu/data", self._on_imu, SENSOR_QOS)
-        self.create_subscription(FootContacts, "/foot_contacts", self._on_feet, SENSOR_QOS)
+        self.create_subscription(LowState, "/low_state", self._on_low_state, SENSOR_QOS)
         self.create_subscription(Twist, "/cmd_vel", self._on_cmd_vel, RELIABLE_QOS)
         for name in REQUESTS:
             self.create_service(Trigger, f"~/{name}", self._service(name))
@@ -128,43 +134,42 @@ class PolicyNode(Node):
         new = self._candidate(params)
         with self._lock:
             # self.config is the controller's config object: one copy of the values.
-            self.controller.set_timeouts(new.cmd_vel_timeout, new.state_timeout, new.stand_duration)
+            self.controller.set_timeouts(new.cmd_vel_timeout, new.state_timeout, new.stand_duration,
+                                         new.state_damp_timeout)
         self.get_logger().info("parameters changed: " + ", ".join(f"{p.name}={p.value}" for p in params))
 
     # --- inputs -----------------------------------------------------------------------------------------
-    def _on_joint_state(self, msg: JointState) -> None:
-        stamp = time.perf_counter()
-        try:
-            q, dq = joint_state_to_robot_order(list(msg.name), msg.position, msg.velocity, self._joint_index_cache)
-        except ValueError as exc:
-            # Dropped: the state goes stale and the controller damps; the log says why.
-            self.get_logger().warning(f"ignoring /joint_states: {exc}", throttle_duration_sec=WARN_THROTTLE_S)
-            return
-        self._sensors = dataclasses.replace(self._sensors, joints=Reading((q, dq), stamp))
-
-    def _on_imu(self, msg: Imu) -> None:
-        stamp = time.perf_counter()
-        o, w = msg.orientation, msg.angular_velocity
-        try:
-            value = imu_reading((o.x, o.y, o.z, o.w), (w.x, w.y, w.z))
-        except ValueError as exc:
-            self.get_logger().warning(f"ignoring /imu/data: {exc}", throttle_duration_sec=WARN_THROTTLE_S)
-            return
-        self._sensors = dataclasses.replace(self._sensors, imu=Reading(value, stamp))
-
-    def _on_feet(self, msg: FootContacts) -> None:
-        stamp = time.perf_counter()
-        force = np.asarray(msg.force, dtype=np.float64)
-        if force.shape != (spec.NUM_LEGS,) or not np.all(np.isfinite(force)):
-            self.get_logger().warning(f"ignoring /foot_contacts: force {force.tolist()} is not 4 finite values",
-                                   throttle_duration_sec=WARN_THROTTLE_S)
-            return
-        self._sensors = dataclasses.replace(self._sensors, feet=Reading((force,), stamp))
+    def _on_low_state(self, msg: LowState) -> None:
+        self._latest_state = (msg, time.perf_counter())
 
     def _on_cmd_vel(self, msg: Twist) -> None:
+        self._latest_cmd = (msg, time.perf_counter())
+
+    def _take_inputs(self) -> Sensors:
+        """The sensors with the latest /low_state and the command filter with the latest /cmd_vel folded in."""
+        with self._inputs_lock:
+            latest = self._latest_state
+            if latest is not None and latest is not self._taken_state:
+                self._taken_state = latest
+                msg, stamp = latest
+                self._sensors = low_state_sensors(
+                    self._sensors, stamp, msg.position, msg.velocity, msg.imu_valid, msg.orientation,
+                    msg.angular_velocity, msg.feet_valid, msg.foot_force,
+                )
+                invalid = self._sensors.invalid
+                if invalid is not None and invalid[1] == stamp:
+                    self.get_logger().warning(f"implausible /low_state: {invalid[0]}",
+                                              throttle_duration_sec=WARN_THROTTLE_S)
+            command = self._latest_cmd
+            if command is not None and command is not self._taken_cmd:
+                self._taken_cmd = command
+                self._update_command(*command)
+            return self._sensors
+
+    def _update_command(self, msg: Twist, stamp: float) -> None:
         value = (msg.linear.x, msg.linear.y, msg.angular.z)
         with self._lock:
-            status = self.controller.commands.update(np.array(value), time.perf_counter())
+            status = self.controller.commands.update(np.array(value), stamp)
         if status is CommandStatus.REJECTED:
             self.get_logger().warning(f"rejected /cmd_vel {value}: not finite; using zero command",
                                    throttle_duration_sec=WARN_THROTTLE_S)
@@ -174,8 +179,9 @@ class PolicyNode(Node):
 
     def _service(self, name: str):
         def handle(_request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+            sensors = self._take_inputs()
             with self._lock:
-                response.success, response.message = self.controller.request(name, self._sensors, time.perf_counter())
+                response.success, response.message = self.controller.request(name, sensors, time.perf_counter())
             if response.success:
                 self.get_logger().info(f"~/{name}: {response.message}")
             else:
@@ -187,6 +193,11 @@ class PolicyNode(Node):
     # --- control loop -----------------------------------------------------------------------------------
     def start(self) -> None:
         self._set_realtime_priority()
+        sys.setswitchinterval(GIL_SWITCH_INTERVAL)
+        # Everything built so far (torch, the bundle, rclpy) lives until exit: out of the collector's sight,
+        # a full collection no longer walks it in the middle of a control step.
+        gc.collect()
+        gc.freeze()
         self._thread.start()
 
     def close(self) -> None:
@@ -219,7 +230,7 @@ class PolicyNode(Node):
         loop.start()
         while not self._stop.is_set():
             tick = loop.wait()
-            sensors = self._sensors
+            sensors = self._take_inputs()
             with self._lock:
                 result = self.controller.step(sensors, tick.woke)
             try:
@@ -237,6 +248,8 @@ class PolicyNode(Node):
                 # One call site per severity: rclpy's logger refuses a severity change at the same line.
                 if event.unsafe:
                     self.get_logger().error(event.text)
+                elif event.warning:
+                    self.get_logger().warning(event.text)
                 else:
                     self.get_logger().info(event.text)
 
@@ -260,7 +273,8 @@ class PolicyNode(Node):
                 self._latency.add(latency)
             if self.config.timing_log:
                 inference = result.inference_time if result.inference_time is not None else math.nan
-                row = (woke, result.mode.value, period, lateness, missed, state_age, inference, latency)
+                row = (woke, result.mode.value, period, lateness, missed, state_age, inference, latency,
+                       int(result.held))
                 self._timing_rows.append(row)
 
     def _command_msg(self, result: StepResult) -> JointCommand:
@@ -298,16 +312,19 @@ class PolicyNode(Node):
         with self._lock:
             mode = self.controller.mode
             reason = self.controller.last_unsafe_reason
+            hold, holds = self.controller.hold_reason, self.controller.holds
             command = self.controller.commands.current(now)
         joints = self._sensors.joints
         state_age = (now - joints.stamp) * 1e3 if joints is not None else math.nan
         values.update(state=mode.value, state_age_ms=state_age, command=np.round(command, 3).tolist(),
-                      policy=self.bundle.name)
+                      holds=holds, policy=self.bundle.name)
         status = DiagnosticStatus(name="policy_node: control loop", hardware_id=self.bundle.name)
         if reason:
             status.level, status.message = DiagnosticStatus.ERROR, f"damping: {reason}"
+        elif hold:
+            status.level, status.message = DiagnosticStatus.WARN, f"{mode.value}: holding the last command ({hold})"
         elif joints is None:
-            status.level, status.message = DiagnosticStatus.WARN, "waiting for /joint_states"
+            status.level, status.message = DiagnosticStatus.WARN, "waiting for /low_state"
         elif mode is not Mode.PASSIVE and math.isfinite(rate) and rate < 0.98 / spec.CONTROL_DT:
             status.level, status.message = DiagnosticStatus.WARN, f"control loop at {rate:.1f} Hz"
         else:

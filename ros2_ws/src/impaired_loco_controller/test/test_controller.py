@@ -26,7 +26,7 @@ from impaired_loco_controller.controller import (
     StandUpRamp,
     VelocityCommandFilter,
     imu_reading,
-    joint_state_to_robot_order,
+    low_state_sensors,
     REQUESTS,
 )
 
@@ -172,24 +172,40 @@ def test_walk_uses_the_filtered_command_in_the_observation():
 
 
 # --- message parsing --------------------------------------------------------------------------------------
-def test_joint_state_is_reordered_by_name():
-    rng = np.random.default_rng(0)
-    perm = rng.permutation(12)
-    names = [spec.JOINT_NAMES[i] for i in perm]
-    q_robot = np.arange(12) * 0.1
-    q, dq = joint_state_to_robot_order(names, q_robot[perm], -q_robot[perm], {})
-    np.testing.assert_allclose(q, q_robot)
-    np.testing.assert_allclose(dq, -q_robot)
+def low_state(previous=Sensors(), stamp=1.0, q=None, imu_valid=True, quat_xyzw=(0.0, 0.0, 0.0, 1.0),
+              feet_valid=True, force=STANDING_FORCE) -> Sensors:
+    q = np.arange(12) * 0.1 if q is None else q
+    return low_state_sensors(previous, stamp, q, -q, imu_valid, np.array(quat_xyzw), np.array([0.1, 0.2, 0.3]),
+                             feet_valid, np.asarray(force))
 
 
-def test_bad_joint_state_is_refused():
-    names = list(spec.JOINT_NAMES)
-    with pytest.raises(ValueError, match="lacks FR_hip_joint"):
-        joint_state_to_robot_order(names[1:], np.zeros(11), np.zeros(11), {})
-    with pytest.raises(ValueError, match="non-finite"):
-        joint_state_to_robot_order(names, np.full(12, math.nan), np.zeros(12), {})
-    with pytest.raises(ValueError, match="velocities"):
-        joint_state_to_robot_order(names, np.zeros(12), np.zeros(0), {})
+def test_low_state_gives_all_three_readings_with_one_stamp():
+    s = low_state()
+    np.testing.assert_allclose(s.joints.value[0], np.arange(12) * 0.1)
+    np.testing.assert_allclose(s.joints.value[1], -np.arange(12) * 0.1)
+    np.testing.assert_allclose(s.imu.value[0], UPRIGHT)  # x, y, z, w in -> w, x, y, z
+    np.testing.assert_allclose(s.feet.value[0], STANDING_FORCE)
+    assert s.joints.stamp == s.imu.stamp == s.feet.stamp == 1.0 and s.implausible() is None
+
+
+def test_low_state_without_imu_or_feet_keeps_the_previous_reading_ageing():
+    first = low_state(stamp=1.0)
+    later = low_state(first, stamp=2.0, imu_valid=False, feet_valid=False)
+    assert later.joints.stamp == 2.0 and later.imu.stamp == 1.0 and later.feet.stamp == 1.0
+
+
+@pytest.mark.parametrize("bad, why", [
+    (dict(q=np.full(12, math.nan)), "non-finite"),
+    (dict(q=np.zeros(11)), "positions"),
+    (dict(quat_xyzw=(0.0, 0.0, 0.0, 0.0)), "unit quaternion"),
+    (dict(force=[1.0, 2.0, math.inf, 0.0]), "foot force"),
+])
+def test_implausible_low_state_changes_no_reading_and_is_recorded(bad, why):
+    good = low_state(stamp=1.0)
+    after = low_state(good, stamp=1.5, **bad)
+    assert after.joints is good.joints and after.imu is good.imu and after.feet is good.feet
+    assert why in after.implausible()
+    assert low_state(after, stamp=1.6).implausible() is None  # a valid state ends it
 
 
 def test_imu_quaternion_is_converted_to_wxyz_and_checked():
