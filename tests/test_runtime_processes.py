@@ -28,6 +28,7 @@ from impaired_loco_interfaces.msg import (  # noqa: E402
     FootContacts,
     JointCommand,
     JointStatusEstimate,
+    LowState,
 )
 from impaired_loco_interfaces.srv import InjectFault  # noqa: E402
 from impaired_loco_ros.qos import FAULTS_QOS, RELIABLE_QOS, SENSOR_QOS  # noqa: E402
@@ -119,27 +120,42 @@ def _diagnostics(values: list) -> dict[str, dict[str, str]]:
 
 
 # --- sim bridge ------------------------------------------------------------------------------------------------
-def test_sim_bridge_publishes_state_at_250_hz(graph, tmp_path):
-    got = {"/joint_states": [], "/imu/data": 0, "/foot_contacts": 0, "/odom": 0}
+def test_sim_bridge_publishes_low_state_at_250_hz_and_the_standard_topics_at_their_rate(graph, tmp_path):
+    low, joints = [], []
+    got = {"/imu/data": 0, "/foot_contacts": 0, "/odom": 0}
     node = graph.node
-    node.create_subscription(
-        JointState, "/joint_states", lambda m: got["/joint_states"].append((time.monotonic(), m)), SENSOR_QOS
-    )
+    node.create_subscription(LowState, "/low_state", lambda m: low.append((time.monotonic(), m)), SENSOR_QOS)
+    node.create_subscription(JointState, "/joint_states", joints.append, SENSOR_QOS)
     for topic, kind in (("/imu/data", Imu), ("/foot_contacts", FootContacts), ("/odom", Odometry)):
         node.create_subscription(kind, topic, lambda m, t=topic: got.__setitem__(t, got[t] + 1), SENSOR_QOS)
     diags = []
     node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, RELIABLE_QOS)
     bridge = graph.start("go1_sim_bridge", "sim_bridge_node", log=tmp_path / "sim.log")
-    assert graph.spin_until(lambda: len(got["/joint_states"]) > 10, 20.0), (tmp_path / "sim.log").read_text()
-    got["/joint_states"].clear()
+    assert graph.spin_until(lambda: len(low) > 10 and joints, 20.0), (tmp_path / "sim.log").read_text()
+    low.clear()
+    joints.clear()
+    for k in got:
+        got[k] = 0
     graph.spin_for(2.5)
-    stamps = [t for t, _ in got["/joint_states"]]
+    stamps = [t for t, _ in low]
     rate = (len(stamps) - 1) / (stamps[-1] - stamps[0])
-    print(f"/joint_states: {len(stamps)} messages in {stamps[-1] - stamps[0]:.2f} s = {rate:.1f} Hz")
+    print(f"/low_state: {len(stamps)} messages in {stamps[-1] - stamps[0]:.2f} s = {rate:.1f} Hz; "
+          f"/joint_states {len(joints)}, {got}")
     assert rate >= 200.0
-    last = got["/joint_states"][-1][1]
-    assert tuple(last.name) == spec.JOINT_NAMES and len(last.effort) == spec.NUM_JOINTS
-    assert min(got["/imu/data"], got["/foot_contacts"], got["/odom"]) > 0.8 * len(stamps)
+    assert got["/odom"] > 0.8 * len(stamps)  # every physics step
+    # The tools' topics at state_topics_rate (50 Hz of 250): a fifth of the steps, give or take a busy machine.
+    assert 0.1 * len(stamps) < len(joints) < 0.3 * len(stamps)
+    assert 0.1 * len(stamps) < min(got["/imu/data"], got["/foot_contacts"]) < 0.3 * len(stamps)
+    # The same state on both: a /joint_states message equals the /low_state of its stamp.
+    by_stamp = {(m.header.stamp.sec, m.header.stamp.nanosec): m for _, m in low}
+    pairs = [(j, by_stamp[(j.header.stamp.sec, j.header.stamp.nanosec)]) for j in joints
+             if (j.header.stamp.sec, j.header.stamp.nanosec) in by_stamp]
+    assert pairs
+    j, s = pairs[-1]
+    assert tuple(j.name) == spec.JOINT_NAMES
+    np.testing.assert_array_equal(j.position, s.position)
+    np.testing.assert_array_equal(j.effort, s.effort)
+    assert s.imu_valid and s.feet_valid and abs(np.linalg.norm(s.orientation) - 1.0) < 1e-6
     assert graph.spin_until(lambda: diags, 3.0)
     status = _diagnostics(diags)["sim_bridge: physics"]
     print(f"sim bridge diagnostics: {status}")
@@ -150,9 +166,7 @@ def test_sim_bridge_publishes_state_at_250_hz(graph, tmp_path):
 def test_stale_commands_fall_to_damping_within_100_ms(graph, tmp_path):
     """Feed-forward 1 N m on every joint (kp = kd = 0), then silence: the effort must leave 1.0 in time."""
     states = []
-    graph.node.create_subscription(
-        JointState, "/joint_states", lambda m: states.append((time.monotonic(), m)), SENSOR_QOS
-    )
+    graph.node.create_subscription(LowState, "/low_state", lambda m: states.append((time.monotonic(), m)), SENSOR_QOS)
     diags = []
     graph.node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, RELIABLE_QOS)
     pub = graph.node.create_publisher(JointCommand, "/joint_commands", SENSOR_QOS)
@@ -170,7 +184,7 @@ def test_stale_commands_fall_to_damping_within_100_ms(graph, tmp_path):
     assert graph.spin_until(lambda: any(not following(m) for _, m in states), 1.0)
     damped_at = next(t for t, m in states if not following(m))
     latency = damped_at - last_sent
-    print(f"last command -> damping seen on /joint_states: {1000 * latency:.1f} ms (command_timeout 100 ms)")
+    print(f"last command -> damping seen on /low_state: {1000 * latency:.1f} ms (command_timeout 100 ms)")
     assert latency < 0.1 + 0.1  # damping within 100 ms of the command going stale
     diags.clear()
     assert graph.spin_until(lambda: diags, 3.0)

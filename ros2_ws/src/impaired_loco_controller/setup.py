@@ -30,6 +30,7 @@ setup(
             "fault_manager = impaired_loco_controller.fault_manager_node:main",
             "trial_recorder = impaired_loco_controller.trial_recorder_node:main",
             "trial_report = impaired_loco_controller.trial_report:main",
+            "trial_reindex = impaired_loco_controller.bag_reindex:main",
         ]
     },
 )

@@ -36,7 +36,8 @@ class TopicSpec:
 
 # The trial topics, with the QoS of docs/INTERFACES.md: sensor data best effort, the rest reliable, /faults latched.
 TRIAL_TOPICS: tuple[TopicSpec, ...] = (
-    TopicSpec("/joint_states", "sensor_msgs/msg/JointState", reliable=False),
+    TopicSpec("/low_state", f"{INTERFACES_PACKAGE}/msg/LowState", reliable=False),  # every bridge tick
+    TopicSpec("/joint_states", "sensor_msgs/msg/JointState", reliable=False),  # these three at state_topics_rate
     TopicSpec("/imu/data", "sensor_msgs/msg/Imu", reliable=False),
     TopicSpec("/foot_contacts", f"{INTERFACES_PACKAGE}/msg/FootContacts", reliable=False),
     TopicSpec("/odom", "nav_msgs/msg/Odometry", reliable=False),
@@ -71,7 +72,8 @@ def build_typestore(interface_msg_dir: Path) -> Typestore:
     return store
 
 
-def _qos(topic: TopicSpec) -> Qos:
+def qos_profile(topic: TopicSpec) -> Qos:
+    """The rosbags QoS record of `topic` (what metadata.yaml lists as offered_qos_profiles)."""
     zero = QosTime(sec=0, nsec=0)
     return Qos(
         history=QosHistory.KEEP_LAST,
@@ -87,7 +89,14 @@ def _qos(topic: TopicSpec) -> Qos:
 
 
 class BagRecorder:
-    """Writes serialized messages of `topics` to a new rosbag2 MCAP bag at `path`; thread-safe; close() once."""
+    """Writes serialized messages of `topics` to a new rosbag2 MCAP bag at `path`; thread-safe; close() once.
+
+    Crash safety: rosbags' MCAP writer keeps messages in an open chunk of up to 1 MiB (several seconds of a
+    trial) in memory, and writes the summary only on close. `flush()` (the node calls it every flush_period)
+    writes the open chunk out and flushes the file, so a recorder that is killed loses at most that period; the
+    first one, at open, puts the schemas and channels on disk. bag_reindex then rebuilds the summary and
+    metadata.yaml from the data section.
+    """
 
     def __init__(self, path: Path, topics: tuple[TopicSpec, ...], typestore: Typestore) -> None:
         """Raises FileExistsError when `path` exists (a bag is never appended to or overwritten)."""
@@ -99,13 +108,26 @@ class BagRecorder:
         self._writer.open()
         self._connections = {
             t.name: self._writer.add_connection(
-                t.name, t.msgtype, typestore=typestore, serialization_format="cdr", offered_qos_profiles=[_qos(t)]
+                t.name, t.msgtype, typestore=typestore, serialization_format="cdr",
+                offered_qos_profiles=[qos_profile(t)],
             )
             for t in topics
         }
         self.counts: dict[str, int] = {t.name: 0 for t in topics}
         self._lock = threading.Lock()
         self._closed = False
+        self.flush()
+
+    def flush(self) -> None:
+        """Write the open chunk (if it holds anything) to the file and flush it to the OS; ignored once closed."""
+        with self._lock:
+            if self._closed:
+                return
+            # rosbags 0.11's MCAP storage: `chunk` is the open chunk, `close_chunk` writes it, `bio` the file.
+            storage = self._writer.storage
+            if storage.chunk.bio.tell():
+                storage.close_chunk()
+            storage.bio.flush()
 
     def write(self, topic: str, timestamp_ns: int, data: bytes) -> None:
         """Append one serialized message (received at `timestamp_ns`); ignored once closed."""

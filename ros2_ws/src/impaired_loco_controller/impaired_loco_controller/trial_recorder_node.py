@@ -3,6 +3,8 @@
 Subscriptions take the serialized bytes (`raw=True`) with each topic's QoS from docs/INTERFACES.md (a transient-
 local subscription to /faults, so the faults already in force are in the bag). SIGINT and SIGTERM stop the spin
 loop; the bag is then closed (metadata.yaml written) and the message counts logged, before ROS shuts down.
+Every `flush_period` the open chunk goes to disk, so a recorder killed outright (SIGKILL, out of memory) leaves
+a bag that `trial_reindex BAG` makes whole, short of at most that period.
 """
 
 from __future__ import annotations
@@ -27,6 +29,8 @@ from impaired_loco_controller.recorder import (
     default_bag_dir,
 )
 
+FLUSH_PERIOD = 0.5  # s, default of flush_period (config/trial_recorder.yaml)
+
 # Subscriber-side queue of best-effort topics: the contract's publishers keep 10, but a recorder sharing two cores
 # with the simulation can stall for tens of ms; a deeper local queue absorbs that without changing compatibility.
 SENSOR_RECORD_DEPTH = 100
@@ -50,9 +54,13 @@ def _qos(topic: TopicSpec) -> QoSProfile:
 class TrialRecorderNode(Node):
     def __init__(self) -> None:
         super().__init__("trial_recorder")
-        # The one parameter: "" = bags/trial_<UTC timestamp> under the working directory (config/trial_recorder.yaml).
+        # output_dir "" = bags/trial_<UTC timestamp> under the working directory (config/trial_recorder.yaml).
         self.declare_parameter("output_dir", "")
+        self.declare_parameter("flush_period", FLUSH_PERIOD)
         out = str(self.get_parameter("output_dir").value)
+        flush_period = float(self.get_parameter("flush_period").value)
+        if not 0.0 < flush_period <= 10.0:
+            raise StartupError(f"flush_period must be in (0, 10] s, got {flush_period}")
         path = Path(out) if out else default_bag_dir()
         try:
             msg_dir = Path(get_package_share_directory(INTERFACES_PACKAGE)) / "msg"
@@ -63,7 +71,8 @@ class TrialRecorderNode(Node):
             self.create_subscription(
                 _message_class(topic.msgtype), topic.name, self._writer_for(topic.name), _qos(topic), raw=True
             )
-        self.get_logger().info(f"recording {len(TRIAL_TOPICS)} topics to {path}")
+        self.create_timer(flush_period, self.bag.flush)
+        self.get_logger().info(f"recording {len(TRIAL_TOPICS)} topics to {path} (to disk every {flush_period} s)")
 
     def _writer_for(self, topic: str) -> Callable[[bytes], None]:
         def write(data: bytes) -> None:

@@ -30,6 +30,7 @@ from rosbags.rosbag2 import Reader, ReaderError
 
 from impaired_loco import robot_spec as spec
 from impaired_loco.faults import FaultMode
+from impaired_loco_controller.bag_reindex import is_indexed
 
 NORMAL_LABEL = "normal"  # the estimator's "all joints normal" (status 0, impaired_joint "")
 
@@ -274,6 +275,10 @@ def main(argv: list[str] | None = None) -> int:
         summary = report(args.bag, args.plot)
     except (FileNotFoundError, ReaderError, ValueError) as err:
         print(f"trial_report: {err}", file=sys.stderr)
+        if any(args.bag.glob("*.mcap")) and not is_indexed(args.bag):
+            print(f"trial_report: {args.bag} has no index: its recorder did not close it (killed?). Rebuild it with\n"
+                  f"  trial_reindex {args.bag}\n(or python -m impaired_loco_controller.bag_reindex {args.bag}), "
+                  "then run trial_report again", file=sys.stderr)
         return 1
     print(format_summary(summary))
     if args.json:

@@ -12,6 +12,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.rosbag2 import Reader
 
 from impaired_loco_controller.fault_manager_node import FaultManagerConfig
+from impaired_loco_controller.trial_recorder_node import FLUSH_PERIOD
 from impaired_loco_controller.recorder import TRIAL_TOPICS, BagRecorder, build_typestore, default_bag_dir
 from impaired_loco_interfaces.msg import FootContacts
 from impaired_loco_ros.qos import TOPIC_QOS
@@ -80,7 +81,7 @@ def test_node_yaml_defaults_equal_the_code():
     fault_manager = yaml.safe_load((CONFIG / "fault_manager.yaml").read_text())["fault_manager"]["ros__parameters"]
     assert fault_manager == FaultManagerConfig.defaults()
     recorder = yaml.safe_load((CONFIG / "trial_recorder.yaml").read_text())["trial_recorder"]["ros__parameters"]
-    assert recorder == {"output_dir": ""}
+    assert recorder == {"output_dir": "", "flush_period": FLUSH_PERIOD}
     assert FaultManagerConfig(publish_period=0.0).problems()
 
 

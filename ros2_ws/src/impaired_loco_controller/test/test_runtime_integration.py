@@ -22,10 +22,9 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist
-from impaired_loco_interfaces.msg import JointCommand, JointStatusEstimate
+from impaired_loco_interfaces.msg import JointCommand, JointStatusEstimate, LowState
 from impaired_loco_interfaces.srv import InjectFault
 from nav_msgs.msg import Odometry
-from sensor_msgs.msg import JointState
 
 from impaired_loco import robot_spec as spec
 from impaired_loco.policy_bundle import POLICIES_DIR
@@ -137,33 +136,59 @@ def test_policy_loop_runs_at_50_hz_with_the_sim_bridge(stack, random_bundle):
     assert estimate.confidence == pytest.approx(max(estimate.probability))
 
 
-def test_stale_state_damps_within_100_ms_and_stays_damped(stack, random_bundle):
-    states = stack.client.record(JointState, "/joint_states")
+def _freeze(stack: Stack, sim, states, seconds: float) -> float:
+    """SIGSTOP the sim bridge for about `seconds`; returns the receipt time of the last state before it."""
+    os.kill(sim.process.pid, signal.SIGSTOP)  # the state source freezes: no more /low_state
+    try:
+        time.sleep(seconds)
+    finally:
+        os.kill(sim.process.pid, signal.SIGCONT)
+    return states.snapshot()[-1][0]
+
+
+def test_short_state_gap_holds_the_last_command_and_walks_on(stack, random_bundle):
+    states = stack.client.record(LowState, "/low_state")
+    commands = stack.client.record(JointCommand, "/joint_commands")
+    diagnostics = policy_diagnostics(stack)
+    sim = stack.sim()
+    # The longest hold the node allows, so that a busy machine oversleeping the freeze does not damp.
+    stack.policy(random_bundle, autostart=True, state_damp_timeout=0.5)
+    wait_walking(stack, diagnostics)
+    assert wait_until(lambda: len(commands.snapshot()) > 10, 10.0)
+    _freeze(stack, sim, states, 0.12)
+    assert wait_until(lambda: "fresh again" in stack.logs(), 10.0), stack.logs()
+    assert "holding the last command" in stack.logs()
+    assert not any(is_damping(m) for _, m in commands.snapshot()), f"damped on a short gap\n{stack.logs()}"
+    commands.clear()
+    assert wait_until(lambda: len(commands.snapshot()) > 10, 10.0)
+    np.testing.assert_allclose(commands.latest().kp, spec.POLICY_KP)  # walking on
+
+
+def test_long_state_gap_holds_then_damps_and_stays_damped(stack, random_bundle):
+    states = stack.client.record(LowState, "/low_state")
     commands = stack.client.record(JointCommand, "/joint_commands")
     diagnostics = policy_diagnostics(stack)
     sim = stack.sim()
     stack.policy(random_bundle, autostart=True)
     wait_walking(stack, diagnostics)
-    time.sleep(0.5)
-    os.kill(sim.process.pid, signal.SIGSTOP)  # the state source freezes: no more /joint_states
-    try:
-        time.sleep(0.5)
-        last_state = states.snapshot()[-1][0]
-        after = [(t, m) for t, m in commands.snapshot() if t > last_state]
-        first_damping = next((t for t, m in after if is_damping(m)), None)
-        assert first_damping is not None, f"no damping command after the state stopped\n{stack.logs()}"
-        delay = first_damping - last_state
-        assert delay <= 0.1, f"damping {1e3 * delay:.0f} ms after the last state"
-        early = [m for t, m in commands.snapshot() if t < last_state and is_damping(m)]
-        assert not early, "damped before the state stopped"
-    finally:
-        os.kill(sim.process.pid, signal.SIGCONT)
+    assert wait_until(lambda: len(commands.snapshot()) > 10, 10.0)
+    last_state = _freeze(stack, sim, states, 1.0)
+    after = [(t, m) for t, m in commands.snapshot() if t > last_state]
+    first_damping = next((t for t, m in after if is_damping(m)), None)
+    assert first_damping is not None, f"no damping command after the state stopped\n{stack.logs()}"
+    # The rung below damping: the last walking command repeated for the ~200 ms between state_timeout (50 ms)
+    # and state_damp_timeout (250 ms), after the steps that still had a fresh state.
+    held = [m for t, m in after if t < first_damping][-5:]
+    assert len(held) == 5 and all(np.array_equal(m.q, held[0].q) and not is_damping(m) for m in held), stack.logs()
+    assert first_damping - last_state >= 0.2, f"damped {1e3 * (first_damping - last_state):.0f} ms after the state"
+    early = [m for t, m in commands.snapshot() if t < last_state and is_damping(m)]
+    assert not early, "damped before the state stopped"
     # State is back, autostart is on: the node must still not stand up by itself.
     assert wait_until(lambda: states.snapshot()[-1][0] > time.perf_counter() - 0.05, 5.0)
     commands.clear()
-    time.sleep(1.0)
-    assert commands.snapshot() and all(is_damping(m) for _, m in commands.snapshot())
-    assert "stale input (joint state" in stack.logs()
+    assert wait_until(lambda: len(commands.snapshot()) > 20, 10.0)
+    assert all(is_damping(m) for _, m in commands.snapshot())
+    assert "state_damp_timeout 250 ms); call ~/stand to recover" in stack.logs()
 
 
 def test_non_finite_cmd_vel_is_rejected_as_zero(stack, random_bundle):

@@ -6,7 +6,7 @@ kind of silent mismatch that a copy per package invites.
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-# /joint_states, /imu/data, /foot_contacts, /odom, /joint_commands: high rate, the newest sample is what counts.
+# /low_state, /joint_states, /imu/data, /foot_contacts, /odom, /joint_commands: high rate, the newest sample counts.
 SENSOR_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT,
     durability=DurabilityPolicy.VOLATILE,
@@ -26,6 +26,7 @@ CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=Rel
 
 # Each topic of docs/INTERFACES.md and its profile, for code that handles topics as data (the trial recorder).
 TOPIC_QOS: dict[str, QoSProfile] = {
+    "/low_state": SENSOR_QOS,
     "/joint_states": SENSOR_QOS,
     "/imu/data": SENSOR_QOS,
     "/foot_contacts": SENSOR_QOS,
