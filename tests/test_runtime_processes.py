@@ -231,6 +231,51 @@ def test_fault_manager_rejects_bad_requests_and_changes_nothing(graph, tmp_path)
     assert graph.stop(manager) == 0
 
 
+def test_faults_hold_their_meaning_without_the_fault_manager(graph, tmp_path):
+    """A timed fault ends on the bridge even with its fault manager killed; a restarted fault manager starts
+    with no faults, and the bridge takes that clear and says so (docs/runtime_sim.md, "Fault manager restart")."""
+    diags = []
+    graph.node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, RELIABLE_QOS)
+    client = graph.node.create_client(InjectFault, "/inject_fault")
+    graph.start("go1_sim_bridge", "sim_bridge_node", log=tmp_path / "sim.log")
+    manager = graph.start("impaired_loco_controller", "fault_manager", log=tmp_path / "fm.log")
+    assert graph.spin_until(client.service_is_ready, 20.0)
+
+    def sim_faults() -> str | None:
+        status = _diagnostics(diags[-1:]).get("sim_bridge: physics") if diags else None
+        return status["active_faults"] if status else None
+
+    def inject(**fields) -> None:
+        # Right after a SIGKILL the dead server is still in discovery and a request can go to it unanswered:
+        # ask again until the live one answers.
+        for _ in range(6):
+            future = client.call_async(InjectFault.Request(**fields))
+            if graph.spin_until(future.done, 5.0):
+                assert future.result().success, future.result().message
+                return
+            client.remove_pending_request(future)
+        pytest.fail("no answer from /inject_fault")
+
+    assert graph.spin_until(lambda: sim_faults() == "none", 20.0)  # the bridge is up and reporting
+    inject(joint="FL_calf", mode="zero_torque", duration=5.0)
+    assert graph.spin_until(lambda: sim_faults() == "FL_calf zero_torque", 4.0)
+    manager.kill()  # SIGKILL: nothing left to clear the fault when its 5 s are up
+    manager.wait()
+    assert graph.spin_until(lambda: sim_faults() == "none", 15.0), (tmp_path / "sim.log").read_text()
+    assert "fault duration over" in (tmp_path / "sim.log").read_text()
+
+    manager = graph.start("impaired_loco_controller", "fault_manager", log=tmp_path / "fm2.log")
+    assert graph.spin_until(lambda: "serving /inject_fault" in (tmp_path / "fm2.log").read_text(), 20.0)
+    inject(joint="RR_hip", mode="zero_torque")  # until cleared
+    assert graph.spin_until(lambda: sim_faults() == "RR_hip zero_torque", 10.0)
+    manager.kill()
+    manager.wait()
+    graph.start("impaired_loco_controller", "fault_manager", log=tmp_path / "fm3.log")
+    assert graph.spin_until(lambda: sim_faults() == "none", 20.0), (tmp_path / "sim.log").read_text()
+    assert "faults in force: none (were: RR_hip zero_torque; set by /faults)" in (tmp_path / "sim.log").read_text()
+    assert "earlier fault_manager" in (tmp_path / "fm3.log").read_text()
+
+
 # --- recorder and report ---------------------------------------------------------------------------------------
 def test_recorder_writes_a_complete_bag_and_the_report_reads_it(graph, tmp_path):
     bag = tmp_path / "trial"
@@ -243,6 +288,7 @@ def test_recorder_writes_a_complete_bag_and_the_report_reads_it(graph, tmp_path)
         "/imu/data": node.create_publisher(Imu, "/imu/data", SENSOR_QOS),
         "/foot_contacts": node.create_publisher(FootContacts, "/foot_contacts", SENSOR_QOS),
         "/odom": node.create_publisher(Odometry, "/odom", SENSOR_QOS),
+        "/low_state": node.create_publisher(LowState, "/low_state", SENSOR_QOS),
         "/cmd_vel": node.create_publisher(Twist, "/cmd_vel", RELIABLE_QOS),
         "/joint_commands": node.create_publisher(JointCommand, "/joint_commands", SENSOR_QOS),
         "/faults": node.create_publisher(FaultState, "/faults", FAULTS_QOS),
@@ -274,7 +320,8 @@ def test_recorder_writes_a_complete_bag_and_the_report_reads_it(graph, tmp_path)
         odom.twist.twist.linear.x = vx
         x += vx * spec.PHYSICS_DT
         for topic, msg in (("/joint_states", JointState(name=list(spec.JOINT_NAMES), position=[t] * 12)),
-                           ("/imu/data", Imu()), ("/foot_contacts", FootContacts()), ("/odom", odom)):
+                           ("/imu/data", Imu()), ("/foot_contacts", FootContacts()), ("/odom", odom),
+                           ("/low_state", LowState())):
             pubs[topic].publish(msg)
             sent[topic] += 1
         if k % 5 == 0:
@@ -350,3 +397,39 @@ def test_recorder_closes_the_bag_on_sigterm(graph, tmp_path):
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert meta["message_count"] == 10
     assert "/cmd_vel 10" in (tmp_path / "rec.log").read_text()
+
+
+def test_a_sigkilled_recorder_leaves_a_bag_that_trial_reindex_makes_whole(graph, tmp_path):
+    """SIGKILL while recording a steady stream: the bag cannot be opened as it is; trial_reindex rebuilds it and it
+    holds the trial up to at most about a second before the kill (flush_period 0.5 s)."""
+    bag = tmp_path / "trial"
+    recorder = graph.start(
+        "impaired_loco_controller", "trial_recorder", "-p", f"output_dir:={bag}", log=tmp_path / "rec.log"
+    )
+    pub = graph.node.create_publisher(JointState, "/joint_states", SENSOR_QOS)
+    assert graph.spin_until(lambda: pub.get_subscription_count() > 0, 20.0)
+    graph.spin_for(0.5)
+    start = time.monotonic()
+    k = 0
+    while time.monotonic() - start < 3.0:
+        pub.publish(JointState(name=list(spec.JOINT_NAMES), position=[time.monotonic() - start] * 12))
+        k += 1
+        graph.spin_for(spec.PHYSICS_DT)
+    killed_at = time.monotonic() - start
+    recorder.kill()
+    recorder.wait()
+    assert not (bag / "metadata.yaml").exists()
+    report = subprocess.run([executable("impaired_loco_controller", "trial_report"), str(bag)],
+                            capture_output=True, text=True, timeout=60)
+    assert report.returncode == 1 and f"trial_reindex {bag}" in report.stderr, report.stderr
+    result = subprocess.run([executable("impaired_loco_controller", "trial_reindex"), str(bag)],
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0, result.stderr
+    print(result.stdout)
+    with Reader(bag) as reader:
+        last = max(deserialize_message(raw, JointState).position[0] for c, _, raw in reader.messages()
+                   if c.topic == "/joint_states")
+    lost = killed_at - last
+    print(f"SIGKILL after {killed_at:.2f} s of {k} messages: the rebuilt bag ends {lost:.2f} s before the kill")
+    # flush_period 0.5 s plus a busy machine's delays in the recorder's executor and timer.
+    assert lost < 1.5

@@ -4,6 +4,11 @@ The decisions are impaired_loco.faults.FaultTable's (validation; a rejected requ
 moves requests in and FaultState out: on every change, and every `publish_period` so that a late subscriber
 that missed the transient-local sample still converges. Timed faults are cleared when their duration is up.
 Times (onset) are this node's clock: sim time when use_sim_time, as the rest of a simulated trial.
+
+The bridges end timed faults themselves from onset + duration, so a fault stops on time when this node has died.
+A (re)started fault manager starts with no faults in force and publishes that: the bridges take the clear and log
+it. It does not try to recover an earlier manager's faults: the latched /faults sample dies with its publisher,
+and a table kept on disk could re-inject a stale fault into a new trial (docs/runtime_sim.md).
 """
 
 from __future__ import annotations
@@ -90,7 +95,10 @@ class FaultManagerNode(Node):
         self.create_timer(self.config.publish_period, self._publish)
         self.create_timer(EXPIRY_CHECK_PERIOD, self._expire)
         self._publish()
-        self.get_logger().info("serving /inject_fault; no faults in force")
+        self.get_logger().info(
+            "serving /inject_fault; no faults in force (a fault an earlier fault_manager set is cleared on the "
+            "bridges: they log it)"
+        )
 
     def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
         known = {p.name: p.value for p in params if p.name in FaultManagerConfig.defaults()}
