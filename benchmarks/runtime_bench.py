@@ -1,15 +1,19 @@
 """Benchmark of the runtime: sim bridge + policy node + trial recorder running together, the policy walking.
 
-Not a test: it measures and reports. For each configuration it starts sim_bridge_node, trial_recorder and
-policy_node (autostart, a bundle of the shipped shape) as processes on a private ROS graph, waits until the
-policy walks, commands 1.0 m/s through /cmd_vel for `--seconds`, and stops everything. Measured:
+Not a test: it measures and reports. For each configuration it starts sim_bridge_node, fault_manager,
+trial_recorder and policy_node (autostart, a bundle of the shipped shape) as processes on a private ROS graph,
+waits until the policy walks, commands 1.0 m/s through /cmd_vel for `--seconds`, and stops everything. A
+scenario adds load over the walk: `flood_cmd_vel` / `flood_faults` publish 5 kHz on /cmd_vel or /faults
+(stress.py; targets then: loop >= 49.5 Hz, no forced damping, sim bridge >= 99 % of its rate). Measured:
 
 * inference time (estimator + policy, one `PolicyBundle.act` call) p50/p99, from the policy node's per-step
   timing log (parameter `timing_log`: every step's wake-up, period, state age, inference, latency);
 * 50 Hz loop period jitter |period - 20 ms| p99, and missed deadlines;
 * latency from the receipt of the joint state a step used to the publication of that step's command, p99;
 * the sim's real-time factor: sim time advanced / wall time, from the sim bridge's /diagnostics over the
-  walking window.
+  walking window, and its physics steps (= /low_state messages) as a fraction of 250 Hz;
+* CPU % of one core per node over the walking window (/proc), and from the policy node's log the holds on
+  stale state, forced dampings and falls.
 Targets: inference p99 <= 1 ms, jitter p99 <= 0.5 ms, latency p99 <= 2 ms, RTF >= 0.99.
 
 Configurations: `sched_fifo` (sim bridge and policy node SCHED_FIFO, as on a robot; needs root or
@@ -17,7 +21,7 @@ CAP_SYS_NICE, else skipped and said so) and `normal` (default scheduling). The t
 network's shape, not its weights, so an untrained bundle of the shipped shape is the default.
 
     python benchmarks/runtime_bench.py [--seconds 30] [--configs sched_fifo,normal] [--policy PATH]
-                                       [--backends torchscript,onnxruntime]
+                                       [--backends torchscript,onnxruntime] [--scenarios walk,flood_cmd_vel]
 Writes benchmarks/runtime.json and prints a table. Run inside scripts/env.sh (make setup first).
 """
 
@@ -89,24 +93,59 @@ def timing_summary(csv_path: Path) -> dict:
         "latency_p50_ms": ms(col("latency"), 50), "latency_p99_ms": ms(col("latency"), 99),
         "state_age_p50_ms": ms(col("state_age"), 50), "state_age_p99_ms": ms(col("state_age"), 99),
         "missed_deadlines": int(col("missed").sum()),
+        "held_steps": int(col("held").sum()),
     }
 
 
-def run_config(name: str, rt: int, policy: Path, seconds: float, work: Path, backend: str) -> dict:
-    """One configuration; a run that fails (the policy never walks, a node dies) is reported, not raised."""
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process (all its threads) so far, from /proc."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def log_counts(log: str) -> dict:
+    """What the policy node's log says happened: holds, forced dampings, falls (controller.py's wording)."""
+    lines = log.splitlines()
+    return {
+        "holds": sum("holding the last command" in line for line in lines),
+        "forced_dampings": sum("-> damping" in line and "requested" not in line for line in lines),
+        "falls": sum("fallen" in line for line in lines),
+    }
+
+
+# (seconds, vx, vy, yaw rate): the command schedule of a plain walk.
+WALK_FORWARD = ((1.0, 1.0, 0.0, 0.0),)
+# Scenario name -> extra load started once the policy walks: stress.py arguments, one process each.
+SCENARIOS: dict[str, tuple[tuple[str, ...], ...]] = {
+    "walk": (),
+    "flood_cmd_vel": (("flood", "--topic", "/cmd_vel", "--rate", "5000"),),
+    "flood_faults": (("flood", "--topic", "/faults", "--rate", "5000"),),
+}
+STRESS = Path(__file__).resolve().parent / "stress.py"
+NODES = ("sim_bridge_node", "policy_node", "trial_recorder", "fault_manager")
+
+
+def run_stack(name: str, rt: int, policy: Path, seconds: float, work: Path, backend: str,
+              schedule: tuple[tuple[float, float, float, float], ...] = WALK_FORWARD,
+              load: tuple[tuple[str, ...], ...] = (), progress: bool = False) -> dict:
+    """Sim bridge, fault manager, recorder and policy node (autostart) walking for `seconds`, the command
+    cycling through `schedule` (each entry held for its seconds), with `load` (stress.py processes) running over
+    the walking window. A run that fails (the policy never walks, a node dies) is reported, not raised."""
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     client = GraphClient.on_free_domain("runtime_bench")
     group = ProcessGroup(env=isolated_env(client.domain_id), log_dir=work / name / "logs")
     timing = work / name / "timing.csv"
     diagnostics = client.record(DiagnosticArray, "/diagnostics", RELIABLE_QOS)
     result: dict = {"config": name, "realtime_priority": rt, "inference_backend": backend, "seconds": seconds,
-                    "load_average_1min_before": round(os.getloadavg()[0], 2)}
-    sim: list[tuple[float, float]] = []
+                    "load": [" ".join(a) for a in load], "load_average_1min_before": round(os.getloadavg()[0], 2)}
+    sim: list[tuple[float, float, float]] = []
+    cpu: dict[str, float] = {}
     try:
         group.start(NodeSpec("go1_sim_bridge", "sim_bridge_node", "sim_bridge.yaml", realtime_priority=rt))
+        group.start(NodeSpec("impaired_loco_controller", "fault_manager", "fault_manager.yaml"))
         group.start(NodeSpec("impaired_loco_controller", "trial_recorder", "trial_recorder.yaml",
                              {"output_dir": str(work / name / "bag")}))
-        if missing := client.wait_for_nodes(["sim_bridge", "trial_recorder"], 30.0):
+        if missing := client.wait_for_nodes(["sim_bridge", "trial_recorder", "fault_manager"], 30.0):
             raise RuntimeError(f"{missing} did not start")
         group.start(NodeSpec("impaired_loco_controller", "policy_node", "policy_node.yaml",
                              {"policy": str(policy), "inference_backend": backend, "autostart": True,
@@ -116,16 +155,33 @@ def run_config(name: str, rt: int, policy: Path, seconds: float, work: Path, bac
         except GraphError as exc:
             policy_log = next((log_tail(r, 5) for r in group.running if r.spec_name == "policy_node"), "")
             raise RuntimeError(f"{exc}\n{policy_log}") from None
+        for k, args in enumerate(load):
+            group.start([sys.executable, str(STRESS), *args, "--seconds", str(seconds)], name=f"load_{k}_{args[0]}")
+        pids = {r.spec_name: r.process.pid for r in group.running if r.spec_name in NODES}
+        cpu_start = {n: cpu_seconds(pid) for n, pid in pids.items()}
         cmd = client.publisher(Twist, "/cmd_vel")
         msg = Twist()
-        msg.linear.x = 1.0
         start = time.perf_counter()
-        while time.perf_counter() - start < seconds:
+        last_print = start
+        while (now := time.perf_counter()) - start < seconds:
+            phase = (now - start) % sum(entry[0] for entry in schedule)
+            for duration, vx, vy, yaw in schedule:
+                if phase < duration:
+                    break
+                phase -= duration
+            msg.linear.x, msg.linear.y, msg.angular.z = vx, vy, yaw
             cmd.publish(msg)
+            if progress and now - last_print >= 60.0:
+                last_print = now
+                state = (latest_diagnostics(diagnostics, "policy_node") or {}).get("state")
+                print(f"  {now - start:.0f} / {seconds:.0f} s, policy {state}", flush=True)
             time.sleep(0.1)
         end = time.perf_counter()
+        result["cpu_percent"] = {n: round(100.0 * (cpu_seconds(pid) - cpu_start[n]) / (end - start), 1)
+                                 for n, pid in pids.items()}
         values = [(t, diagnostic_values(m, "sim_bridge")) for t, m in diagnostics.snapshot()]
-        sim = [(t, float(v["sim_time"])) for t, v in values if v is not None and start <= t <= end]
+        sim = [(t, float(v["sim_time"]), float(v["steps"])) for t, v in values
+               if v is not None and start <= t <= end]
         result["final_state"] = (latest_diagnostics(diagnostics, "policy_node") or {}).get("state")
     except RuntimeError as exc:
         result["error"] = str(exc)
@@ -135,8 +191,16 @@ def run_config(name: str, rt: int, policy: Path, seconds: float, work: Path, bac
         group.stop()
     result["load_average_1min_after"] = round(os.getloadavg()[0], 2)
     if len(sim) >= 2:
-        (t0, s0), (t1, s1) = sim[0], sim[-1]
+        (t0, s0, n0), (t1, s1, n1) = sim[0], sim[-1]
         result["rtf"] = round((s1 - s0) / (t1 - t0), 4)
+        # Each physics step publishes one /low_state: the bridge's rate as a fraction of its 250 Hz.
+        result["sim_rate_fraction"] = round((n1 - n0) * spec.PHYSICS_DT / (t1 - t0), 4)
+    # What the load processes reached (a flood prints its rate): a flood that fell short measured less.
+    result["load_reached"] = [line for log in sorted((work / name / "logs").glob("load_*.log"))
+                              for line in log.read_text().splitlines() if line.startswith("flood")]
+    policy_log = work / name / "logs" / "policy_node.log"
+    if policy_log.exists():
+        result.update(log_counts(policy_log.read_text()))
     try:
         result.update(timing_summary(timing))
     except (OSError, RuntimeError) as exc:
@@ -154,14 +218,19 @@ def busiest_processes(count: int = 6) -> list[str]:
 
 def table(results: list[dict]) -> str:
     keys = ["loop_rate_hz", "inference_p50_ms", "inference_p99_ms", "jitter_p99_ms", "jitter_max_ms",
-            "latency_p50_ms", "latency_p99_ms", "state_age_p50_ms", "missed_deadlines", "rtf"]
+            "latency_p50_ms", "latency_p99_ms", "state_age_p50_ms", "missed_deadlines", "held_steps", "holds",
+            "forced_dampings", "falls", "rtf", "sim_rate_fraction"]
     width = max(len(k) for k in keys) + 2
     lines = ["".ljust(width) + "".join(r["config"].rjust(14) for r in results) + "   target",
-             "backend".ljust(width) + "".join(r["inference_backend"].rjust(14) for r in results)]
+             "backend".ljust(width) + "".join(r["inference_backend"].rjust(14) for r in results),
+             "scenario".ljust(width) + "".join(r.get("scenario", "walk")[:13].rjust(14) for r in results)]
     for k in keys:
         target = TARGETS.get(k)
         row = k.ljust(width) + "".join(str(r.get(k, "failed")).rjust(14) for r in results)
         lines.append(row + (f"   {'>=' if k == 'rtf' else '<='} {target}" if target is not None else ""))
+    for node in NODES:
+        lines.append(f"cpu % {node}"[:width - 1].ljust(width)
+                     + "".join(str(r.get("cpu_percent", {}).get(node, "-")).rjust(14) for r in results))
     return "\n".join(lines)
 
 
@@ -172,8 +241,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--policy", type=Path, help="bundle (default: an untrained one of the shipped shape)")
     parser.add_argument("--backends", default="torchscript,onnxruntime",
                         help=f"comma list of inference backends to run each configuration with: {', '.join(BACKENDS)}")
+    parser.add_argument("--scenarios", default="walk",
+                        help=f"comma list of {', '.join(SCENARIOS)} (floods: 5 kHz for the whole walk)")
     parser.add_argument("--out", type=Path, default=OUT)
     args = parser.parse_args(argv)
+    if unknown := [s for s in args.scenarios.split(",") if s not in SCENARIOS]:
+        parser.error(f"unknown scenario(s) {', '.join(unknown)}; valid: {', '.join(SCENARIOS)}")
     backends = args.backends.split(",")
     if unknown := [b for b in backends if b not in BACKENDS]:
         parser.error(f"unknown backend(s) {', '.join(unknown)}; valid: {', '.join(BACKENDS)}")
@@ -190,8 +263,11 @@ def main(argv: list[str] | None = None) -> int:
                 continue
             for backend in backends:
                 print(f"runtime_bench: {name}, {backend}, {args.seconds:.0f} s of walking ...", flush=True)
-                results.append(run_config(name, REALTIME_PRIORITY if name == "sched_fifo" else 0, policy,
-                                          args.seconds, work / backend, backend))
+                for scenario in args.scenarios.split(","):
+                    print(f"  scenario {scenario}", flush=True)
+                    result = run_stack(name, REALTIME_PRIORITY if name == "sched_fifo" else 0, policy,
+                                       args.seconds, work / backend / scenario, backend, load=SCENARIOS[scenario])
+                    results.append({"scenario": scenario, **result})
     report = {
         "machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
                     "note": "shared with whatever else runs: see load averages and busiest_processes_at_start",

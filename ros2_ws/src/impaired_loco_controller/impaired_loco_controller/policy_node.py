@@ -256,7 +256,9 @@ class PolicyNode(Node):
             period = tick.woke - previous_woke if previous_woke is not None else math.nan
             previous_woke = tick.woke
             state_age = tick.woke - result.state_stamp if result.state_stamp is not None else math.nan
-            latency = published - result.state_stamp if result.state_stamp is not None else math.nan
+            # A held command answers no new state: it has no state -> command latency.
+            fresh = result.state_stamp is not None and not result.held
+            latency = published - result.state_stamp if fresh else math.nan
             self._record(tick.woke, result, period, tick.woke - tick.deadline, tick.missed, state_age, latency)
             if aligner is not None:
                 # The age of the state at the start of the step is what the grid's phase controls.
