@@ -93,7 +93,7 @@ def timing_summary(csv_path: Path) -> dict:
         "latency_p50_ms": ms(col("latency"), 50), "latency_p99_ms": ms(col("latency"), 99),
         "state_age_p50_ms": ms(col("state_age"), 50), "state_age_p99_ms": ms(col("state_age"), 99),
         "missed_deadlines": int(col("missed").sum()),
-        "held_steps": int(col("held").sum()),
+        "held_steps": int(col("held").sum()) if "held" in rows[0] else None,  # None: a node from before holds
     }
 
 

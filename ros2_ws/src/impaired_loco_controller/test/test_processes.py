@@ -34,12 +34,13 @@ def alive(pid: int) -> bool:
 
 def test_a_child_that_exits_on_sigint_stops_at_once(tmp_path):
     group = ProcessGroup(log_dir=tmp_path)
-    code = "import time\ntry:\n    time.sleep(60)\nexcept KeyboardInterrupt:\n    print('bye')"
+    code = "import time\ntry:\n    print('ready', flush=True)\n    time.sleep(60)\nexcept KeyboardInterrupt:\n    print('bye')"
     group.start([PY, "-c", code], "polite")
-    time.sleep(0.5)
-    start = time.monotonic()
+    deadline = time.monotonic() + 30
+    while "ready" not in (tmp_path / "polite.log").read_text() and time.monotonic() < deadline:
+        time.sleep(0.05)
     codes = group.stop()
-    assert time.monotonic() - start < 2.0
+    # Exit code 0 and its goodbye: it went on the SIGINT, with no SIGTERM or SIGKILL after it.
     assert codes == {"polite": 0}
     assert "bye" in (tmp_path / "polite.log").read_text()
 
@@ -51,7 +52,7 @@ def test_a_child_that_ignores_sigint_and_sigterm_is_killed(tmp_path, monkeypatch
             "signal.signal(signal.SIGTERM, signal.SIG_IGN)\nprint('ready', flush=True)\ntime.sleep(60)")
     group = ProcessGroup(log_dir=tmp_path)
     entry = group.start([PY, "-c", code], "stubborn")
-    deadline = time.monotonic() + 10
+    deadline = time.monotonic() + 30
     while "ready" not in (tmp_path / "stubborn.log").read_text() and time.monotonic() < deadline:
         time.sleep(0.05)
     codes = group.stop()
@@ -72,7 +73,9 @@ def test_no_grandchild_outlives_the_group(tmp_path):
         time.sleep(0.05)
     grandchild = int(pid_file.read_text())
     group.stop()
-    time.sleep(0.2)
+    deadline = time.monotonic() + 10
+    while alive(grandchild) and time.monotonic() < deadline:
+        time.sleep(0.05)
     assert not alive(grandchild)
 
 

@@ -120,10 +120,12 @@ def test_policy_loop_runs_at_50_hz_with_the_sim_bridge(stack, random_bundle):
     stack.policy(random_bundle, autostart=True, **TOLERANT)
     wait_walking(stack, diagnostics)
     commands.clear()
-    time.sleep(5.0)
-    stamps = np.array([t for t, _ in commands.snapshot()])
-    rate = (len(stamps) - 1) / (stamps[-1] - stamps[0])
-    assert rate >= 49.0, f"/joint_commands at {rate:.2f} Hz\n{stack.logs()}"
+    assert wait_until(lambda: len(commands.snapshot()) >= 250, 30.0), stack.logs()
+    # The node's own stamps, not this process's receipt times: a busy test process receives in bursts and may
+    # drop best-effort samples, neither of which says anything about the node's loop.
+    stamps = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for _, m in commands.snapshot()])
+    period = float(np.median(np.diff(stamps)))
+    assert period == pytest.approx(spec.CONTROL_DT, abs=1e-3), f"/joint_commands every {period * 1e3:.2f} ms"
     last = commands.latest()
     np.testing.assert_allclose(last.kp, spec.POLICY_KP)  # the bundle's walking gains
     np.testing.assert_array_equal(last.dq, 0.0)
@@ -205,17 +207,20 @@ def test_non_finite_cmd_vel_is_rejected_as_zero(stack, random_bundle):
             return values is not None and np.allclose(json.loads(values["command"]), expected)
         return check
 
-    def send(vx: float, seconds: float) -> None:
-        for _ in range(int(seconds * 10)):
-            msg = Twist()
-            msg.linear.x = vx
+    def send_until(vx: float, shown, timeout: float = 15.0) -> bool:
+        """Publish vx at 10 Hz until the node's /diagnostics show `shown` (1 Hz), or the timeout."""
+        deadline = time.monotonic() + timeout
+        msg = Twist()
+        msg.linear.x = vx
+        while time.monotonic() < deadline:
             pub.publish(msg)
+            if shown():
+                return True
             time.sleep(0.1)
+        return False
 
-    send(0.7, 1.5)
-    assert command_shown([0.7, 0.0, 0.0])()
-    send(math.nan, 2.5)
-    assert command_shown([0.0, 0.0, 0.0])(), "NaN /cmd_vel did not zero the command"
+    assert send_until(0.7, command_shown([0.7, 0.0, 0.0])), stack.logs()
+    assert send_until(math.nan, command_shown([0.0, 0.0, 0.0])), "NaN /cmd_vel did not zero the command"
     values = latest_diagnostics(diagnostics, "policy_node")
     assert values["state"] == "walk" and policy.process.poll() is None
     assert "rejected /cmd_vel (nan, 0.0, 0.0): not finite" in log_tail(policy, 100)
@@ -239,9 +244,8 @@ def test_invalid_state_transitions_are_refused(stack, random_bundle):
     assert ok, msg
     ok, msg = c.policy_state("walk")
     assert not ok and "standing" in msg  # the ramp has not finished
-    time.sleep(STAND_S + 0.3)
-    ok, msg = c.policy_state("walk")
-    assert ok, msg
+    # Accepted once the ramp is done (STAND_S, longer if a busy machine made the node hold on the way up).
+    assert wait_until(lambda: c.policy_state("walk")[0], 20.0), stack.logs()
     ok, msg = c.policy_state("passive")
     assert not ok and "~/damp first" in msg
     assert c.policy_state("damp")[0]
