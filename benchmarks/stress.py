@@ -40,14 +40,17 @@ def flood(topic: str, rate: float, seconds: float, vx: float) -> int:
     start = time.perf_counter()
     end = start + seconds
     next_t = start
-    while (now := time.perf_counter()) < end:
-        if now >= next_t:
-            pub.publish(msg)
-            sent += 1
-            # Absolute grid; after a stall it catches up in a burst, as a misbehaving publisher would.
-            next_t += period
-        elif next_t - now > 2e-4:
-            time.sleep(next_t - now - 1e-4)
+    try:
+        while (now := time.perf_counter()) < end:
+            if now >= next_t:
+                pub.publish(msg)
+                sent += 1
+                # Absolute grid; after a stall it catches up in a burst, as a misbehaving publisher would.
+                next_t += period
+            elif next_t - now > 2e-4:
+                time.sleep(next_t - now - 1e-4)
+    except KeyboardInterrupt:
+        pass  # stopped with the stack under test: still say what was reached
     elapsed = time.perf_counter() - start
     print(f"flood {topic}: {sent} messages in {elapsed:.2f} s = {sent / elapsed:.0f} Hz", flush=True)
     node.destroy_node()

@@ -35,6 +35,7 @@ from rcl_interfaces.msg import SetParametersResult  # noqa: E402
 from rclpy.clock import Clock, ClockType  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.serialization import deserialize_message  # noqa: E402
 from rosgraph_msgs.msg import Clock as ClockMsg  # noqa: E402
 
 from impaired_loco import robot_spec as spec  # noqa: E402
@@ -84,7 +85,8 @@ class SimBridgeNode(Node):
         self._clock_pub = self.create_publisher(ClockMsg, "/clock", CLOCK_QOS) if self.sim_time else None
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE_QOS)
         self.create_subscription(JointCommand, "/joint_commands", self._on_command, SENSOR_QOS)
-        self.create_subscription(FaultState, "/faults", self._on_faults, FAULTS_QOS)
+        self._last_faults: bytes | None = None  # the last /faults taken, serialized, to skip repeats
+        self.create_subscription(FaultState, "/faults", self._on_faults, FAULTS_QOS, raw=True)
         self._init_messages()
 
         self._viewer = self._open_viewer() if self.config.viewer else None
@@ -142,7 +144,16 @@ class SimBridgeNode(Node):
             self.get_logger().info("valid /joint_commands again")
         self._command_problem = problem
 
-    def _on_faults(self, msg: FaultState) -> None:
+    def _on_faults(self, raw: bytes) -> None:
+        # Taken serialized: /faults repeats at 2 Hz and can be flooded, and the same bytes again change nothing;
+        # only a new state is worth deserializing (12 nested Time messages, the bulk of the cost).
+        # The CDR bytes after the encapsulation (4) and header.stamp (8): the fault manager's repeats differ only
+        # in their stamp.
+        content = raw[12:]
+        if content == self._last_faults:
+            return
+        self._last_faults = content
+        msg = deserialize_message(raw, FaultState)
         mode, lock = np.array(msg.mode, dtype=np.uint8), np.array(msg.lock_position, dtype=np.float64)
         before = describe_faults(*self.sim.faults)
         # The bridge ends timed faults itself, from onset + duration: a fault stops on time even when the

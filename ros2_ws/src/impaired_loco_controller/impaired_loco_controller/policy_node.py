@@ -1,9 +1,10 @@
 """policy_node: runs the student estimator and the policy at 50 Hz on the robot's state (docs/runtime_controller.md).
 
 Thin ROS wiring around controller.Controller. The robot's state comes in one message per bridge tick
-(/low_state), and the subscription callbacks (/low_state, /cmd_vel) only store the latest message with its
-receipt time: checking and converting happen once per control step, on the control thread, so a flood of
-messages costs the executor no more than a take each. The control loop runs on its own thread on absolute
+(/low_state), and its callback only stores the latest message with its receipt time: checking and converting
+happen once per control step, on the control thread. /cmd_vel is not on the executor at all: a node of its
+own, with a keep-last-1 subscription, is spun for one message by the control thread after each step, so a
+flood costs this process the DDS reception (C, no GIL) and one take per step, whatever its rate. The control loop runs on its own thread on absolute
 deadlines (loop_timing.DeadlineLoop), not on an rclpy timer, whose period drifts with the executor's load.
 It never subscribes to /faults: the joint status comes from the estimator.
 """
@@ -26,8 +27,10 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist
 from impaired_loco_interfaces.msg import JointCommand, JointStatusEstimate, LowState
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
 from impaired_loco import robot_spec as spec
@@ -53,6 +56,10 @@ TIMING_COLUMNS = ("woke", "mode", "period", "lateness", "missed", "state_age", "
 # A thread holding the GIL keeps it up to the switch interval (5 ms by default) while the control thread, due
 # now, waits: with the executor busy on incoming messages that was most of the step's latency and jitter.
 GIL_SWITCH_INTERVAL = 0.0002  # s
+# /cmd_vel as the contract has it (reliable, volatile) but keeping only the newest sample: compatible with every
+# reliable publisher, and a flood leaves one message waiting, not a queue.
+CMD_VEL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
 
 
 
@@ -109,7 +116,10 @@ class PolicyNode(Node):
             self._status_pub = self.create_publisher(JointStatusEstimate, "/joint_status", RELIABLE_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE_QOS)
         self.create_subscription(LowState, "/low_state", self._on_low_state, SENSOR_QOS)
-        self.create_subscription(Twist, "/cmd_vel", self._on_cmd_vel, RELIABLE_QOS)
+        self._cmd_node = Node("policy_node_cmd_vel", context=self.context)
+        self._cmd_node.create_subscription(Twist, "/cmd_vel", self._on_cmd_vel, CMD_VEL_QOS)
+        self._cmd_executor = SingleThreadedExecutor(context=self.context)
+        self._cmd_executor.add_node(self._cmd_node)
         for name in REQUESTS:
             self.create_service(Trigger, f"~/{name}", self._service(name))
         self.create_timer(self.config.diagnostics_period, self._publish_diagnostics)
@@ -205,6 +215,8 @@ class PolicyNode(Node):
         if self._thread.is_alive():
             self._thread.join(timeout=1.0)
         self._write_timing_log()
+        self._cmd_executor.shutdown(timeout_sec=1.0)
+        self._cmd_node.destroy_node()
 
     def _set_realtime_priority(self) -> None:
         """SCHED_FIFO for every thread of the process, not only the control thread: a control thread that
@@ -238,6 +250,8 @@ class PolicyNode(Node):
                 published = time.perf_counter()
                 if self._status_pub is not None and result.status_prob is not None:
                     self._status_pub.publish(self._status_msg(result))
+                # The next /cmd_vel, if one came: taken here, after the command is out, at most one per step.
+                self._cmd_executor.spin_once(timeout_sec=0.0)
             except Exception:
                 # rclpy's SIGINT/SIGTERM handler shuts the context down before spin() returns; publishing
                 # then fails. That is the normal way out, not an error worth a traceback.
