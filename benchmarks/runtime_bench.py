@@ -9,7 +9,9 @@ scenario adds load over the walk: `flood_cmd_vel` / `flood_faults` publish 5 kHz
 * inference time (estimator + policy, one `PolicyBundle.act` call) p50/p99, from the policy node's per-step
   timing log (parameter `timing_log`: every step's wake-up, period, state age, inference, latency);
 * 50 Hz loop period jitter |period - 20 ms| p99, and missed deadlines;
-* latency from the receipt of the joint state a step used to the publication of that step's command, p99;
+* latency from the receipt of the joint state a step used to the publication of that step's command, p99, and
+  its parts: the state's age when the step starts, and the step itself (`step_*`; `step_overhead_*` is the step
+  less inference: the Python around the network), the profile that says where a missed target goes;
 * the sim's real-time factor: sim time advanced / wall time, from the sim bridge's /diagnostics over the
   walking window, and its physics steps (= /low_state messages) as a fraction of 250 Hz;
 * CPU % of one core per node over the walking window (/proc), and from the policy node's log the holds on
@@ -85,7 +87,15 @@ def timing_summary(csv_path: Path) -> dict:
         return round(float(np.percentile(values, q)) * 1e3, 3)
 
     woke = col("woke")
+    # Where the latency goes, per step: waiting for the step (state age at its start), then the step itself
+    # (inputs, observation, inference, command message, publish); its part outside inference is Python overhead.
+    fresh = [r for r in rows if r.get("held", "0") == "0"]
+    latency, age, inference = (np.array([float(r[k]) for r in fresh]) for k in ("latency", "state_age", "inference"))
+    ok = np.isfinite(latency) & np.isfinite(age) & np.isfinite(inference)
+    step, overhead = (latency - age)[ok], (latency - age - inference)[ok]
     return {
+        "step_p50_ms": ms(step, 50), "step_p99_ms": ms(step, 99),
+        "step_overhead_p50_ms": ms(overhead, 50), "step_overhead_p99_ms": ms(overhead, 99),
         "walk_steps": len(rows),
         "loop_rate_hz": round((len(woke) - 1) / (woke[-1] - woke[0]), 3),
         "inference_p50_ms": ms(col("inference"), 50), "inference_p99_ms": ms(col("inference"), 99),
@@ -218,7 +228,8 @@ def busiest_processes(count: int = 6) -> list[str]:
 
 def table(results: list[dict]) -> str:
     keys = ["loop_rate_hz", "inference_p50_ms", "inference_p99_ms", "jitter_p99_ms", "jitter_max_ms",
-            "latency_p50_ms", "latency_p99_ms", "state_age_p50_ms", "missed_deadlines", "held_steps", "holds",
+            "latency_p50_ms", "latency_p99_ms", "state_age_p50_ms", "state_age_p99_ms", "step_p99_ms",
+            "step_overhead_p99_ms", "missed_deadlines", "held_steps", "holds",
             "forced_dampings", "falls", "rtf", "sim_rate_fraction"]
     width = max(len(k) for k in keys) + 2
     lines = ["".ljust(width) + "".join(r["config"].rjust(14) for r in results) + "   target",
