@@ -1,7 +1,8 @@
-"""Soak under load, the CI variant of benchmarks/soak_bench.py: about a minute of walking (forward, lateral,
-turning, stop-and-go) with both cores kept busy by other processes -> no forced damping, no fall.
+"""The stack under load, the CI variants of the benchmarks: soak_bench.py's minute of walking (forward, lateral,
+turning, stop-and-go) with both cores kept busy by other processes, and runtime_bench.py's 5 kHz floods on
+/cmd_vel and /faults -> no forced damping, no fall, still walking.
 
-It asserts behaviour only; the timing figures of the same run are printed, and belong to the benchmark."""
+They assert behaviour only; the timing figures of the same runs are printed, and belong to the benchmarks."""
 
 from __future__ import annotations
 
@@ -13,9 +14,11 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
+from runtime_bench import SCENARIOS, run_stack  # noqa: E402
 from soak_bench import soak  # noqa: E402
 
 from impaired_loco.policy_bundle import POLICIES_DIR  # noqa: E402
+from impaired_loco_controller.processes import REALTIME_PRIORITY, realtime_available  # noqa: E402
 
 pytestmark = pytest.mark.integration
 
@@ -28,3 +31,15 @@ def test_a_minute_of_walking_on_busy_cores_without_a_forced_damping_or_a_fall(tm
     assert result["final_state"] == "walk"
     assert result["forced_dampings"] == 0 and result["falls"] == 0 and result["falls_from_odom"] == 0, (
         (tmp_path / "soak" / "logs" / "policy_node.log").read_text()[-3000:])
+
+
+@pytest.mark.parametrize("scenario", ["flood_cmd_vel", "flood_faults"])
+def test_a_5_khz_flood_does_not_force_damping(tmp_path, scenario):
+    rt = REALTIME_PRIORITY if realtime_available() else 0
+    result = run_stack(scenario, rt, POLICIES_DIR / "go1_fault_aware", 10.0, tmp_path, "onnxruntime",
+                       load=SCENARIOS[scenario])
+    print({k: v for k, v in result.items() if k != "meets"})
+    assert "error" not in result, result["error"]
+    assert result["final_state"] == "walk" and result["forced_dampings"] == 0 and result["falls"] == 0, (
+        (tmp_path / scenario / "logs" / "policy_node.log").read_text()[-3000:])
+    assert result["load_reached"], "the flood did not run"
