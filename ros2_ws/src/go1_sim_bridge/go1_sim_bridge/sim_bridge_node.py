@@ -51,6 +51,9 @@ DIAGNOSTICS_PERIOD = 1.0  # s (wall clock: diagnostics keep coming while a lock-
 RTF_LOG_PERIOD = 10.0  # s between real-time-factor log lines
 RTF_WARN_FRACTION = 0.9  # WARN on /diagnostics when the sim runs below this fraction of the target pace
 VIEWER_SYNC_STEPS = 4  # sync the viewer every 4 physics steps (62.5 Hz)
+# The executor thread, busy with incoming messages, keeps the GIL up to the switch interval (5 ms by default)
+# while the physics thread, due for its 4 ms step, waits: as in the policy node and the hw bridge, 0.2 ms.
+GIL_SWITCH_INTERVAL = 0.0002  # s
 ODOM_FRAME, BASE_FRAME = "odom", "base_link"
 
 
@@ -107,6 +110,7 @@ class SimBridgeNode(Node):
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics, clock=wall)
 
+        sys.setswitchinterval(GIL_SWITCH_INTERVAL)
         self.loop.start()
         pace = "lock-step (5 physics steps per command)" if self.config.lockstep else (
             f"real time x{self.config.realtime_factor}")
