@@ -4,8 +4,9 @@ Thin ROS wiring around controller.Controller. The robot's state comes in one mes
 (/low_state), and its callback only stores the latest message with its receipt time: checking and converting
 happen once per control step, on the control thread. /cmd_vel is not on the executor at all: a node of its
 own, with a keep-last-1 subscription, is spun for one message by the control thread after each step, so a
-flood costs this process the DDS reception (C, no GIL) and one take per step, whatever its rate. The control loop runs on its own thread on absolute
-deadlines (loop_timing.DeadlineLoop), not on an rclpy timer, whose period drifts with the executor's load.
+flood costs this process the DDS reception (C, no GIL) and one take per step, whatever its rate. The control
+loop runs on its own thread on absolute deadlines (loop_timing.DeadlineLoop), not on an rclpy timer, whose
+period drifts with the executor's load.
 It never subscribes to /faults: the joint status comes from the estimator.
 """
 

@@ -34,7 +34,8 @@ def alive(pid: int) -> bool:
 
 def test_a_child_that_exits_on_sigint_stops_at_once(tmp_path):
     group = ProcessGroup(log_dir=tmp_path)
-    code = "import time\ntry:\n    print('ready', flush=True)\n    time.sleep(60)\nexcept KeyboardInterrupt:\n    print('bye')"
+    code = ("import time\ntry:\n    print('ready', flush=True)\n    time.sleep(60)\n"
+            "except KeyboardInterrupt:\n    print('bye')")
     group.start([PY, "-c", code], "polite")
     deadline = time.monotonic() + 30
     while "ready" not in (tmp_path / "polite.log").read_text() and time.monotonic() < deadline:
