@@ -20,7 +20,7 @@ from soak_bench import soak  # noqa: E402
 from impaired_loco.policy_bundle import POLICIES_DIR  # noqa: E402
 from impaired_loco_controller.processes import REALTIME_PRIORITY, realtime_available  # noqa: E402
 
-pytestmark = pytest.mark.integration
+pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
 
 def test_a_minute_of_walking_on_busy_cores_without_a_forced_damping_or_a_fall(tmp_path):
