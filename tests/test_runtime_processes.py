@@ -28,6 +28,7 @@ from impaired_loco_interfaces.msg import (  # noqa: E402
     FootContacts,
     JointCommand,
     JointStatusEstimate,
+    LowState,
 )
 from impaired_loco_interfaces.srv import InjectFault  # noqa: E402
 from impaired_loco_ros.qos import FAULTS_QOS, RELIABLE_QOS, SENSOR_QOS  # noqa: E402
@@ -119,40 +120,56 @@ def _diagnostics(values: list) -> dict[str, dict[str, str]]:
 
 
 # --- sim bridge ------------------------------------------------------------------------------------------------
-def test_sim_bridge_publishes_state_at_250_hz(graph, tmp_path):
-    got = {"/joint_states": [], "/imu/data": 0, "/foot_contacts": 0, "/odom": 0}
+def test_sim_bridge_publishes_low_state_at_250_hz_and_the_standard_topics_at_their_rate(graph, tmp_path):
+    low, joints = [], []
+    got = {"/imu/data": 0, "/foot_contacts": 0, "/odom": 0}
     node = graph.node
-    node.create_subscription(
-        JointState, "/joint_states", lambda m: got["/joint_states"].append((time.monotonic(), m)), SENSOR_QOS
-    )
+    node.create_subscription(LowState, "/low_state", lambda m: low.append((time.monotonic(), m)), SENSOR_QOS)
+    node.create_subscription(JointState, "/joint_states", joints.append, SENSOR_QOS)
     for topic, kind in (("/imu/data", Imu), ("/foot_contacts", FootContacts), ("/odom", Odometry)):
         node.create_subscription(kind, topic, lambda m, t=topic: got.__setitem__(t, got[t] + 1), SENSOR_QOS)
     diags = []
     node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, RELIABLE_QOS)
     bridge = graph.start("go1_sim_bridge", "sim_bridge_node", log=tmp_path / "sim.log")
-    assert graph.spin_until(lambda: len(got["/joint_states"]) > 10, 20.0), (tmp_path / "sim.log").read_text()
-    got["/joint_states"].clear()
+    assert graph.spin_until(lambda: len(low) > 10 and joints, 20.0), (tmp_path / "sim.log").read_text()
+    low.clear()
+    joints.clear()
+    for k in got:
+        got[k] = 0
     graph.spin_for(2.5)
-    stamps = [t for t, _ in got["/joint_states"]]
+    stamps = [t for t, _ in low]
     rate = (len(stamps) - 1) / (stamps[-1] - stamps[0])
-    print(f"/joint_states: {len(stamps)} messages in {stamps[-1] - stamps[0]:.2f} s = {rate:.1f} Hz")
-    assert rate >= 200.0
-    last = got["/joint_states"][-1][1]
-    assert tuple(last.name) == spec.JOINT_NAMES and len(last.effort) == spec.NUM_JOINTS
-    assert min(got["/imu/data"], got["/foot_contacts"], got["/odom"]) > 0.8 * len(stamps)
+    print(f"/low_state: {len(stamps)} messages in {stamps[-1] - stamps[0]:.2f} s = {rate:.1f} Hz; "
+          f"/joint_states {len(joints)}, {got}")
+    # One message per physics step: the bridge's own stamps 4 ms apart (the median: a busy machine delays some,
+    # and the rate as a figure is runtime_bench's).
+    header = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for _, m in low])
+    assert float(np.median(np.diff(header))) == pytest.approx(spec.PHYSICS_DT, abs=1e-3)
+    assert got["/odom"] > 0.8 * len(stamps)  # every physics step
+    # The tools' topics at state_topics_rate (50 Hz of 250): a fifth of the steps, give or take a busy machine.
+    assert 0.1 * len(stamps) < len(joints) < 0.3 * len(stamps)
+    assert 0.1 * len(stamps) < min(got["/imu/data"], got["/foot_contacts"]) < 0.3 * len(stamps)
+    # The same state on both: a /joint_states message equals the /low_state of its stamp.
+    by_stamp = {(m.header.stamp.sec, m.header.stamp.nanosec): m for _, m in low}
+    pairs = [(j, by_stamp[(j.header.stamp.sec, j.header.stamp.nanosec)]) for j in joints
+             if (j.header.stamp.sec, j.header.stamp.nanosec) in by_stamp]
+    assert pairs
+    j, s = pairs[-1]
+    assert tuple(j.name) == spec.JOINT_NAMES
+    np.testing.assert_array_equal(j.position, s.position)
+    np.testing.assert_array_equal(j.effort, s.effort)
+    assert s.imu_valid and s.feet_valid and abs(np.linalg.norm(s.orientation) - 1.0) < 1e-6
     assert graph.spin_until(lambda: diags, 3.0)
     status = _diagnostics(diags)["sim_bridge: physics"]
     print(f"sim bridge diagnostics: {status}")
-    assert float(status["rtf"]) > 0.9 and status["damping"] == "true"
+    assert float(status["rtf"]) > 0.5 and status["damping"] == "true"  # running (the figure: runtime_bench)
     assert graph.stop(bridge) == 0
 
 
 def test_stale_commands_fall_to_damping_within_100_ms(graph, tmp_path):
     """Feed-forward 1 N m on every joint (kp = kd = 0), then silence: the effort must leave 1.0 in time."""
     states = []
-    graph.node.create_subscription(
-        JointState, "/joint_states", lambda m: states.append((time.monotonic(), m)), SENSOR_QOS
-    )
+    graph.node.create_subscription(LowState, "/low_state", lambda m: states.append((time.monotonic(), m)), SENSOR_QOS)
     diags = []
     graph.node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, RELIABLE_QOS)
     pub = graph.node.create_publisher(JointCommand, "/joint_commands", SENSOR_QOS)
@@ -170,7 +187,7 @@ def test_stale_commands_fall_to_damping_within_100_ms(graph, tmp_path):
     assert graph.spin_until(lambda: any(not following(m) for _, m in states), 1.0)
     damped_at = next(t for t, m in states if not following(m))
     latency = damped_at - last_sent
-    print(f"last command -> damping seen on /joint_states: {1000 * latency:.1f} ms (command_timeout 100 ms)")
+    print(f"last command -> damping seen on /low_state: {1000 * latency:.1f} ms (command_timeout 100 ms)")
     assert latency < 0.1 + 0.1  # damping within 100 ms of the command going stale
     diags.clear()
     assert graph.spin_until(lambda: diags, 3.0)
@@ -217,6 +234,51 @@ def test_fault_manager_rejects_bad_requests_and_changes_nothing(graph, tmp_path)
     assert graph.stop(manager) == 0
 
 
+def test_faults_hold_their_meaning_without_the_fault_manager(graph, tmp_path):
+    """A timed fault ends on the bridge even with its fault manager killed; a restarted fault manager starts
+    with no faults, and the bridge takes that clear and says so (docs/runtime_sim.md, "Fault manager restart")."""
+    diags = []
+    graph.node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, RELIABLE_QOS)
+    client = graph.node.create_client(InjectFault, "/inject_fault")
+    graph.start("go1_sim_bridge", "sim_bridge_node", log=tmp_path / "sim.log")
+    manager = graph.start("impaired_loco_controller", "fault_manager", log=tmp_path / "fm.log")
+    assert graph.spin_until(client.service_is_ready, 20.0)
+
+    def sim_faults() -> str | None:
+        status = _diagnostics(diags[-1:]).get("sim_bridge: physics") if diags else None
+        return status["active_faults"] if status else None
+
+    def inject(**fields) -> None:
+        # Right after a SIGKILL the dead server is still in discovery and a request can go to it unanswered:
+        # ask again until the live one answers.
+        for _ in range(6):
+            future = client.call_async(InjectFault.Request(**fields))
+            if graph.spin_until(future.done, 5.0):
+                assert future.result().success, future.result().message
+                return
+            client.remove_pending_request(future)
+        pytest.fail("no answer from /inject_fault")
+
+    assert graph.spin_until(lambda: sim_faults() == "none", 20.0)  # the bridge is up and reporting
+    inject(joint="FL_calf", mode="zero_torque", duration=5.0)
+    assert graph.spin_until(lambda: sim_faults() == "FL_calf zero_torque", 4.0)
+    manager.kill()  # SIGKILL: nothing left to clear the fault when its 5 s are up
+    manager.wait()
+    assert graph.spin_until(lambda: sim_faults() == "none", 15.0), (tmp_path / "sim.log").read_text()
+    assert "fault duration over" in (tmp_path / "sim.log").read_text()
+
+    manager = graph.start("impaired_loco_controller", "fault_manager", log=tmp_path / "fm2.log")
+    assert graph.spin_until(lambda: "serving /inject_fault" in (tmp_path / "fm2.log").read_text(), 20.0)
+    inject(joint="RR_hip", mode="zero_torque")  # until cleared
+    assert graph.spin_until(lambda: sim_faults() == "RR_hip zero_torque", 10.0)
+    manager.kill()
+    manager.wait()
+    graph.start("impaired_loco_controller", "fault_manager", log=tmp_path / "fm3.log")
+    assert graph.spin_until(lambda: sim_faults() == "none", 20.0), (tmp_path / "sim.log").read_text()
+    assert "faults in force: none (were: RR_hip zero_torque; set by /faults)" in (tmp_path / "sim.log").read_text()
+    assert "earlier fault_manager" in (tmp_path / "fm3.log").read_text()
+
+
 # --- recorder and report ---------------------------------------------------------------------------------------
 def test_recorder_writes_a_complete_bag_and_the_report_reads_it(graph, tmp_path):
     bag = tmp_path / "trial"
@@ -229,6 +291,7 @@ def test_recorder_writes_a_complete_bag_and_the_report_reads_it(graph, tmp_path)
         "/imu/data": node.create_publisher(Imu, "/imu/data", SENSOR_QOS),
         "/foot_contacts": node.create_publisher(FootContacts, "/foot_contacts", SENSOR_QOS),
         "/odom": node.create_publisher(Odometry, "/odom", SENSOR_QOS),
+        "/low_state": node.create_publisher(LowState, "/low_state", SENSOR_QOS),
         "/cmd_vel": node.create_publisher(Twist, "/cmd_vel", RELIABLE_QOS),
         "/joint_commands": node.create_publisher(JointCommand, "/joint_commands", SENSOR_QOS),
         "/faults": node.create_publisher(FaultState, "/faults", FAULTS_QOS),
@@ -260,7 +323,8 @@ def test_recorder_writes_a_complete_bag_and_the_report_reads_it(graph, tmp_path)
         odom.twist.twist.linear.x = vx
         x += vx * spec.PHYSICS_DT
         for topic, msg in (("/joint_states", JointState(name=list(spec.JOINT_NAMES), position=[t] * 12)),
-                           ("/imu/data", Imu()), ("/foot_contacts", FootContacts()), ("/odom", odom)):
+                           ("/imu/data", Imu()), ("/foot_contacts", FootContacts()), ("/odom", odom),
+                           ("/low_state", LowState())):
             pubs[topic].publish(msg)
             sent[topic] += 1
         if k % 5 == 0:
@@ -336,3 +400,39 @@ def test_recorder_closes_the_bag_on_sigterm(graph, tmp_path):
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert meta["message_count"] == 10
     assert "/cmd_vel 10" in (tmp_path / "rec.log").read_text()
+
+
+def test_a_sigkilled_recorder_leaves_a_bag_that_trial_reindex_makes_whole(graph, tmp_path):
+    """SIGKILL while recording a steady stream: the bag cannot be opened as it is; trial_reindex rebuilds it and it
+    holds the trial up to at most about a second before the kill (flush_period 0.5 s)."""
+    bag = tmp_path / "trial"
+    recorder = graph.start(
+        "impaired_loco_controller", "trial_recorder", "-p", f"output_dir:={bag}", log=tmp_path / "rec.log"
+    )
+    pub = graph.node.create_publisher(JointState, "/joint_states", SENSOR_QOS)
+    assert graph.spin_until(lambda: pub.get_subscription_count() > 0, 20.0)
+    graph.spin_for(0.5)
+    start = time.monotonic()
+    k = 0
+    while time.monotonic() - start < 3.0:
+        pub.publish(JointState(name=list(spec.JOINT_NAMES), position=[time.monotonic() - start] * 12))
+        k += 1
+        graph.spin_for(spec.PHYSICS_DT)
+    killed_at = time.monotonic() - start
+    recorder.kill()
+    recorder.wait()
+    assert not (bag / "metadata.yaml").exists()
+    report = subprocess.run([executable("impaired_loco_controller", "trial_report"), str(bag)],
+                            capture_output=True, text=True, timeout=60)
+    assert report.returncode == 1 and f"trial_reindex {bag}" in report.stderr, report.stderr
+    result = subprocess.run([executable("impaired_loco_controller", "trial_reindex"), str(bag)],
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0, result.stderr
+    print(result.stdout)
+    with Reader(bag) as reader:
+        last = max(deserialize_message(raw, JointState).position[0] for c, _, raw in reader.messages()
+                   if c.topic == "/joint_states")
+    lost = killed_at - last
+    print(f"SIGKILL after {killed_at:.2f} s of {k} messages: the rebuilt bag ends {lost:.2f} s before the kill")
+    # flush_period 0.5 s plus a busy machine's delays in the recorder's executor and timer.
+    assert lost < 1.5
