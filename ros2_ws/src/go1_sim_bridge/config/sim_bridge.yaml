@@ -4,9 +4,10 @@
 # Add `use_sim_time: true` to stamp messages with sim time and publish /clock.
 sim_bridge:
   ros__parameters:
-    # MuJoCo model: "training" = the contact/solver simplifications the policy was trained with (its PD servos
-    # turned back into torque motors, the PD law runs in the bridge); "full" = the model as written, for sim2sim.
-    model_variant: training
+    # MuJoCo model: "full" = the model as written (elliptic cones, condim-6 feet, self-collisions), what
+    # policies/EVAL.md reports; "training" = the contact/solver simplifications of most training envs (its PD
+    # servos turned back into torque motors, the PD law runs in the bridge).
+    model_variant: full
     # true: advance exactly CONTROL_DECIMATION (5) physics steps per /joint_commands message (deterministic tests).
     lockstep: false
     # s of sim time without a /joint_commands message before the motors go to damping (kp 0, kd DAMPING_KD).

@@ -19,7 +19,7 @@ from go1_sim_bridge.simulator import INITIAL_POSES
 class SimBridgeConfig:
     """Every parameter of the sim bridge, with its default."""
 
-    model_variant: str = "training"  # "training" = the physics the policy was trained on; "full" for sim2sim
+    model_variant: str = "full"  # "full" = the model as written (what the evaluation reports); "training" = simplified
     lockstep: bool = False  # True: advance CONTROL_DECIMATION physics steps per /joint_commands message
     command_timeout: float = 0.1  # s (sim time) without a command before the motors go to damping
     min_solver_iterations: int = 10  # raise the Newton iteration cap to at least this (training has 4: diverges lying)

@@ -34,6 +34,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from std_srvs.srv import Trigger
 
 from impaired_loco import robot_spec as spec
+from impaired_loco.diagnosis import DiagnosisConfig, DiagnosisFilter
 from impaired_loco.policy_bundle import BundleError, PolicyBundle
 from impaired_loco_controller.controller import (
     REQUESTS,
@@ -115,6 +116,9 @@ class PolicyNode(Node):
         self._status_pub = None
         if self.bundle.has_estimator:
             self._status_pub = self.create_publisher(JointStatusEstimate, "/joint_status", RELIABLE_QOS)
+            # The published diagnosis goes through the same filter the evaluation scores (impaired_loco.diagnosis).
+            self._diagnosis = DiagnosisFilter(spec.NUM_JOINTS + 1, 1,
+                                              DiagnosisConfig.from_metadata(self.bundle.metadata))
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE_QOS)
         self.create_subscription(LowState, "/low_state", self._on_low_state, SENSOR_QOS)
         self._cmd_node = Node("policy_node_cmd_vel", context=self.context)
@@ -185,7 +189,7 @@ class PolicyNode(Node):
             self.get_logger().warning(f"rejected /cmd_vel {value}: not finite; using zero command",
                                    throttle_duration_sec=WARN_THROTTLE_S)
         elif status is CommandStatus.CLAMPED:
-            self.get_logger().info(f"/cmd_vel {value} clamped to the bundle's command ranges "
+            self.get_logger().warning(f"/cmd_vel {value} clamped to the bundle's command ranges "
                                    f"{self.bundle.command_ranges.tolist()}", throttle_duration_sec=WARN_THROTTLE_S)
 
     def _service(self, name: str):
@@ -305,11 +309,11 @@ class PolicyNode(Node):
         msg = JointStatusEstimate()
         msg.header.stamp = self.get_clock().now().to_msg()
         prob = result.status_prob.astype(np.float32)
-        status = int(np.argmax(prob))
+        status = int(self._diagnosis.update(prob)[0])
         msg.probability = prob
         msg.status = status
         msg.impaired_joint = spec.JOINT_SHORT_NAMES[status - 1] if status > 0 else ""
-        msg.confidence = float(prob[status])
+        msg.confidence = float(self._diagnosis.average[0, status])
         msg.latent = result.latent.astype(np.float32).tolist()
         return msg
 

@@ -6,13 +6,14 @@
 
 # Stamp: time of the observation the estimate was computed from; frame_id unused.
 std_msgs/Header header
-# Probability of each class (sums to 1).
+# Probability of each class (sums to 1), the estimator's output at this step.
 float32[13] probability
-# Most probable class (argmax of probability): 0 = normal, k = motor index k-1 impaired.
+# The diagnosis: the probabilities through impaired_loco.diagnosis (an average over about 0.1 s and a hold before
+# it changes; the evaluation scores the same filter): 0 = normal, k = motor index k-1 impaired.
 uint8 status
 # Short name of the impaired joint for status k (e.g. "FL_calf"); empty when status is 0.
 string impaired_joint
-# Probability of the most probable class, probability[status].
+# The averaged probability of the diagnosed class.
 float32 confidence
 # The estimator's latent estimate z_hat that the policy consumes (length set by the trained model).
 float32[] latent
