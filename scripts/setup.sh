@@ -114,7 +114,8 @@ fi
 
 # --- Stamp --------------------------------------------------------------------------------------------
 hash_files() { sha256sum "$@" | sha256sum | cut -d' ' -f1; }
-pip_hash=$( { hash_files requirements.txt requirements.lock pyproject.toml scripts/setup.sh scripts/fix_ros_wheel_cmake.py; \
+pip_hash=$( { hash_files requirements.txt requirements.lock pyproject.toml scripts/setup.sh scripts/fix_ros_wheel_cmake.py \
+  scripts/install_requirements.py; \
   echo "$ver $arch"; } | sha256sum | cut -d' ' -f1)
 # What the workspace build depends on. Python modules are left out (except setup.py and launch files):
 # --symlink-install makes edits and new modules visible without a rebuild.
@@ -139,12 +140,13 @@ else
   fi
   pip=("$VENV/bin/python" -m pip)
   log "installing requirements.txt with requirements.lock as constraints (a fresh venv takes a few minutes)"
-  { "${pip[@]}" install -q -c requirements.lock pip setuptools wheel \
-    && "${pip[@]}" install -q -r requirements.txt -c requirements.lock; } || die "pip could not install \
-requirements.txt with the pins of requirements.lock (see pip's message above). The lock pins the CPU build \
-torch==2.13.0+cpu: where no local wheel provides it, point pip at the PyTorch CPU index, e.g. \
-PIP_EXTRA_INDEX_URL=https://download.pytorch.org/whl/cpu make setup. The lock was made on CPython 3.11; on \
-3.12 a pinned package may lack a wheel."
+  "${pip[@]}" install -q -c requirements.lock pip setuptools wheel || die "pip could not install its own \
+pinned versions (pip, setuptools, wheel from requirements.lock; see pip's message above)."
+  # Where the lock's CPU build of torch is not on the configured indexes, this tries the PyTorch CPU index,
+  # then the registry's default build, and says which it installed.
+  "$VENV/bin/python" scripts/install_requirements.py || die "pip could not install requirements.txt with the \
+pins of requirements.lock (see pip's message above), from any of: the configured indexes, the PyTorch CPU index, \
+the registry's default torch build. The lock was made on CPython 3.11; on 3.12 a pinned package may lack a wheel."
   "${pip[@]}" install -q --no-build-isolation --no-deps -e .
   "$VENV/bin/python" scripts/fix_ros_wheel_cmake.py "$VENV"
   # The workspace was built against the previous environment: rebuild it from scratch.
