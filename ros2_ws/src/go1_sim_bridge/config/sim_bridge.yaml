@@ -26,7 +26,8 @@ sim_bridge:
     video_height: 240
     # Publish ground-truth /odom (odom -> base_link, twist in base_link).
     publish_odom: true
-    # "standing" = home keyframe; "lying" = trunk low, robot_spec.LYING_JOINT_POS.
-    initial_pose: standing
+    # "lying" = on the floor in robot_spec.LYING_JOINT_POS, as a real Go1 powers up (the policy node stands it
+    # up); "standing" = the home keyframe (a standing robot in passive sags to the floor first).
+    initial_pose: lying
     # Sim seconds per wall second (ignored in lock-step).
     realtime_factor: 1.0

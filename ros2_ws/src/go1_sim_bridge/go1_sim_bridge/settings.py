@@ -29,7 +29,7 @@ class SimBridgeConfig:
     video_width: int = 320  # px
     video_height: int = 240  # px
     publish_odom: bool = True  # ground-truth /odom (sim only)
-    initial_pose: str = "standing"  # "standing" = home keyframe; "lying" = trunk low, LYING_JOINT_POS
+    initial_pose: str = "lying"  # "lying" = on the floor, LYING_JOINT_POS, as a Go1 powers up; "standing" = home key
     realtime_factor: float = 1.0  # sim seconds per wall second (ignored in lock-step)
 
     # The one parameter a running bridge takes a new value of; the others need a restart.

@@ -126,10 +126,19 @@ def status_line(elapsed: float, odom: Odometry | None, estimate: JointStatusEsti
 
 def short_summary(summary: dict) -> str:
     """The demo's few lines: distance, RMSE before/after, fell or not, diagnosis, bag, plot."""
+    if summary["first_up_s"] is None:
+        start = "down the whole time: it never stood up"
+    elif summary["started_down"]:
+        start = f"lying on the floor; up from {summary['first_up_s']:.1f} s"
+    else:
+        start = "standing"
+    falls = summary["falls"]
     lines = [
-        "demo summary:",
-        f"  distance walked   {summary['distance_m']:.2f} m in {summary['duration_s']:.1f} s of recording",
-        f"  fell              {'YES, at %.1f s' % summary['first_fall_s'] if summary['falls'] else 'no'}",
+        f"demo summary (times from the start of the {summary['duration_s']:.1f} s recording):",
+        f"  start             {start}",
+        f"  distance walked   {summary['distance_m']:.2f} m (path of the trunk over the recording)",
+        "  fell              " + (f"YES, {falls} time{'s' if falls > 1 else ''}, first at {summary['first_fall_s']:.1f} s"
+                                  if falls else "no"),
     ]
 
     def num(value: float | None) -> str:

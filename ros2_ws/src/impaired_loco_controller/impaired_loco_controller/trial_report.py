@@ -114,6 +114,7 @@ def summarize(data: TrialData) -> dict:
     fallen = (data.position[:, 2] < spec.FALL_HEIGHT) | (tilt(data.quat_wxyz) > spec.FALL_TILT)
     # A fall is going from up to down; lying at the start (before the stand-up) is not one.
     falls = np.flatnonzero(~fallen[:-1] & fallen[1:]) + 1
+    up = np.flatnonzero(~fallen)
     step = np.linalg.norm(np.diff(data.position[:, :2], axis=0), axis=1)
     return {
         "duration_s": round(data.duration, 3),
@@ -122,6 +123,8 @@ def summarize(data: TrialData) -> dict:
         "faults": faults,
         "falls": int(falls.size),
         "first_fall_s": round(float(t[falls[0]]), 3) if falls.size else None,
+        "started_down": bool(fallen[0]) if t.size else False,  # lying (or fallen) at the first sample
+        "first_up_s": round(float(t[up[0]]), 3) if up.size else None,  # first sample with the trunk up
         "distance_m": round(float(step.sum()), 3),
         "displacement_m": round(float(np.linalg.norm(data.position[-1, :2] - data.position[0, :2])), 3)
         if t.size else 0.0,

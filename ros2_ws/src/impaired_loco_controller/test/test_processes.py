@@ -130,6 +130,7 @@ def test_demo_refuses_a_missing_bundle_clearly(capsys, tmp_path):
 def test_demo_short_summary_names_the_diagnosis():
     summary = {
         "distance_m": 9.87, "duration_s": 21.0, "falls": 0, "first_fall_s": None, "rmse_vx": 0.2,
+        "started_down": True, "first_up_s": 6.5,
         "faults": [{"joint": "FL_calf", "mode": "zero_torque", "onset_s": 11.0, "rmse_vx_before": 0.12,
                     "rmse_vx_after": 0.25, "diagnosis": "FL_calf", "diagnosis_fraction": 0.9,
                     "diagnosis_correct": True}],
@@ -137,8 +138,18 @@ def test_demo_short_summary_names_the_diagnosis():
     }
     text = demo.short_summary(summary)
     assert "9.87 m" in text and "fell              no" in text
+    assert "21.0 s recording" in text and "lying on the floor; up from 6.5 s" in text
     assert "RMSE before 0.120 m/s, after 0.250 m/s" in text and "FL_calf (90 %" in text and "correct" in text
     assert "/x/bag" in text and "/x/report.png" in text
+
+
+def test_demo_short_summary_counts_falls_and_a_robot_that_never_stood():
+    summary = {
+        "distance_m": 0.1, "duration_s": 8.0, "falls": 2, "first_fall_s": 3.25, "rmse_vx": None, "faults": [],
+        "started_down": True, "first_up_s": None, "bag": "/x/bag", "plot": "/x/report.png",
+    }
+    text = demo.short_summary(summary)
+    assert "YES, 2 times, first at 3.2 s" in text and "never stood up" in text
 
 
 def test_cli_parses_every_subcommand():

@@ -63,6 +63,7 @@ def test_a_fall_counts_once_and_lying_at_the_start_does_not():
     z[300:] = 0.10  # falls at 3 s
     summary = summarize(_trial(z=z))
     assert summary["falls"] == 1 and summary["first_fall_s"] == pytest.approx(3.0)
+    assert summary["started_down"] and summary["first_up_s"] == pytest.approx(0.5)
 
 
 def test_tilt():
