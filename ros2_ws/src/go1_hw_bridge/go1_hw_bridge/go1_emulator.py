@@ -14,6 +14,8 @@ command the motors are off. Like the real board, the last command is held until 
 watchdog is what puts the robot in damping.
 
 The robot starts lying on the floor (`--start lying`) or standing in the home pose (`--start standing`).
+`--remote-script FILE` plays a scripted handheld remote in every LowState's wirelessRemote (YAML: a list of
+{t, buttons, lx, ly, rx, ry, l2}, t in s from the emulator's start; go1_hw_bridge.remote.parse_script).
 `--summary FILE` writes, at exit, where the trunk went (for walking checks) and the counters.
 """
 
@@ -37,6 +39,7 @@ import numpy as np
 from impaired_loco import model as go1
 from impaired_loco import robot_spec as spec
 
+from go1_hw_bridge import remote
 from go1_hw_bridge.errors import ProtocolError
 from go1_hw_bridge.go1_protocol import (
     MODE_SERVO,
@@ -142,8 +145,10 @@ class Go1Board:
 class Go1Emulator:
     """UDP server in front of a Go1Board, paced in real time."""
 
-    def __init__(self, board: Go1Board, host: str = "127.0.0.1", port: int = 8007) -> None:
+    def __init__(self, board: Go1Board, host: str = "127.0.0.1", port: int = 8007,
+                 remote_script: list[remote.ScriptStep] | None = None) -> None:
         self.board = board
+        self.remote_script = remote_script or []
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind((host, port))
         self.sock.setblocking(False)
@@ -172,8 +177,10 @@ class Go1Emulator:
                 self.counters[err.counter] += 1
                 continue
             self.counters["commands"] += 1
+            state = self.board.low_state(self._tick())
+            state.wireless_remote = remote.encode(remote.script_state(self.remote_script, time.monotonic() - self._t0))
             try:
-                self.sock.sendto(encode_low_state(self.board.low_state(self._tick())), peer)
+                self.sock.sendto(encode_low_state(state), peer)
                 self.counters["states"] += 1
             except OSError:
                 self.counters["socket_errors"] += 1
@@ -227,9 +234,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--timestep", type=float, default=PHYSICS_STEP, help="physics step, s")
     ap.add_argument("--duration", type=float, default=0.0, help="s to run; 0 = until SIGINT/SIGTERM")
     ap.add_argument("--summary", type=Path, help="write a JSON summary here at exit")
+    ap.add_argument("--remote-script", type=Path, help="YAML list of {t, buttons, lx, ly, rx, ry, l2}: the "
+                    "handheld remote to play in wirelessRemote (t in s from start)")
     args = ap.parse_args(argv)
+    script = None
+    if args.remote_script:
+        import yaml
+
+        try:
+            script = remote.parse_script(yaml.safe_load(args.remote_script.read_text()) or [])
+        except (OSError, yaml.YAMLError, ValueError, TypeError) as err:
+            print(f"go1_emulator: bad --remote-script {args.remote_script}: {err}", file=sys.stderr)
+            return 2
     try:
-        emulator = Go1Emulator(Go1Board(args.model, args.start, args.timestep), args.host, args.port)
+        emulator = Go1Emulator(Go1Board(args.model, args.start, args.timestep), args.host, args.port, script)
     except OSError as err:
         print(f"go1_emulator: cannot listen on {args.host}:{args.port}: {err}", file=sys.stderr)
         return 1

@@ -166,6 +166,7 @@ class LowStateFields:
     foot_force_est: np.ndarray  # (4,)
     tick: int
     imu_temperature: int = 0
+    wireless_remote: bytes = bytes(40)  # the handheld remote (go1_hw_bridge.remote)
 
 
 def encode_low_state(s: LowStateFields) -> bytes:
@@ -182,6 +183,7 @@ def encode_low_state(s: LowStateFields) -> bytes:
     rec["footForce"] = np.clip(np.rint(s.foot_force), -32768, 32767).astype(np.int16)
     rec["footForceEst"] = np.clip(np.rint(s.foot_force_est), -32768, 32767).astype(np.int16)
     rec["tick"] = s.tick & 0xFFFFFFFF
+    rec["wirelessRemote"] = np.frombuffer(s.wireless_remote, dtype="u1")
     return _seal(rec)
 
 
@@ -200,4 +202,5 @@ def decode_low_state(packet: bytes) -> LowStateFields:
         accelerometer=imu["accelerometer"].astype(np.float64), rpy=imu["rpy"].astype(np.float64),
         foot_force=rec["footForce"].astype(np.float64), foot_force_est=rec["footForceEst"].astype(np.float64),
         tick=int(rec["tick"]), imu_temperature=int(imu["temperature"]),
+        wireless_remote=rec["wirelessRemote"].tobytes(),
     )

@@ -4,7 +4,8 @@ Thin ROS wiring: the 500 Hz loop (go1_hw_bridge.loop) runs on its own thread and
 each send; ROS callbacks only hand commands, faults and requests to the supervisor.
 
 Subscribes /joint_commands (JointCommand, sensor QoS), /faults (FaultState, transient local).
-Publishes /joint_states, /imu/data, /foot_contacts (each state received), /diagnostics (1 Hz).
+Publishes /joint_states, /imu/data, /foot_contacts (each state received), /diagnostics (1 Hz); udp transport also
+/joy (sensor_msgs/Joy, the Go1 handheld remote at the policy rate; layout in go1_hw_bridge.remote).
 Services (std_srvs/Trigger): /estop, /estop_reset; ~/stand_up, ~/lie_down, ~/damp, ~/enable_commands;
 transport can only: ~/enter_motor_mode, ~/exit_motor_mode, ~/set_zero (in damping only).
 """
@@ -24,13 +25,13 @@ from impaired_loco_ros.qos import FAULTS_QOS, RELIABLE_QOS, SENSOR_QOS
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from sensor_msgs.msg import Imu, JointState
+from sensor_msgs.msg import Imu, JointState, Joy
 from std_srvs.srv import Trigger
 
 from impaired_loco import robot_spec as spec
 from impaired_loco.command import JointTargets
 
-from go1_hw_bridge import settings
+from go1_hw_bridge import remote, settings
 from go1_hw_bridge.errors import BridgeError
 from go1_hw_bridge.loop import LoopConfig, LowLevelLoop, Transport, set_realtime_priority
 from go1_hw_bridge.safety import SafetyLayer
@@ -74,6 +75,11 @@ class HwBridgeNode(Node):
         self._imu_pub = self.create_publisher(Imu, "/imu/data", SENSOR_QOS)
         self._feet_pub = self.create_publisher(FootContacts, "/foot_contacts", SENSOR_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE_QOS)
+        # The remote rides in LowState: reliable like the `joy` package's /joy, decimated to the policy rate.
+        self._joy_pub = (self.create_publisher(Joy, "/joy", RELIABLE_QOS)
+                         if isinstance(self.transport, SdkUdpTransport) else None)
+        self._joy_every = max(1, round(self.config.loop.rate_hz * spec.CONTROL_DT))
+        self._joy_count = 0
         self.create_subscription(JointCommand, "/joint_commands", self._on_command, SENSOR_QOS)
         self.create_subscription(FaultState, "/faults", self._on_faults, FAULTS_QOS)
         self.create_service(Trigger, "/estop", self._service("estop"))
@@ -198,6 +204,18 @@ class HwBridgeNode(Node):
             feet.force = state.foot_force
             feet.contact = (state.foot_force > spec.FOOT_CONTACT_FORCE).tolist()
             self._feet_pub.publish(feet)
+        if self._joy_pub is not None:
+            self._publish_joy(stamp)
+
+    def _publish_joy(self, stamp) -> None:
+        self._joy_count += 1
+        if self._joy_count % self._joy_every:
+            return
+        axes, buttons = remote.to_joy(remote.decode(self.transport.wireless_remote()))
+        msg = Joy(axes=axes, buttons=buttons)
+        msg.header.stamp = stamp
+        msg.header.frame_id = "go1_remote"
+        self._joy_pub.publish(msg)
 
     def _on_loop_error(self, text: str) -> None:
         now = time.monotonic()

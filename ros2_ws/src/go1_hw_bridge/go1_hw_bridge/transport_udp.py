@@ -134,6 +134,10 @@ class SdkUdpTransport:
         self._check_order(state.tick)
         return state
 
+    def wireless_remote(self) -> bytes:
+        """The 40 wirelessRemote bytes of the last LowState received (go1_hw_bridge.remote decodes them)."""
+        return bytes(self._state.wirelessRemote)
+
     def _check_order(self, tick: int) -> None:
         last = self._last_tick
         if last is not None and ((tick - last) & 0xFFFFFFFF) > 0x7FFFFFFF:
