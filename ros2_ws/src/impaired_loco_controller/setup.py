@@ -14,6 +14,7 @@ setup(
         # Where console scripts go (setup.cfg) and `ros2 run` looks; created even while there are none yet.
         ("lib/" + package_name, []),
         ("share/" + package_name + "/config", glob("config/*.yaml")),
+        ("share/" + package_name + "/config/joy", glob("config/joy/*.yaml")),
         ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
     ],
     install_requires=["setuptools"],
@@ -30,6 +31,8 @@ setup(
             "fault_manager = impaired_loco_controller.fault_manager_node:main",
             "trial_recorder = impaired_loco_controller.trial_recorder_node:main",
             "trial_report = impaired_loco_controller.trial_report:main",
+            "joy_teleop = impaired_loco_controller.joy_teleop_node:main",
+            "gamepad_node = impaired_loco_controller.gamepad_node:main",
         ]
     },
 )

@@ -1,0 +1,20 @@
+# The Go1's handheld remote, as hw_bridge_node publishes it on /joy (udp transport; go1_hw_bridge/remote.py):
+# axes 0 left x (+ left), 1 left y (+ up), 2 right x (+ left), 3 right y (+ up), 4 L2 analog (0..1);
+# buttons in the bit order of LowState.wirelessRemote.
+controller: go1_remote
+buttons: {R1: 0, L1: 1, start: 2, select: 3, R2: 4, L2: 5, F1: 6, F2: 7, A: 8, B: 9, X: 10, Y: 11,
+          up: 12, right: 13, down: 14, left: 15}
+triggers: {}
+# Left stick: forward/back and sideways; right stick x: turn (+ = counter-clockwise, REP-103).
+axes:
+  vx: {axis: 1}
+  vy: {axis: 0}
+  yaw: {axis: 2}
+# The bridge already applies a 0.05 dead zone; this one is on top of it (sticks drift).
+dead_zone: 0.05
+deadman: [L1]
+chords:
+  damp: [L2, B]  # as on the Go1's own firmware; also latches the hardware bridge's /estop
+  stand: [L2, A]
+  walk: [L2, start]
+  estop_reset: [L2, select]
