@@ -47,7 +47,7 @@ class JoyTeleopNode(Node):
         self._pub = self.create_publisher(Twist, "/cmd_vel", RELIABLE_QOS)
         # Best effort receives from reliable publishers too (the `joy` package's, the bridge's, gamepad_node's).
         self.create_subscription(Joy, "/joy", self._on_joy, SENSOR_QOS)
-        self._clients = {name: self.create_client(Trigger, name) for names in ACTION_SERVICES.values()
+        self._action_clients = {name: self.create_client(Trigger, name) for names in ACTION_SERVICES.values()
                          for name in names}
         self._said_missing: set[str] = set()
         self._deadman = False
@@ -69,7 +69,7 @@ class JoyTeleopNode(Node):
     def _call(self, action: str) -> None:
         self.get_logger().info(f"chord: {action}")
         for name in ACTION_SERVICES[action]:
-            client = self._clients[name]
+            client = self._action_clients[name]
             if not client.service_is_ready():
                 if name not in self._said_missing:
                     self._said_missing.add(name)
