@@ -4,7 +4,8 @@
 #   2. install the Debian packages the build and the offscreen renderer need, when missing and apt is there,
 #   3. create .venv, install requirements.txt with requirements.lock as constraints, install this package,
 #   4. rewrite the build-machine paths in the ROS wheels' CMake files (facts: ros2_jazzy_from_pypi.md),
-#   5. build ros2_ws with colcon (--symlink-install: Python edits under ros2_ws/src take effect unbuilt).
+#   5. build ros2_ws with colcon (--symlink-install: Python edits under ros2_ws/src take effect unbuilt), plus
+#      the pip world's stand-in for tf2_msgs, which the registry lacks (ros2_ws/pip_world/README.md).
 # Steps 3-5 are skipped when the stamp (.setup-stamp: hashes of the requirements, pyproject.toml, the setup
 # scripts and ros2_ws/src, minus its Python modules) says nothing changed: a second run takes well under a
 # second and changes nothing.
@@ -120,7 +121,7 @@ pip_hash=$( { hash_files requirements.txt requirements.lock pyproject.toml scrip
 # What the workspace build depends on. Python modules are left out (except setup.py and launch files):
 # --symlink-install makes edits and new modules visible without a rebuild.
 ws_files() {
-  find ros2_ws/src -type f ! -path '*/__pycache__/*' ! -path '*.egg-info/*' ! -name '*.pyc' \
+  find ros2_ws/src ros2_ws/pip_world -type f ! -path '*/__pycache__/*' ! -path '*.egg-info/*' ! -name '*.pyc' \
     \( ! -name '*.py' -o -name setup.py -o -path '*/launch/*' \) -print0 | sort -z
 }
 ws_hash=$( { echo "$pip_hash"; ws_files | xargs -0 -r sha256sum; } | sha256sum | cut -d' ' -f1)
@@ -168,6 +169,7 @@ else
     # The venv is the ROS prefix. colcon warns that it has no local_setup.* files: harmless.
     CMAKE_PREFIX_PATH="$VIRTUAL_ENV" AMENT_PREFIX_PATH="$VIRTUAL_ENV" MAKEFLAGS="-j$SETUP_JOBS" \
       colcon --log-base log build --symlink-install --parallel-workers "$SETUP_JOBS" \
+      --base-paths src pip_world/tf2_msgs \
       --cmake-args -DBUILD_TESTING=OFF
   ) || die "colcon could not build ros2_ws (see the errors above and ros2_ws/log/latest_build/). If CMake \
 reports 'Imported target ... includes non-existent path', the ROS wheels' CMake files were not rewritten: \
