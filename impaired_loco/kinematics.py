@@ -132,3 +132,15 @@ def link_poses(tree: JointTree, positions: dict[str, float], root_pose: np.ndarr
         q = positions[joint.name] if joint.moves else 0.0
         poses[joint.child] = poses[joint.parent] @ joint_transform(joint, q)
     return poses
+
+
+def frames(tree: JointTree, positions: dict[str, float], moving: bool) -> list[tuple[str, str, np.ndarray, np.ndarray]]:
+    """(parent, child, translation (3,), quaternion wxyz (4,)) of every moving (or every fixed) joint: the /tf
+    (or /tf_static) content robot_state_publisher would send. Moving joints missing from `positions` are left out."""
+    out = []
+    for joint in tree.joints:
+        if joint.moves != moving or (moving and joint.name not in positions):
+            continue
+        t = joint_transform(joint, positions.get(joint.name, 0.0))
+        out.append((joint.parent, joint.child, t[:3, 3].copy(), matrix_to_quat_wxyz(t[:3, :3])))
+    return out

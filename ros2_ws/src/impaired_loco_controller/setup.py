@@ -15,6 +15,8 @@ setup(
         ("lib/" + package_name, []),
         ("share/" + package_name + "/config", glob("config/*.yaml")),
         ("share/" + package_name + "/config/joy", glob("config/joy/*.yaml")),
+        ("share/" + package_name + "/rviz", glob("rviz/*.rviz")),
+        ("share/" + package_name + "/foxglove", glob("foxglove/*.json")),
         ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
     ],
     install_requires=["setuptools"],
@@ -33,6 +35,7 @@ setup(
             "trial_report = impaired_loco_controller.trial_report:main",
             "joy_teleop = impaired_loco_controller.joy_teleop_node:main",
             "gamepad_node = impaired_loco_controller.gamepad_node:main",
+            "tf_publisher = impaired_loco_controller.tf_publisher_node:main",
         ]
     },
 )

@@ -42,6 +42,7 @@ def bringup_specs(args: argparse.Namespace) -> list[NodeSpec]:
     specs = [
         NodeSpec("go1_sim_bridge", "sim_bridge_node", "sim_bridge.yaml", realtime_priority=rt),
         NodeSpec("impaired_loco_controller", "fault_manager", "fault_manager.yaml"),
+        NodeSpec("impaired_loco_controller", "tf_publisher", "tf_publisher.yaml"),
         NodeSpec("impaired_loco_controller", "policy_node", "policy_node.yaml",
                  {"policy": args.policy, "autostart": args.autostart, "realtime_priority": rt}),
     ]
@@ -163,6 +164,36 @@ def cmd_teleop(args: argparse.Namespace) -> int:
     return _exec("impaired_loco_controller", "teleop_keyboard", [])
 
 
+def joy_specs(args: argparse.Namespace) -> list[NodeSpec]:
+    """Joystick driving, as launch/joy.launch.py starts it: a /joy source (none for the Go1 remote, which the
+    hardware bridge publishes) and joy_teleop with the controller's mapping."""
+    specs = []
+    if args.controller != "go1_remote":
+        params = {"replay": str(args.replay)} if args.replay else {}
+        specs.append(NodeSpec("impaired_loco_controller", "gamepad_node", "gamepad_node.yaml", params))
+    specs.append(NodeSpec("impaired_loco_controller", "joy_teleop", "joy_teleop.yaml",
+                          {"mapping": args.controller, "policy": args.policy}))
+    return specs
+
+
+def cmd_joy(args: argparse.Namespace) -> int:
+    interrupt_on_signals()
+    group = ProcessGroup()
+    try:
+        for spec in joy_specs(args):
+            group.start(spec)
+        print(f"joy: {', '.join(r.spec_name for r in group.running)} running; Ctrl-C stops them", flush=True)
+        while not group.exited():
+            time.sleep(0.2)
+        dead = group.exited()[0]
+        print(f"joy: {dead.spec_name} exited with code {dead.process.returncode}; stopping the others", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        return 0
+    finally:
+        group.stop()
+
+
 def cmd_record(args: argparse.Namespace) -> int:
     return _exec("impaired_loco_controller", "trial_recorder", ["-p", f"output_dir:={args.out}"] if args.out else [])
 
@@ -194,6 +225,13 @@ def parser() -> argparse.ArgumentParser:
     c.set_defaults(func=cmd_cmd)
 
     sub.add_parser("teleop", help="keyboard teleop (teleop_keyboard) in this terminal").set_defaults(func=cmd_teleop)
+
+    j = sub.add_parser("joy", help="drive with a gamepad (gamepad_node + joy_teleop) or the Go1 remote (joy_teleop)")
+    j.add_argument("--controller", default="xbox", choices=("xbox", "playstation", "go1_remote"),
+                   help="mapping (config/joy/); go1_remote reads the /joy that hw_bridge_node publishes")
+    j.add_argument("--policy", default="go1_fault_aware", help="bundle whose command ranges full stick reaches")
+    j.add_argument("--replay", type=Path, help="play a gamepad recording instead of reading a device")
+    j.set_defaults(func=cmd_joy)
 
     i = sub.add_parser("inject", help="inject a joint fault through /inject_fault and print the response")
     i.add_argument("joint", help="e.g. FL_calf")

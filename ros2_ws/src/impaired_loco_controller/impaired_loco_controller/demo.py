@@ -1,6 +1,6 @@
 """The demo (`make demo`, `python -m impaired_loco_controller.demo`): walk at 1 m/s, lose a knee, keep walking.
 
-It starts sim_bridge_node, fault_manager, trial_recorder and policy_node (autostart) as separate processes on a
+It starts sim_bridge_node, fault_manager, tf_publisher, trial_recorder and policy_node (autostart) as separate processes on a
 private ROS graph (a random free ROS_DOMAIN_ID, discovery on this host only), waits until the robot walks,
 commands 1.0 m/s forward, injects `FL_calf zero_torque` after 5 s of walking, stops everything after 15 s of
 walking (SIGINT, then SIGTERM and SIGKILL after timeouts), and prints the trial report of the recorded bag:
@@ -187,11 +187,14 @@ def run_demo(args: argparse.Namespace, fault: FaultSpec | None) -> int:
     try:
         group.start(NodeSpec("go1_sim_bridge", "sim_bridge_node", "sim_bridge.yaml", realtime_priority=rt))
         group.start(NodeSpec("impaired_loco_controller", "fault_manager", "fault_manager.yaml"))
+        # /robot_description and /tf into the bag: it opens with the robot in 3D in Foxglove or RViz.
+        group.start(NodeSpec("impaired_loco_controller", "tf_publisher", "tf_publisher.yaml"))
         group.start(NodeSpec("impaired_loco_controller", "trial_recorder", "trial_recorder.yaml",
                              {"output_dir": str(bag)}))
         # The policy node last, once the others are on the graph: discovery makes the bridge stall for a few
         # tens of ms, which is better over before the robot stands up.
-        missing = client.wait_for_nodes(["sim_bridge", "fault_manager", "trial_recorder"], WALK_TIMEOUT / 3)
+        missing = client.wait_for_nodes(["sim_bridge", "fault_manager", "tf_publisher", "trial_recorder"],
+                                        WALK_TIMEOUT / 3)
         if missing:
             logs = "\n".join(log_tail(r) for r in group.running)
             raise RuntimeError(f"{', '.join(missing)} did not come up\n{logs}")

@@ -45,6 +45,11 @@ TRIAL_TOPICS: tuple[TopicSpec, ...] = (
     TopicSpec("/faults", f"{INTERFACES_PACKAGE}/msg/FaultState", reliable=True, transient_local=True, depth=1),
     TopicSpec("/joint_status", f"{INTERFACES_PACKAGE}/msg/JointStatusEstimate", reliable=True),
     TopicSpec("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", reliable=True),
+    # The robot in 3D when the bag is opened in Foxglove or RViz, and the operator's joystick.
+    TopicSpec("/tf", "tf2_msgs/msg/TFMessage", reliable=True, depth=100),
+    TopicSpec("/tf_static", "tf2_msgs/msg/TFMessage", reliable=True, transient_local=True, depth=1),
+    TopicSpec("/robot_description", "std_msgs/msg/String", reliable=True, transient_local=True, depth=1),
+    TopicSpec("/joy", "sensor_msgs/msg/Joy", reliable=False),
 )
 
 

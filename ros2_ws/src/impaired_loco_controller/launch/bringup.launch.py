@@ -1,4 +1,4 @@
-"""Bring up a simulated trial on a full ROS 2 install: sim bridge, fault manager, policy node, recorder.
+"""Bring up a simulated trial on a full ROS 2 install: sim bridge, fault manager, policy node, TF, recorder.
 
     ros2 launch impaired_loco_controller bringup.launch.py [policy:=go1_fault_aware] [autostart:=false]
         [record:=true] [output_dir:=bags/my_trial]
@@ -38,6 +38,8 @@ def generate_launch_description() -> LaunchDescription:
              parameters=[config("go1_sim_bridge", "sim_bridge.yaml")]),
         Node(package=CONTROLLER, executable="fault_manager", output="screen",
              parameters=[config(CONTROLLER, "fault_manager.yaml")]),
+        Node(package=CONTROLLER, executable="tf_publisher", output="screen",
+             parameters=[config(CONTROLLER, "tf_publisher.yaml")]),
         Node(package=CONTROLLER, executable="policy_node", output="screen",
              parameters=[config(CONTROLLER, "policy_node.yaml"), {"policy": policy, "autostart": autostart}]),
         Node(package=CONTROLLER, executable="trial_recorder", output="screen", condition=IfCondition(record),

@@ -20,7 +20,6 @@ from impaired_loco_controller import demo
 
 pytestmark = pytest.mark.integration
 
-TOPICS = ("/odom", "/faults", "/joint_status")
 
 
 def read_bag(bag: Path) -> dict[str, list[tuple[float, object]]]:
@@ -66,6 +65,11 @@ def test_the_demo_summary_is_true_for_its_bag(tmp_path, capsys, monkeypatch):
     pos = np.array([[m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z] for _, m in odom])
     duration = max(s for msgs in data.values() for s, _ in msgs)
     assert close(re.search(r"times from the start of the (\S+) s recording", out).group(1), duration)
+
+    # The bag opens with the robot in 3D: the URDF, the fixed frames and the moving ones.
+    assert "<robot name=\"go1\">" in data["/robot_description"][0][1].data
+    assert {t.child_frame_id for t in data["/tf_static"][0][1].transforms} >= set(spec.FOOT_NAMES)
+    assert any(t.child_frame_id == "base_link" for _, m in data["/tf"] for t in m.transforms)
 
     # Start: the sim starts the robot lying, as a Go1 powers up; the summary says when it was first up.
     assert pos[0, 2] < spec.FALL_HEIGHT

@@ -24,6 +24,14 @@ FAULTS_QOS = QoSProfile(
 # /clock: the simulator's time; only the newest matters, but it must arrive.
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE)
 
+# /tf: as tf2's TransformBroadcaster (reliable, depth 100); /tf_static and /robot_description: latched, as
+# tf2's StaticTransformBroadcaster and robot_state_publisher, so RViz or a recorder started later gets them.
+TF_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+
 # Each topic of docs/INTERFACES.md and its profile, for code that handles topics as data (the trial recorder).
 TOPIC_QOS: dict[str, QoSProfile] = {
     "/joint_states": SENSOR_QOS,
@@ -36,4 +44,9 @@ TOPIC_QOS: dict[str, QoSProfile] = {
     "/diagnostics": RELIABLE_QOS,
     "/faults": FAULTS_QOS,
     "/clock": CLOCK_QOS,
+    "/tf": TF_QOS,
+    "/tf_static": LATCHED_QOS,
+    "/robot_description": LATCHED_QOS,
+    # /joy is published reliable (as the joy package does); best effort here receives it and a best-effort one.
+    "/joy": SENSOR_QOS,
 }
