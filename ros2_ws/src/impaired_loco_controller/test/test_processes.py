@@ -164,5 +164,9 @@ def test_cli_parses_every_subcommand():
         p.parse_args(["state", "dance"])
     args = p.parse_args(["bringup", "--policy", "/tmp/b", "--autostart", "--no-record"])
     names = [s.executable for s in cli.bringup_specs(args)]
-    assert names == ["sim_bridge_node", "fault_manager", "policy_node"]
+    assert names == ["sim_bridge_node", "fault_manager", "tf_publisher", "policy_node"]
     assert cli.bringup_specs(p.parse_args(["bringup"]))[-1].executable == "trial_recorder"
+    joy = [(s.executable, s.params) for s in cli.joy_specs(p.parse_args(["joy", "--controller", "playstation"]))]
+    assert joy == [("gamepad_node", {}), ("joy_teleop", {"mapping": "playstation", "policy": "go1_fault_aware"})]
+    remote = cli.joy_specs(p.parse_args(["joy", "--controller", "go1_remote"]))
+    assert [s.executable for s in remote] == ["joy_teleop"], "the hw bridge publishes the remote's /joy"
