@@ -45,6 +45,7 @@ ERROR_LOG_PERIOD = 5.0  # s between repeated loop-error log lines
 JITTER_TARGET = 0.0005  # s, period jitter p99 above which /diagnostics warns
 BUS_LOAD_WARN = 0.8  # fraction of a CAN bus's bandwidth
 IMU_FRAME = "imu"
+JOY_PERIOD = 0.95 * spec.CONTROL_DT  # s: /joy at the policy rate (the 5 % absorbs the arrival jitter of states)
 GIL_SWITCH_INTERVAL = 0.0001  # s
 LOOP_STOP_TIMEOUT = 5.0  # s for the loop thread to send its shutdown damping and end (~20 ms when not loaded)
 # Counters that grow in normal operation (an express cycle often runs before the robot's reply is in).
@@ -78,8 +79,7 @@ class HwBridgeNode(Node):
         # The remote rides in LowState: reliable like the `joy` package's /joy, decimated to the policy rate.
         self._joy_pub = (self.create_publisher(Joy, "/joy", RELIABLE_QOS)
                          if isinstance(self.transport, SdkUdpTransport) else None)
-        self._joy_every = max(1, round(self.config.loop.rate_hz * spec.CONTROL_DT))
-        self._joy_count = 0
+        self._last_joy = -math.inf
         self.create_subscription(JointCommand, "/joint_commands", self._on_command, SENSOR_QOS)
         self.create_subscription(FaultState, "/faults", self._on_faults, FAULTS_QOS)
         self.create_service(Trigger, "/estop", self._service("estop"))
@@ -204,13 +204,11 @@ class HwBridgeNode(Node):
             feet.force = state.foot_force
             feet.contact = (state.foot_force > spec.FOOT_CONTACT_FORCE).tolist()
             self._feet_pub.publish(feet)
-        if self._joy_pub is not None:
+        if self._joy_pub is not None and state.stamp - self._last_joy >= JOY_PERIOD:
+            self._last_joy = state.stamp
             self._publish_joy(stamp)
 
     def _publish_joy(self, stamp) -> None:
-        self._joy_count += 1
-        if self._joy_count % self._joy_every:
-            return
         axes, buttons = remote.to_joy(remote.decode(self.transport.wireless_remote()))
         msg = Joy(axes=axes, buttons=buttons)
         msg.header.stamp = stamp
