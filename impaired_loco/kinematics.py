@@ -16,7 +16,9 @@ import numpy as np
 
 def rpy_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
     """R = Rz(yaw) Ry(pitch) Rx(roll), the URDF convention."""
-    cr, sr, cp, sp, cy, sy = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch), math.cos(yaw), math.sin(yaw)
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
     return np.array([
         [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
         [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
@@ -121,7 +123,9 @@ def joint_transform(joint: Joint, position: float = 0.0) -> np.ndarray:
     return joint.origin
 
 
-def link_poses(tree: JointTree, positions: dict[str, float], root_pose: np.ndarray | None = None) -> dict[str, np.ndarray]:
+def link_poses(
+    tree: JointTree, positions: dict[str, float], root_pose: np.ndarray | None = None
+) -> dict[str, np.ndarray]:
     """Every link's (4, 4) pose in the frame of `root_pose` (default: the root link's own frame).
 
     Raises:

@@ -1,10 +1,11 @@
 """The demo (`make demo`, `python -m impaired_loco_controller.demo`): walk at 1 m/s, lose a knee, keep walking.
 
-It starts sim_bridge_node, fault_manager, tf_publisher, trial_recorder and policy_node (autostart) as separate processes on a
-private ROS graph (a random free ROS_DOMAIN_ID, discovery on this host only), waits until the robot walks,
-commands 1.0 m/s forward, injects `FL_calf zero_torque` after 5 s of walking, stops everything after 15 s of
-walking (SIGINT, then SIGTERM and SIGKILL after timeouts), and prints the trial report of the recorded bag:
-distance, tracking RMSE before/after the fault, whether it fell, the estimator's diagnosis, bag and plot paths.
+It starts sim_bridge_node (the robot lying, as a Go1 powers up), fault_manager, tf_publisher, trial_recorder and
+policy_node (autostart: stand up, then walk) as separate processes on a private ROS graph (a random free
+ROS_DOMAIN_ID, discovery on this host only), waits until the robot walks, commands 1.0 m/s forward, injects
+`FL_calf zero_torque` after 5 s of walking, stops everything after 15 s of walking (SIGINT, then SIGTERM and
+SIGKILL after timeouts), and prints the trial report of the recorded bag: how it started and when it was up,
+distance, tracking RMSE before/after the fault, falls, the estimator's diagnosis, bag and plot paths.
 
 `--scenario-only` runs just the timeline (commands and the fault) against nodes that are already running in
 this ROS_DOMAIN_ID; launch/demo.launch.py uses it on a full ROS install.
@@ -133,12 +134,12 @@ def short_summary(summary: dict) -> str:
     else:
         start = "standing"
     falls = summary["falls"]
+    fell = f"YES, {falls} time{'s' if falls > 1 else ''}, first at {summary['first_fall_s']:.1f} s" if falls else "no"
     lines = [
         f"demo summary (times from the start of the {summary['duration_s']:.1f} s recording):",
         f"  start             {start}",
         f"  distance walked   {summary['distance_m']:.2f} m (path of the trunk over the recording)",
-        "  fell              " + (f"YES, {falls} time{'s' if falls > 1 else ''}, first at {summary['first_fall_s']:.1f} s"
-                                  if falls else "no"),
+        f"  fell              {fell}",
     ]
 
     def num(value: float | None) -> str:

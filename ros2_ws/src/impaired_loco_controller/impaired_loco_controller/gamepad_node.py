@@ -106,8 +106,8 @@ class GamepadNode(Node):
         else:
             self._device = find_gamepad(self.config.device)
             name = self._device.name
-            ranges = {code: AxisRange(info.min, info.max)
-                      for code, info in self._device.capabilities(absinfo=True).get(ecodes.EV_ABS, []) if info is not None}
+            absinfo = self._device.capabilities(absinfo=True).get(ecodes.EV_ABS, [])
+            ranges = {code: AxisRange(info.min, info.max) for code, info in absinfo if info is not None}
             layout = layout_for(name)
             source = f"reading '{name}' at {self._device.path}"
         if self.config.layout != "auto":

@@ -103,4 +103,5 @@ def test_the_demo_summary_is_true_for_its_bag(tmp_path, capsys, monkeypatch):
     after = [m.impaired_joint or "normal" for s, m in data["/joint_status"] if s >= onset]
     label, count = collections.Counter(after).most_common(1)[0]
     verdict = "correct" if label == joint else f"wrong, the fault is {joint}"
-    assert lines["estimator says"] == f"{label} ({100 * count / len(after):.0f} % of the time after the onset; {verdict})"
+    share = 100 * count / len(after)
+    assert lines["estimator says"] == f"{label} ({share:.0f} % of the time after the onset; {verdict})"
