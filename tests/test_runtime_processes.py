@@ -292,7 +292,7 @@ def test_recorder_writes_a_complete_bag_and_the_report_reads_it(graph, tmp_path)
 
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
-    assert counts == sent, log
+    assert {k: v for k, v in counts.items() if v} == sent, log  # topics this test did not publish: 0 messages
     with Reader(bag) as reader:
         states = [deserialize_message(raw, JointState) for c, _, raw in reader.messages() if c.topic == "/joint_states"]
     assert [m.position[0] for m in states] == pytest.approx([k * spec.PHYSICS_DT for k in range(500)])
