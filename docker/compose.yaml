@@ -30,6 +30,12 @@ services:
     volumes:
       - ../policies:/opt/impaired_loco/policies:ro
 
+  tf:
+    <<: *ros-node
+    # /robot_description, /tf_static, /tf: the robot in RViz or Foxglove, and in the recorded bags.
+    command: ["ros2", "run", "impaired_loco_controller", "tf_publisher"]
+    depends_on: [sim]
+
   recorder:
     <<: *ros-node
     command: ["ros2", "run", "impaired_loco_controller", "trial_recorder"]
