@@ -109,3 +109,12 @@ def test_scripted_remote_reaches_the_sdk_transport(udp_ports):
         thread.join(5)
         transport.close()
         emulator.close()
+
+
+def test_emulator_refuses_a_bad_remote_script(tmp_path, capsys):
+    from go1_hw_bridge.go1_emulator import main
+
+    script = tmp_path / "remote.yaml"
+    script.write_text("- {t: 0, buttons: [L3]}\n")
+    assert main(["--remote-script", str(script), "--port", "0"]) == 2
+    assert "unknown remote buttons ['L3']" in capsys.readouterr().err

@@ -117,3 +117,17 @@ def test_bundle_ranges_and_yaml_defaults():
         bundle_command_ranges("/nonexistent/bundle")
     data = yaml.safe_load((PACKAGE / "config" / "joy_teleop.yaml").read_text())
     assert data["joy_teleop"]["ros__parameters"] == JoyTeleopConfig.defaults()
+
+
+@given(st.sampled_from(CONTROLLERS), st.lists(st.floats(-1, 1), min_size=8, max_size=8),
+       st.lists(st.integers(0, 1), min_size=21, max_size=21))
+def test_without_the_deadman_the_command_is_zero(controller, axes, buttons):
+    mapping = load_mapping(controller)
+    teleop = JoyTeleop(mapping, RANGES)
+    for name in mapping.deadman:
+        if name in mapping.buttons:
+            buttons[mapping.buttons[name]] = 0
+        else:
+            axes[mapping.triggers[name].axis] = mapping.triggers[name].rest
+    out = teleop.update(axes, buttons, now=0.0)
+    assert not out.deadman and np.all(out.command == 0.0) and np.all(teleop.command(0.0) == 0.0)
