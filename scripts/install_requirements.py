@@ -24,9 +24,12 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 CPU_INDEX_URL = "https://download.pytorch.org/whl/cpu"
-# pip's words when a pinned requirement cannot be resolved from the indexes it sees.
+# pip's words when the pinned torch cannot be resolved from the indexes it sees. With the public version in
+# requirements.txt and the local build in the lock's constraints, pip (25) reports a missing `+cpu` build as a
+# conflict between the two, not as a missing distribution.
 _NOT_FOUND = re.compile(
-    r"(No matching distribution found for|Could not find a version that satisfies the requirement)\s+torch\b",
+    r"(No matching distribution found for|Could not find a version that satisfies the requirement)\s+torch\b"
+    r"|Cannot install .*\btorch==\S+ because these package versions have conflicting dependencies",
 )
 # pip's words when an index cannot be reached at all (offline, proxy, DNS).
 _UNREACHABLE = re.compile(r"(Could not fetch URL|Failed to establish a new connection|NewConnectionError|"
@@ -81,8 +84,8 @@ def next_source(tried: int, pip_output: str, lock_text: str) -> int | None:
     return following if following < len(SOURCES) else None
 
 
-def pip_command(python: str, source: Source, constraints: Path) -> list[str]:
-    cmd = [python, "-m", "pip", "install", "-q", "-r", str(ROOT / "requirements.txt"), "-c", str(constraints)]
+def pip_command(python: str, source: Source, constraints: Path, requirements: Path) -> list[str]:
+    cmd = [python, "-m", "pip", "install", "-q", "-r", str(requirements), "-c", str(constraints)]
     if source.extra_index_url:
         cmd += ["--extra-index-url", source.extra_index_url]
     return cmd
@@ -102,7 +105,8 @@ def run_pip(cmd: list[str]) -> tuple[int, str]:
     return proc.wait(), "".join(lines)
 
 
-def install(python: str, lock: Path, run: Runner = run_pip, log: Callable[[str], None] = print) -> Source | None:
+def install(python: str, lock: Path, run: Runner = run_pip, log: Callable[[str], None] = print,
+            requirements: Path = ROOT / "requirements.txt") -> Source | None:
     """Try SOURCES in order (see the module docstring); the one that worked, or None when none did."""
     lock_text = lock.read_text()
     index: int | None = 0
@@ -115,7 +119,7 @@ def install(python: str, lock: Path, run: Runner = run_pip, log: Callable[[str],
                 constraints.write_text(relaxed_lock(lock_text))
             if index > 0:
                 log(f"setup: {torch_pin(lock_text)} is not available there; trying {source.name}")
-            code, output = run(pip_command(python, source, constraints))
+            code, output = run(pip_command(python, source, constraints, requirements))
             if code == 0:
                 return source
             index = next_source(index, output, lock_text)

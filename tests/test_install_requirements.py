@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import os
 import sys
 from pathlib import Path
 
@@ -95,3 +96,51 @@ def test_the_real_lock_pins_a_relaxable_cpu_build():
     pin = inst.torch_pin(text)
     assert pin is not None and pin.endswith("+cpu")
     assert inst.torch_pin(inst.relaxed_lock(text)) == pin.removesuffix("+cpu")
+
+
+def test_the_conflict_pip_reports_for_a_missing_cpu_build_moves_on():
+    conflict = ("ERROR: Cannot install -r requirements.txt (line 24) and torch==2.13.0 because these package versions "
+                "have conflicting dependencies.\nERROR: ResolutionImpossible: for help visit https://pip.pypa.io/\n")
+    assert inst.next_source(0, conflict, LOCK) == 1
+
+
+def _fake_torch_wheel(directory: Path) -> None:
+    """A minimal wheel named torch 2.13.0 (public version, no +cpu), as the registry's default build would be."""
+    import zipfile
+
+    info = "torch-2.13.0.dist-info"
+    files = {
+        "torch/__init__.py": "__version__ = '2.13.0'\n",
+        f"{info}/METADATA": "Metadata-Version: 2.1\nName: torch\nVersion: 2.13.0\n",
+        f"{info}/WHEEL": "Wheel-Version: 1.0\nGenerator: test\nRoot-Is-Purelib: true\nTag: py3-none-any\n",
+    }
+    files[f"{info}/RECORD"] = "".join(f"{name},,\n" for name in files) + f"{info}/RECORD,,\n"
+    with zipfile.ZipFile(directory / "torch-2.13.0-py3-none-any.whl", "w") as wheel:
+        for name, text in files.items():
+            wheel.writestr(name, text)
+
+
+def test_real_pip_offline_falls_back_to_the_registry_build(tmp_path, monkeypatch):
+    """pip itself, with no index at all and only a public torch 2.13.0 wheel in reach: the lock's +cpu pin fails
+    (with pip's real message), the CPU index is out of reach, the relaxed pin installs."""
+    wheels = tmp_path / "wheels"
+    wheels.mkdir()
+    _fake_torch_wheel(wheels)
+    requirements = tmp_path / "requirements.txt"
+    requirements.write_text("torch==2.13.0\n")
+    lock = tmp_path / "requirements.lock"
+    lock.write_text("torch==2.13.0+cpu\n")
+    target = tmp_path / "site"
+    monkeypatch.setenv("PIP_CONFIG_FILE", os.devnull)  # none of this machine's pip.conf, indexes or wheels
+    for name in [k for k in os.environ if k.startswith("PIP_") and k != "PIP_CONFIG_FILE"]:
+        monkeypatch.delenv(name)
+    outputs = []
+
+    def offline(cmd: list[str]) -> tuple[int, str]:
+        code, out = inst.run_pip(cmd + ["--no-index", "--find-links", str(wheels), "--target", str(target)])
+        outputs.append(out)
+        return code, out
+
+    assert inst.install(sys.executable, lock, offline, log=lambda _: None, requirements=requirements) is inst.SOURCES[2]
+    assert len(outputs) == 3 and inst.torch_missing(outputs[0])
+    assert (target / "torch" / "__init__.py").is_file()
