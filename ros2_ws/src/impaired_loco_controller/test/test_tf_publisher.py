@@ -56,7 +56,7 @@ def test_tf_tree_is_complete_and_the_feet_are_where_mujoco_has_them(tmp_path, mo
         group.start(NodeSpec("go1_sim_bridge", "sim_bridge_node", "sim_bridge.yaml"))
         group.start(NodeSpec("impaired_loco_controller", "tf_publisher", "tf_publisher.yaml"))
         logs = lambda: "\n".join(log_tail(r, 20) for r in group.running)  # noqa: E731
-        assert wait_until(lambda: static.latest() and description.latest() and len(tf.snapshot()) > 20, 60.0), logs()
+        assert wait_until(lambda: static.latest() and description.latest() and len(tf.snapshot()) > 100, 60.0), logs()
         assert description.latest().data == URDF_PATH.read_text()
 
         tree = kinematics.JointTree.from_urdf(URDF_PATH.read_text())
@@ -79,7 +79,10 @@ def test_tf_tree_is_complete_and_the_feet_are_where_mujoco_has_them(tmp_path, mo
         checked = 0
         states = {stamp_ns(m.header): m for _, m in joints.snapshot()}
         poses = {stamp_ns(m.header): m for _, m in odom.snapshot()}
-        for _, message in tf.snapshot()[-20:]:
+        # Every /tf message is a candidate: on a loaded machine this process drops some best-effort state messages.
+        for _, message in tf.snapshot():
+            if checked >= 20:
+                break
             by_child = {t.child_frame_id: t for t in message.transforms}
             if "base_link" not in by_child or "FR_calf" not in by_child:
                 continue
