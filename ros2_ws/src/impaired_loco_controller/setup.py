@@ -14,6 +14,9 @@ setup(
         # Where console scripts go (setup.cfg) and `ros2 run` looks; created even while there are none yet.
         ("lib/" + package_name, []),
         ("share/" + package_name + "/config", glob("config/*.yaml")),
+        ("share/" + package_name + "/config/joy", glob("config/joy/*.yaml")),
+        ("share/" + package_name + "/rviz", glob("rviz/*.rviz")),
+        ("share/" + package_name + "/foxglove", glob("foxglove/*.json")),
         ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
     ],
     install_requires=["setuptools"],
@@ -31,6 +34,9 @@ setup(
             "trial_recorder = impaired_loco_controller.trial_recorder_node:main",
             "trial_report = impaired_loco_controller.trial_report:main",
             "trial_reindex = impaired_loco_controller.bag_reindex:main",
+            "joy_teleop = impaired_loco_controller.joy_teleop_node:main",
+            "gamepad_node = impaired_loco_controller.gamepad_node:main",
+            "tf_publisher = impaired_loco_controller.tf_publisher_node:main",
         ]
     },
 )

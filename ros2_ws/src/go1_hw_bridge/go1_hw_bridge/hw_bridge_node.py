@@ -5,7 +5,8 @@ each send; ROS callbacks only hand commands, faults and requests to the supervis
 
 Subscribes /joint_commands (JointCommand, sensor QoS), /faults (FaultState, transient local).
 Publishes /low_state (the controller's input), /joint_states, /imu/data, /foot_contacts (each state received,
-through impaired_loco_ros.state_topics, as the sim bridge), /diagnostics (1 Hz).
+through impaired_loco_ros.state_topics, as the sim bridge), /diagnostics (1 Hz); udp transport also /joy
+(sensor_msgs/Joy, the Go1 handheld remote at the policy rate; layout in go1_hw_bridge.remote).
 Services (std_srvs/Trigger): /estop, /estop_reset; ~/stand_up, ~/lie_down, ~/damp, ~/enable_commands,
 ~/handover (follow the one other publisher of /joint_commands);
 transport can only: ~/enter_motor_mode, ~/exit_motor_mode, ~/set_zero (in damping only).
@@ -27,6 +28,7 @@ from impaired_loco_ros.state_topics import StateTopics
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from sensor_msgs.msg import Joy
 from std_srvs.srv import Trigger
 
 from impaired_loco import robot_spec as spec
@@ -34,7 +36,7 @@ from impaired_loco.command import JointTargets
 from impaired_loco.plausibility import StateGate
 from impaired_loco.refusals import RefusalLog
 
-from go1_hw_bridge import settings
+from go1_hw_bridge import remote, settings
 from go1_hw_bridge.errors import BridgeError
 from go1_hw_bridge.loop import LoopConfig, LowLevelLoop, Transport, set_realtime_priority
 from go1_hw_bridge.safety import SafetyLayer
@@ -52,6 +54,7 @@ BUS_LOAD_WARN = 0.8  # fraction of a CAN bus's bandwidth
 # The standard state topics at every state received, as before /low_state: a robot's tools (and the hardware
 # tests) expect them at the loop's rate; the controller takes /low_state.
 STATE_TOPICS_RATE = 0.0
+JOY_PERIOD = 0.95 * spec.CONTROL_DT  # s: /joy at the policy rate (the 5 % absorbs the arrival jitter of states)
 GIL_SWITCH_INTERVAL = 0.0001  # s
 LOOP_STOP_TIMEOUT = 5.0  # s for the loop thread to send its shutdown damping and end (~20 ms when not loaded)
 # Counters that grow in normal operation (an express cycle often runs before the robot's reply is in).
@@ -109,6 +112,10 @@ class HwBridgeNode(Node):
 
         self._state_topics = StateTopics(self, STATE_TOPICS_RATE)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE_QOS)
+        # The remote rides in LowState: reliable like the `joy` package's /joy, decimated to the policy rate.
+        self._joy_pub = (self.create_publisher(Joy, "/joy", RELIABLE_QOS)
+                         if isinstance(self.transport, SdkUdpTransport) else None)
+        self._last_joy = -math.inf
         self.create_subscription(JointCommand, COMMAND_TOPIC, self._on_command, SENSOR_QOS)
         self.create_subscription(FaultState, "/faults", self._on_faults, FAULTS_QOS)
         self.create_service(Trigger, "/estop", self._service("estop"))
@@ -232,8 +239,19 @@ class HwBridgeNode(Node):
 
     def _publish(self, state: RobotState) -> None:
         now = self.get_clock().now()
-        self._state_topics.publish(now.to_msg(), now.nanoseconds * 1e-9, state.q, state.dq, state.tau_est,
+        stamp = now.to_msg()
+        self._state_topics.publish(stamp, now.nanoseconds * 1e-9, state.q, state.dq, state.tau_est,
                                    state.quaternion, state.gyro, state.acc, state.foot_force)
+        if self._joy_pub is not None and state.stamp - self._last_joy >= JOY_PERIOD:
+            self._last_joy = state.stamp
+            self._publish_joy(stamp)
+
+    def _publish_joy(self, stamp) -> None:
+        axes, buttons = remote.to_joy(remote.decode(self.transport.wireless_remote()))
+        msg = Joy(axes=axes, buttons=buttons)
+        msg.header.stamp = stamp
+        msg.header.frame_id = "go1_remote"
+        self._joy_pub.publish(msg)
 
     def _on_loop_error(self, text: str) -> None:
         now = time.monotonic()

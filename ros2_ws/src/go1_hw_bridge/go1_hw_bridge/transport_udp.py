@@ -152,6 +152,10 @@ class SdkUdpTransport:
         self._check_order(state, now)
         return state
 
+    def wireless_remote(self) -> bytes:
+        """The 40 wirelessRemote bytes of the last LowState received (go1_hw_bridge.remote decodes them)."""
+        return bytes(self._state.wirelessRemote)
+
     def _advance_ok(self, tick: int, since: int, since_time: float, now: float) -> int:
         """0 when `tick` is `since` again, 1 when a plausible advance over the time between, -1 otherwise."""
         diff = (tick - since) & 0xFFFFFFFF

@@ -1,10 +1,11 @@
 """The demo (`make demo`, `python -m impaired_loco_controller.demo`): walk at 1 m/s, lose a knee, keep walking.
 
-It starts sim_bridge_node, fault_manager, trial_recorder and policy_node (autostart) as separate processes on a
-private ROS graph (a random free ROS_DOMAIN_ID, discovery on this host only), waits until the robot walks,
-commands 1.0 m/s forward, injects `FL_calf zero_torque` after 5 s of walking, stops everything after 15 s of
-walking (SIGINT, then SIGTERM and SIGKILL after timeouts), and prints the trial report of the recorded bag:
-distance, tracking RMSE before/after the fault, whether it fell, the estimator's diagnosis, bag and plot paths.
+It starts sim_bridge_node (the robot lying, as a Go1 powers up), fault_manager, tf_publisher, trial_recorder and
+policy_node (autostart: stand up, then walk) as separate processes on a private ROS graph (a random free
+ROS_DOMAIN_ID, discovery on this host only), waits until the robot walks, commands 1.0 m/s forward, injects
+`FL_calf zero_torque` after 5 s of walking, stops everything after 15 s of walking (SIGINT, then SIGTERM and
+SIGKILL after timeouts), and prints the trial report of the recorded bag: how it started and when it was up,
+distance, tracking RMSE before/after the fault, falls, the estimator's diagnosis, bag and plot paths.
 
 `--scenario-only` runs just the timeline (commands and the fault) against nodes that are already running in
 this ROS_DOMAIN_ID; launch/demo.launch.py uses it on a full ROS install.
@@ -126,10 +127,19 @@ def status_line(elapsed: float, odom: Odometry | None, estimate: JointStatusEsti
 
 def short_summary(summary: dict) -> str:
     """The demo's few lines: distance, RMSE before/after, fell or not, diagnosis, bag, plot."""
+    if summary["first_up_s"] is None:
+        start = "down the whole time: it never stood up"
+    elif summary["started_down"]:
+        start = f"lying on the floor; up from {summary['first_up_s']:.1f} s"
+    else:
+        start = "standing"
+    falls = summary["falls"]
+    fell = f"YES, {falls} time{'s' if falls > 1 else ''}, first at {summary['first_fall_s']:.1f} s" if falls else "no"
     lines = [
-        "demo summary:",
-        f"  distance walked   {summary['distance_m']:.2f} m in {summary['duration_s']:.1f} s of recording",
-        f"  fell              {'YES, at %.1f s' % summary['first_fall_s'] if summary['falls'] else 'no'}",
+        f"demo summary (times from the start of the {summary['duration_s']:.1f} s recording):",
+        f"  start             {start}",
+        f"  distance walked   {summary['distance_m']:.2f} m (path of the trunk over the recording)",
+        f"  fell              {fell}",
     ]
 
     def num(value: float | None) -> str:
@@ -178,11 +188,14 @@ def run_demo(args: argparse.Namespace, fault: FaultSpec | None) -> int:
     try:
         group.start(NodeSpec("go1_sim_bridge", "sim_bridge_node", "sim_bridge.yaml", realtime_priority=rt))
         group.start(NodeSpec("impaired_loco_controller", "fault_manager", "fault_manager.yaml"))
+        # /robot_description and /tf into the bag: it opens with the robot in 3D in Foxglove or RViz.
+        group.start(NodeSpec("impaired_loco_controller", "tf_publisher", "tf_publisher.yaml"))
         group.start(NodeSpec("impaired_loco_controller", "trial_recorder", "trial_recorder.yaml",
                              {"output_dir": str(bag)}))
         # The policy node last, once the others are on the graph: discovery makes the bridge stall for a few
         # tens of ms, which is better over before the robot stands up.
-        missing = client.wait_for_nodes(["sim_bridge", "fault_manager", "trial_recorder"], WALK_TIMEOUT / 3)
+        missing = client.wait_for_nodes(["sim_bridge", "fault_manager", "tf_publisher", "trial_recorder"],
+                                        WALK_TIMEOUT / 3)
         if missing:
             logs = "\n".join(log_tail(r) for r in group.running)
             raise RuntimeError(f"{', '.join(missing)} did not come up\n{logs}")

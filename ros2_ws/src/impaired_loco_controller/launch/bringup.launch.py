@@ -1,4 +1,4 @@
-"""Bring up a simulated trial on a full ROS 2 install: sim bridge, fault manager, policy node, recorder.
+"""Bring up a simulated trial on a full ROS 2 install: sim bridge, fault manager, policy node, TF, recorder.
 
     ros2 launch impaired_loco_controller bringup.launch.py [policy:=go1_fault_aware] [autostart:=false]
         [record:=true] [output_dir:=bags/my_trial] [realtime:=true]
