@@ -59,11 +59,12 @@ services:
     command: [ros2_ws/install/impaired_loco_controller/lib/impaired_loco_controller/fault_manager, --ros-args,
               --params-file, ros2_ws/install/impaired_loco_controller/share/impaired_loco_controller/config/fault_manager.yaml]
 
+  # /robot_description, /tf_static, /tf: the robot in RViz or Foxglove, and in the recorded bags.
   tf:
-    <<: *ros-node
-    # /robot_description, /tf_static, /tf: the robot in RViz or Foxglove, and in the recorded bags.
-    command: ["ros2", "run", "impaired_loco_controller", "tf_publisher"]
-    depends_on: [sim]
+    <<: *onboard
+    pull_policy: never  # the image `policy` builds; not in any registry
+    command: [ros2_ws/install/impaired_loco_controller/lib/impaired_loco_controller/tf_publisher, --ros-args,
+              --params-file, ros2_ws/install/impaired_loco_controller/share/impaired_loco_controller/config/tf_publisher.yaml]
 
   recorder:
     <<: *onboard

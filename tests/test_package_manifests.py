@@ -20,11 +20,12 @@ ROOT = Path(__file__).resolve().parent.parent
 SRC = ROOT / "ros2_ws" / "src"
 PACKAGES = sorted(p.parent.name for p in SRC.glob("*/setup.py"))
 # Python module -> rosdep key, for the apt Python packages the nodes and tests use.
-APT_KEYS = {"numpy": "python3-numpy", "yaml": "python3-yaml", "pytest": "python3-pytest"}
+APT_KEYS = {"numpy": "python3-numpy", "yaml": "python3-yaml", "pytest": "python3-pytest", "evdev": "python3-evdev",
+            "hypothesis": "python3-hypothesis"}
 # Python module -> PyPI name, for what only pip provides (requirements-onboard.txt / requirements.txt).
 PIP_ONLY = {"impaired_loco": "impaired-loco", "mujoco": "mujoco", "onnxruntime": "onnxruntime", "PIL": "pillow",
             "can": "python-can", "unitree_legged_sdk": "unitree-legged-sdk", "rosbags": "rosbags",
-            "matplotlib": "matplotlib", "mcap": "mcap", "mcap_ros2": "mcap-ros2-support"}
+            "matplotlib": "matplotlib", "mcap": "mcap", "mcap_ros2": "mcap-ros2-support", "torch": "torch"}
 # Declared though no module imports them: `ros2 launch` and the launch files' imports are launch tooling.
 LAUNCH_TOOLING = {"launch", "launch_ros", "ros2launch"}
 WORKSPACE = set(PACKAGES) | {"impaired_loco_interfaces"}
@@ -52,7 +53,7 @@ def manifest(package: str) -> tuple[dict[str, set[str]], set[str]]:
 
 def needed(modules: set[str], package: str) -> tuple[set[str], set[str]]:
     """(rosdep keys, pip-only PyPI names) for these imported modules."""
-    local = {package, "hw_bridge_rig"}
+    local = {package, "hw_bridge_rig", "conftest"}  # the test directories' own helper modules
     unknown = modules - local - WORKSPACE - set(APT_KEYS) - set(PIP_ONLY)
     ros = {m for m in unknown if re.fullmatch(r"[a-z][a-z0-9_]*", m)}  # ROS packages are importable by their name
     keys = {APT_KEYS[m] for m in modules if m in APT_KEYS} | ros | ((modules & WORKSPACE) - {package})

@@ -15,12 +15,15 @@
   <exec_depend>impaired_loco_interfaces</exec_depend>
   <exec_depend>impaired_loco_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
   <!-- pip-only: impaired-loco unitree-legged-sdk python-can mujoco
        Installed from requirements-onboard.txt (with requirements-onboard.lock; requirements.txt in the pip
        world), never by rosdep: these have no rosdep key, or one that names an apt copy (python3-can,
        python3-matplotlib) which pip then could not replace ("installed by debian"). impaired-loco is this
        repository's core package (pip install -e .). -->
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
+  <test_depend>impaired_loco_controller</test_depend>
   <test_depend>python3-yaml</test_depend>
   <test_depend>geometry_msgs</test_depend>
 

@@ -21,15 +21,21 @@
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
   <exec_depend>ros2launch</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>tf2_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-evdev</exec_depend>
   <!-- pip-only: impaired-loco onnxruntime rosbags matplotlib
        Installed from requirements-onboard.txt (with requirements-onboard.lock; requirements.txt in the pip
        world), never by rosdep: these have no rosdep key, or one that names an apt copy (python3-can,
        python3-matplotlib) which pip then could not replace ("installed by debian"). impaired-loco is this
        repository's core package (pip install -e .). -->
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
+  <test_depend>go1_sim_bridge</test_depend>
   <test_depend>python3-yaml</test_depend>
-  <!-- pip-only (tests): mcap mcap-ros2-support -->
+  <!-- pip-only (tests): mcap mcap-ros2-support torch mujoco -->
 
   <export>
     <build_type>ament_python</build_type>

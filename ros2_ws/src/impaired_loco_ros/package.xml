@@ -11,7 +11,10 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>impaired_loco_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <!-- pip-only: impaired-loco
+       This repository's core package (pip install -e .): the robot spec the state topics are built from. -->
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -111,7 +111,8 @@ def test_launch_defaults_are_the_cli_defaults(launch_file):
 
 def test_the_cli_gives_the_policy_node_the_realtime_priority_it_gives_the_sim_bridge(monkeypatch):
     monkeypatch.setattr(cli, "realtime_available", lambda: True)
-    sim, _, policy, _ = cli.bringup_specs(cli.parser().parse_args(["bringup"]))
+    by_executable = {s.executable: s for s in cli.bringup_specs(cli.parser().parse_args(["bringup"]))}
+    sim, policy = by_executable["sim_bridge_node"], by_executable["policy_node"]
     assert sim.realtime_priority == policy.params["realtime_priority"] == REALTIME_PRIORITY
 
 
@@ -137,7 +138,7 @@ def test_compose_starts_what_the_cli_starts(monkeypatch):
                                                  realtime=True))
     commands = compose_commands()
     by_executable = {"sim_bridge_node": "sim", "fault_manager": "fault_manager", "policy_node": "policy",
-                     "trial_recorder": "recorder"}
+                     "trial_recorder": "recorder", "tf_publisher": "tf"}
     for spec in specs:
         assert commands[by_executable[spec.executable]] == relative_to_repo(spec.command()), spec.executable
 

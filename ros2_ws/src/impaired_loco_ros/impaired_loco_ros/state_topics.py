@@ -46,6 +46,37 @@ class RateDivider:
         return True
 
 
+def fill_low_state(
+    low: LowState,
+    stamp,
+    q: np.ndarray,
+    dq: np.ndarray,
+    tau: np.ndarray,
+    quat_wxyz: np.ndarray | None,
+    gyro: np.ndarray | None,
+    acc: np.ndarray | None,
+    foot_force: np.ndarray | None,
+) -> list[bool]:
+    """Write one state into `low` (the message every bridge sends the controller); returns the foot contacts."""
+    low.header.stamp = stamp
+    low.position, low.velocity, low.effort = q, dq, tau
+    low.imu_valid = quat_wxyz is not None
+    if quat_wxyz is not None:
+        w, x, y, z = quat_wxyz
+        low.orientation = np.array([x, y, z, w], dtype=np.float64)
+        low.angular_velocity, low.linear_acceleration = gyro, acc
+    else:
+        low.orientation, low.angular_velocity, low.linear_acceleration = ZERO4, ZERO3, ZERO3
+    low.feet_valid = foot_force is not None
+    contact = NO_CONTACT
+    if foot_force is not None:
+        contact = (np.asarray(foot_force) > spec.FOOT_CONTACT_FORCE).tolist()
+        low.foot_force, low.foot_contact = foot_force, contact
+    else:
+        low.foot_force, low.foot_contact = ZERO4, NO_CONTACT
+    return contact
+
+
 class StateTopics:
     """Publishers of /low_state (every state) and the standard topics (at `tools_rate`), on `node`.
 
@@ -80,22 +111,7 @@ class StateTopics:
         """One state: `stamp` (builtin_interfaces/Time) for the headers, `seconds` the same time as a float.
         None for the IMU or the feet when the bridge has no such reading (the topic is then not published)."""
         low = self._low
-        low.header.stamp = stamp
-        low.position, low.velocity, low.effort = q, dq, tau
-        low.imu_valid = quat_wxyz is not None
-        if quat_wxyz is not None:
-            w, x, y, z = quat_wxyz
-            low.orientation = np.array([x, y, z, w], dtype=np.float64)
-            low.angular_velocity, low.linear_acceleration = gyro, acc
-        else:
-            low.orientation, low.angular_velocity, low.linear_acceleration = ZERO4, ZERO3, ZERO3
-        low.feet_valid = foot_force is not None
-        contact = NO_CONTACT
-        if foot_force is not None:
-            contact = (np.asarray(foot_force) > spec.FOOT_CONTACT_FORCE).tolist()
-            low.foot_force, low.foot_contact = foot_force, contact
-        else:
-            low.foot_force, low.foot_contact = ZERO4, NO_CONTACT
+        contact = fill_low_state(low, stamp, q, dq, tau, quat_wxyz, gyro, acc, foot_force)
         self._low_pub.publish(low)
         if self._tools.due(seconds):
             self._publish_tools(stamp, q, dq, tau, quat_wxyz, gyro, acc, foot_force, contact)
