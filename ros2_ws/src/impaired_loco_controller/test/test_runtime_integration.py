@@ -135,7 +135,8 @@ def test_policy_loop_runs_at_50_hz_with_the_sim_bridge(stack, random_bundle):
     readers = {info.node_name for info in stack.client.node.get_subscriptions_info_by_topic("/faults")}
     assert "policy_node" not in readers and "sim_bridge" in readers
     assert abs(sum(estimate.probability) - 1.0) < 1e-4
-    assert estimate.confidence == pytest.approx(max(estimate.probability))
+    # status and confidence are the diagnosis filter's (an average over steps), not this step's argmax.
+    assert 0.0 < estimate.confidence <= 1.0 and (estimate.status == 0) == (estimate.impaired_joint == "")
 
 
 def _freeze(stack: Stack, sim, states, seconds: float) -> float:
