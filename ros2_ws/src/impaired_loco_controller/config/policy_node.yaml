@@ -5,9 +5,9 @@ policy_node:
   ros__parameters:
     # Policy bundle: a name under policies/ or a directory path. Read at start-up only.
     policy: go1_fault_aware
-    # onnxruntime converts the bundle's actor.pt at start-up (outputs checked against TorchScript; inference
-    # p50 0.42 ms against 0.82 ms in the running node, benchmarks/runtime.json); torchscript runs actor.pt
-    # as it is. Read at start-up only.
+    # onnxruntime runs the bundle's actor.onnx (exported and checked against TorchScript at export; no torch
+    # needed; about half torchscript's inference time in the running node, benchmarks/runtime.json);
+    # torchscript runs actor.pt. Read at start-up only.
     inference_backend: onnxruntime
     # true: stand up once the state is steady (autostart_settle), then walk once the stand-up ramp is done.
     # A short state gap only pauses it (a hold); after a forced damping (long gap, fall) it stays damped and

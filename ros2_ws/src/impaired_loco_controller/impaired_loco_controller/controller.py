@@ -54,8 +54,8 @@ class ControllerConfig:
     """Every parameter of the policy node, with its default; config/policy_node.yaml carries the same values."""
 
     policy: str = "go1_fault_aware"  # bundle name under policies/ or a directory path; read at start-up only
-    # onnxruntime: the bundle's actor.pt converted at load and parity-checked; in the running node it halves the
-    # inference time of torchscript (benchmarks/runtime.json). torchscript runs actor.pt as it is.
+    # onnxruntime: the bundle's actor.onnx (exported and parity-checked with actor.pt at export), no torch; in the
+    # running node it halves the inference time of torchscript (benchmarks/runtime.json). torchscript runs actor.pt.
     inference_backend: str = "onnxruntime"
     autostart: bool = False  # stand up once the state has settled, then walk once the ramp is done
     autostart_settle: float = 1.0  # s of continuously fresh state before autostart stands up
