@@ -76,7 +76,15 @@ def rig(udp_ports):
 def enable(probe) -> None:
     deadline = time.monotonic() + 30.0  # discovery of a new publisher takes seconds on a loaded machine
     while True:  # the publisher's first messages need discovery first
-        response = probe.call("/hw_bridge/enable_commands")
+        try:
+            response = probe.call("/hw_bridge/enable_commands", timeout=10.0)
+        except TimeoutError:
+            # A loaded machine can lose a service response (FastDDS); the bridge's mode says whether it was taken
+            # (a second request would be refused once it follows commands).
+            if probe.bridge_status()[2].get("mode") == "command":
+                return
+            assert time.monotonic() < deadline, "enable_commands never answered"
+            continue
         if response.success:
             return
         assert time.monotonic() < deadline, response.message
@@ -235,7 +243,9 @@ def test_nan_command_is_rejected_and_damps(rig):
     fake, probe, launch, publisher = rig
     launch()
     stand_up(probe)
-    publisher("--rate", "50", "--nan-after", "100")  # two clean seconds, then NaN in FL_calf's q
+    # Five clean seconds, then NaN in FL_calf's q: enable_commands must have taken the publisher before the NaN
+    # arrives, and discovering a new publisher takes seconds on a loaded machine.
+    publisher("--rate", "50", "--nan-after", "250")
     enable(probe)
     deadline = time.monotonic() + 10.0
     while True:
@@ -243,7 +253,7 @@ def test_nan_command_is_rejected_and_damps(rig):
         if values["mode"] == "damping":
             break
         assert time.monotonic() < deadline
-    assert int(values["invalid_commands"]) >= 1 and "FL_calf" in values["last_event"]
+    assert int(values.get("invalid_commands", 0)) >= 1 and "FL_calf" in values["last_event"], values
     assert is_damping(fake.commands[-1][1])
 
 
