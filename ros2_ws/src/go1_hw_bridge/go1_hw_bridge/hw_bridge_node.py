@@ -108,6 +108,7 @@ class HwBridgeNode(Node):
         self._refusals = RefusalLog(COMMAND_TOPIC)
         self._command_publisher_count = -1
         self._graph_checked = -math.inf
+        self._last_command_seq: int | None = None  # publication sequence number of the last /joint_commands
         self._command_publishers: list[tuple[bytes, str]] = []  # (GID, node) of each /joint_commands publisher
 
         self._state_topics = StateTopics(self, STATE_TOPICS_RATE)
@@ -183,6 +184,16 @@ class HwBridgeNode(Node):
         if gid:
             return gid
         now = time.monotonic()
+        # A writer numbers its messages 1, 2, 3, ...: a number that does not increase is another writer's. A new
+        # publisher's data can arrive before the graph lists it, so this sees a rogue joining at its first message.
+        seq = info.get("publication_sequence_number") if isinstance(info, dict) else None
+        interleaved = seq is not None and self._last_command_seq is not None and seq <= self._last_command_seq
+        if seq is not None:
+            self._last_command_seq = seq
+        if interleaved:
+            self._graph_checked = now
+            self._refresh_publishers()
+            return AMBIGUOUS
         if now - self._graph_checked >= GRAPH_CHECK_PERIOD:  # ~25 us a query: not for every message of a flood
             self._graph_checked = now
             if self.count_publishers(COMMAND_TOPIC) != self._command_publisher_count:
