@@ -97,6 +97,8 @@ def test_replayed_gamepad_walks_stops_and_damps_the_simulated_robot(tmp_path, mo
         held = [m.linear.x for t, m in cmd.snapshot() if start <= t < stop]
         assert np.allclose(held, expected, atol=0.01), "the command while the deadman was held"
 
+        # This process receives /odom in bursts on a loaded machine: wait for a sample past the release.
+        assert wait_until(lambda: odom.snapshot() and odom.snapshot()[-1][0] >= stop, 15.0), "odom after the release"
         x = [(t, m.pose.pose.position.x, m.twist.twist.linear.x) for t, m in odom.snapshot()]
         x_start = next(p for t, p, _ in x if t >= start)
         x_stop = next(p for t, p, _ in x if t >= stop)
