@@ -6,10 +6,11 @@ this process, and runs for `--seconds`. The bridge measures itself (its /diagnos
 window covering the whole run):
 
 * loop rate and period jitter |period - 2 ms| (p99, max), wake-up lateness, overruns and skipped cycles;
-* state latency: LowState read by the bridge -> /joint_states, /imu/data, /foot_contacts published (p50, p99);
+* state latency: LowState read by the bridge -> /low_state (and, at loop.state_topics_rate, /joint_states,
+  /imu/data, /foot_contacts) published (p50, p99);
 * command latency: /joint_commands callback -> the LowCmd carrying it sent (p50, p99);
 * the loop thread's own CPU time.
-From outside: each process's CPU (from /proc), and /joint_states delivery to a subscriber here (header stamp
+From outside: each process's CPU (from /proc), and /low_state delivery to a subscriber here (header stamp
 -> callback, through DDS).
 
 Configurations: `default` (config/hw_bridge.yaml: normal scheduling, sleep + 0.2 ms spin before each deadline),
@@ -42,17 +43,17 @@ from pathlib import Path
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from impaired_loco_interfaces.msg import JointCommand
+from impaired_loco_interfaces.msg import JointCommand, LowState
 from impaired_loco_ros.qos import RELIABLE_QOS, SENSOR_QOS
 from rclpy.executors import SingleThreadedExecutor
-from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from impaired_loco import robot_spec as spec
 
 OUT = Path(__file__).resolve().parent / "hw_bridge.json"
 CONFIGS: dict[str, list[str]] = {
-    "default": [],  # config/hw_bridge.yaml: normal scheduling, 0.2 ms spin
+    "default": [],  # config/hw_bridge.yaml: normal scheduling, 0.2 ms spin, tool topics at 50 Hz
+    "all_topics": ["loop.state_topics_rate:=0.0"],  # before issue 10: /joint_states, /imu/data, /foot_contacts each state
     "no_spin": ["loop.spin_s:=0.0"],
     "sched_fifo": ["loop.realtime_priority:=80"],  # what docs/real_go1.md sets on the robot
     "flood_5khz": [],
@@ -81,7 +82,7 @@ def cpu_seconds(pid: int) -> float:
 
 
 class Harness:
-    """The 50 Hz command publisher, a /joint_states latency probe, service calls, diagnostics."""
+    """The 50 Hz command publisher, a /low_state latency probe, service calls, diagnostics."""
 
     def __init__(self, domain: int, publish_hz: float = 1.0 / spec.CONTROL_DT) -> None:
         self.publish_hz = publish_hz
@@ -92,7 +93,7 @@ class Harness:
         self.pub = self.node.create_publisher(JointCommand, "/joint_commands", SENSOR_QOS)
         self.delivery: list[float] = []
         self.diagnostics: list[dict[str, str]] = []
-        self.node.create_subscription(JointState, "/joint_states", self._on_state, SENSOR_QOS)
+        self.node.create_subscription(LowState, "/low_state", self._on_state, SENSOR_QOS)
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, RELIABLE_QOS)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
@@ -107,7 +108,7 @@ class Harness:
         except Exception:  # noqa: BLE001 - the context goes down under the spinning thread at the end
             pass
 
-    def _on_state(self, msg: JointState) -> None:
+    def _on_state(self, msg: LowState) -> None:
         now = self.node.get_clock().now().nanoseconds
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         self.delivery.append((now - stamp) * 1e-9)
@@ -228,9 +229,9 @@ def run_config(name: str, params: list[str], seconds: float) -> dict[str, object
         "config": name, "params": params, "seconds": wall, "published_hz": published_hz, "mode_end": diag.get("mode"),
         "last_event": diag.get("last_event"),
         "bridge_process_cpu": cpu["bridge"], "emulator_process_cpu": cpu["emulator"],
-        "joint_states_delivery_p50_ms": float(np.percentile(delivery, 50) * 1e3) if delivery.size else None,
-        "joint_states_delivery_p99_ms": float(np.percentile(delivery, 99) * 1e3) if delivery.size else None,
-        "joint_states_received_hz": delivery.size / wall, "load_average_1min_start": load0,
+        "low_state_delivery_p50_ms": float(np.percentile(delivery, 50) * 1e3) if delivery.size else None,
+        "low_state_delivery_p99_ms": float(np.percentile(delivery, 99) * 1e3) if delivery.size else None,
+        "low_state_received_hz": delivery.size / wall, "load_average_1min_start": load0,
         "load_average_1min_end": os.getloadavg()[0],
     })
     return result
@@ -246,7 +247,7 @@ def table(results: list[dict[str, object]]) -> str:
         ("state in -> publish p99 (ms)", "state_latency_p99_ms", 1.0),
         ("command in -> packet out p50 (ms)", "command_latency_p50_ms", None),
         ("command in -> packet out p99 (ms)", "command_latency_p99_ms", 1.0),
-        ("/joint_states to subscriber p99 (ms)", "joint_states_delivery_p99_ms", None),
+        ("/low_state to subscriber p99 (ms)", "low_state_delivery_p99_ms", None),
         ("loop thread CPU (core)", "cpu_fraction", None), ("bridge process CPU (core)", "bridge_process_cpu", None),
         ("emulator process CPU (core)", "emulator_process_cpu", None),
         ("load average (1 min)", "load_average_1min_end", None), ("real-time scheduling", "realtime", None),

@@ -95,6 +95,10 @@ hw_bridge:
       # bridge would preempt the emulator and the policy node it is tested with. Needs root, CAP_SYS_NICE or an
       # rtprio limit (`ulimit -r`); without, the node warns and runs normally.
       realtime_priority: 0
+      # Hz of the standard state topics for tools (/joint_states, /imu/data, /foot_contacts); 0 = every state.
+      # /low_state carries every state for the controller. Three more messages per 2 ms cycle cost the loop thread
+      # about 0.6 ms a cycle in serialization (benchmarks/hw_bridge.json, before and after).
+      state_topics_rate: 50.0
 
     plausibility:
       # A robot state that fails these is not published nor used (impaired_loco.plausibility); the cause is counted

@@ -51,9 +51,6 @@ GRAPH_CHECK_PERIOD = 0.005  # s between checks of who publishes /joint_commands 
 ERROR_LOG_PERIOD = 5.0  # s between repeated loop-error log lines
 JITTER_TARGET = 0.0005  # s, period jitter p99 above which /diagnostics warns
 BUS_LOAD_WARN = 0.8  # fraction of a CAN bus's bandwidth
-# The standard state topics at every state received, as before /low_state: a robot's tools (and the hardware
-# tests) expect them at the loop's rate; the controller takes /low_state.
-STATE_TOPICS_RATE = 0.0
 JOY_PERIOD = 0.95 * spec.CONTROL_DT  # s: /joy at the policy rate (the 5 % absorbs the arrival jitter of states)
 GIL_SWITCH_INTERVAL = 0.0001  # s
 LOOP_STOP_TIMEOUT = 5.0  # s for the loop thread to send its shutdown damping and end (~20 ms when not loaded)
@@ -111,7 +108,7 @@ class HwBridgeNode(Node):
         self._last_command_seq: int | None = None  # publication sequence number of the last /joint_commands
         self._command_publishers: list[tuple[bytes, str]] = []  # (GID, node) of each /joint_commands publisher
 
-        self._state_topics = StateTopics(self, STATE_TOPICS_RATE)
+        self._state_topics = StateTopics(self, self.config.loop.state_topics_rate)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE_QOS)
         # The remote rides in LowState: reliable like the `joy` package's /joy, decimated to the policy rate.
         self._joy_pub = (self.create_publisher(Joy, "/joy", RELIABLE_QOS)
@@ -171,7 +168,7 @@ class HwBridgeNode(Node):
         refused = self.supervisor.submit_command(targets, received, source=source, stamp_age=stamp_age)
         if refused is None:
             if self.supervisor.mode is Mode.COMMAND:
-                self.loop.wake()  # express cycle: only a command that will be sent is worth one
+                self.loop.express()  # sent now, on this thread: only a command that will be sent is worth it
             return
         line = self._refusals.note(*refused)
         if line is not None:

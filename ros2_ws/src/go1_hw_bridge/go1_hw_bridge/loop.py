@@ -6,9 +6,12 @@ a loaded machine), the spin takes that out at a measured CPU cost (`cpu_fraction
 next deadline is an overrun; when the loop falls more than a period behind it skips the missed deadlines (it
 never bursts to catch up), counting them.
 
-Between deadlines the loop also wakes when a new /joint_commands message arrives (`wake()`) and sends it at once
-("express" cycle): the policy's command then reaches the robot within the wake-up latency instead of waiting up
-to a period. Express cycles keep the deadline schedule and are not in the period statistics.
+Between deadlines a new /joint_commands message is sent at once ("express" cycle, `express()`), on the thread
+that received it, under the lock that serializes cycles: the policy's command then reaches the robot when its
+callback runs instead of waiting up to a period. It is not handed to the loop thread: measured on 2 busy cores,
+waking that thread (an Event, then the GIL) took 1-4 ms, so that about half the commands went out with the next
+deadline instead (benchmarks/hw_bridge.json). Express cycles keep the deadline schedule and are not in the period
+statistics.
 
 Express cycles are at least `min(period, LOWLEVEL_DT)` apart: a flood of commands costs the loop its callbacks, not
 its schedule, and never makes it send faster than twice the 500 Hz rate.
@@ -69,6 +72,7 @@ class LoopConfig:
     send_on_command: bool = True  # express cycle when a /joint_commands message arrives
     stats_window: int = 2500  # cycles in the timing statistics (5 s at 500 Hz)
     realtime_priority: int = 0  # SCHED_FIFO priority of every thread of the process; 0 = normal scheduling
+    state_topics_rate: float = 50.0  # Hz of /joint_states, /imu/data, /foot_contacts; 0 = every state (/low_state is)
 
     def problems(self) -> list[str]:
         out = []
@@ -78,6 +82,8 @@ class LoopConfig:
             out.append(f"spin_s must be in [0, half a period), got {self.spin_s}")
         if self.stats_window < 10:
             out.append(f"stats_window must be >= 10, got {self.stats_window}")
+        if not (math.isfinite(self.state_topics_rate) and self.state_topics_rate >= 0.0):
+            out.append(f"state_topics_rate must be >= 0 Hz (0 = every state), got {self.state_topics_rate}")
         if not 0 <= self.realtime_priority <= 99:
             out.append(f"realtime_priority must be 0 (off) .. 99, got {self.realtime_priority}")
         return out
@@ -117,7 +123,7 @@ class Ring:
 
 
 class DeadlineClock:
-    """Absolute-deadline pacing with an early wake-up event."""
+    """Absolute-deadline pacing; `wake_event` ends a wait early (to stop)."""
 
     def __init__(self, period: float, spin_s: float, clock: Callable[[], float] = time.monotonic) -> None:
         self.period, self.spin_s, self._clock = period, spin_s, clock
@@ -127,9 +133,9 @@ class DeadlineClock:
         self.skipped = 0
 
     def wait(self, stop: threading.Event) -> tuple[bool, float, float]:
-        """Block until the next deadline, an early wake-up or `stop`.
+        """Block until the next deadline, `wake_event` or `stop`.
 
-        Returns (on_deadline, deadline, woke): on_deadline False for an early wake-up (or stop).
+        Returns (on_deadline, deadline, woke): on_deadline False when woken early.
         """
         deadline = self.next_deadline
         while not stop.is_set():
@@ -188,6 +194,7 @@ class LowLevelLoop:
         self._express_gap = min(1.0 / config.rate_hz, spec.LOWLEVEL_DT)
         self._last_express = -math.inf
         self._stop = threading.Event()
+        self._cycle_lock = threading.Lock()  # one cycle at a time: the loop thread's or an express one
         self._thread = threading.Thread(target=self._run, name="go1_lowlevel_loop", daemon=True)
         self._sent_seq: int | None = None
         self._last_wake: float | None = None
@@ -207,37 +214,39 @@ class LowLevelLoop:
     def alive(self) -> bool:
         return self._thread.is_alive()
 
-    def wake(self) -> None:
-        """A new command is waiting: run an express cycle now (when `send_on_command`)."""
-        if self.config.send_on_command:
-            self.clock.wake_event.set()
+    def express(self) -> None:
+        """A new command is waiting: send it now, on this thread (when `send_on_command` and the loop runs)."""
+        if not self.config.send_on_command or not self.alive or self._stop.is_set():
+            return
+        with self._cycle_lock:
+            now = self._clock()
+            if self.supervisor.command_seq == self._sent_seq or now - self._last_express < self._express_gap:
+                return  # already sent, or an express cycle just ran: the next deadline sends the newest
+            self._last_express = now
+            self.counters["express_cycles"] += 1
+            self._cycle(now, on_deadline=False)
 
     def _run(self) -> None:
         self._cpu0, self._wall0 = time.thread_time(), self._clock()
         self.clock.next_deadline = self._clock() + self.clock.period
         while not self._stop.is_set():
             on_deadline, deadline, woke = self.clock.wait(self._stop)
-            if self._stop.is_set():
+            if self._stop.is_set() or not on_deadline:
                 break
-            if on_deadline:
-                if self._last_wake is not None:
-                    self.periods.add(woke - self._last_wake)
-                self._last_wake = woke
-                self.lateness.add(woke - deadline)
+            if self._last_wake is not None:
+                self.periods.add(woke - self._last_wake)
+            self._last_wake = woke
+            self.lateness.add(woke - deadline)
+            with self._cycle_lock:
                 self.counters["cycles"] += 1
-            elif self.supervisor.command_seq == self._sent_seq or woke - self._last_express < self._express_gap:
-                continue  # already sent, or an express cycle just ran: the next deadline sends the newest
-            else:
-                self._last_express = woke
-                self.counters["express_cycles"] += 1
-            self._cycle(woke, on_deadline)
-            if on_deadline:
-                self.cycle_time.add(self._clock() - woke)
-                self.clock.end_cycle()
+                self._cycle(woke, on_deadline=True)
+            self.cycle_time.add(self._clock() - woke)
+            self.clock.end_cycle()
             self._cpu = time.thread_time() - self._cpu0
         # Leave the robot in damping, not holding the last command: the Go1 board keeps applying what it got.
         for _ in range(SHUTDOWN_DAMPING_CYCLES):
-            self._send_damping()
+            with self._cycle_lock:
+                self._send_damping()
             time.sleep(self.clock.period)
 
     def _cycle(self, now: float, on_deadline: bool) -> None:

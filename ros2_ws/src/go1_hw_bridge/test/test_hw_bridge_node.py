@@ -17,7 +17,7 @@ import can
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
-from impaired_loco_interfaces.msg import FaultState, FootContacts
+from impaired_loco_interfaces.msg import FaultState, FootContacts, LowState
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -37,6 +37,7 @@ from impaired_loco import robot_spec as spec
 from impaired_loco.faults import FaultMode
 
 from go1_hw_bridge import go1_protocol as p
+from go1_hw_bridge import settings
 from go1_hw_bridge.can_motor_emulator import MitMotorEmulator
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
@@ -91,6 +92,25 @@ def enable(probe) -> None:
         time.sleep(0.2)
 
 
+
+def follow(probe, fake, attempts: int = 3) -> None:
+    """enable_commands, then check that the bridge sends the publisher's gains half a second on.
+
+    The fake Go1 is a thread of this test process: on a loaded machine it can miss the bridge's 50 ms state
+    watchdog, and the bridge damps, by design. That is the rig's stall, not the subject of the test, so it is
+    answered as an operator would (stand up, enable again); damping for any other reason fails with its cause.
+    """
+    for attempt in range(1, attempts + 1):
+        timeouts = int(probe.bridge_status()[2].get("state_timeouts", 0))
+        enable(probe)
+        time.sleep(0.5)
+        if fake.commands[-1][1].kp[0] == spec.POLICY_KP:
+            return
+        _, message, values = probe.wait_bridge_status(lambda _l, _m, v: v["mode"] == "damping")
+        assert int(values.get("state_timeouts", 0)) > timeouts and attempt < attempts, message
+        stand_up(probe, attempts=3)
+
+
 # The rate test's window (s) and floors. The loop's requirement is 500 Hz; this machine shares two cores with a
 # training run, which takes cycles from it (counted as skipped; measured under load: 410-495 Hz over 5 s). A
 # floor of 400 Hz over 3 s allows that and fails a loop that runs at 250 Hz or skips every other cycle.
@@ -100,17 +120,19 @@ LOOP_RATE_FLOOR = 400.0  # Hz
 # missed the bridge's next read in up to 12 cycles in 100. A bridge that read or published only every other state
 # would be at 0.5.
 STATE_FRACTION_FLOOR = 0.7  # of the loop's cycles that read and publish a state
-STATE_TOPICS = ("/joint_states", "/imu/data", "/foot_contacts")
+STATE_TOPICS = ("/joint_states", "/imu/data", "/foot_contacts")  # for tools, at loop.state_topics_rate
+TOOLS_RATE = settings.HwBridgeConfig().loop.state_topics_rate
 
 
 def test_publishes_the_robot_state_and_starts_in_damping(rig):
     fake, probe, launch, _ = rig
+    probe.count(LowState, "/low_state")
     probe.count(JointState, "/joint_states")
     probe.count(Imu, "/imu/data")
     probe.count(FootContacts, "/foot_contacts")
     launch()
     deadline = time.monotonic() + 20.0
-    while not all(probe.counts[topic] for topic in STATE_TOPICS):  # discovery
+    while not all(probe.counts[topic] for topic in ("/low_state", *STATE_TOPICS)):  # discovery
         assert time.monotonic() < deadline, f"no state topics: {dict(probe.counts)}"
         time.sleep(0.1)
     # One window between two of the bridge's diagnostics (1 Hz), RATE_WINDOW s or more apart, for the loop's own
@@ -125,7 +147,7 @@ def test_publishes_the_robot_state_and_starts_in_damping(rig):
         assert time.monotonic() < deadline, f"{len(statuses)} hw_bridge statuses in 20 s"
         time.sleep(0.1)
     (t0, _, _, first), (t1, level, message, values) = statuses[0], later[0]
-    for topic in STATE_TOPICS:  # messages stamped before t1 may still be on their way to this process
+    for topic in ("/low_state", *STATE_TOPICS):  # messages stamped before t1 may still be on their way here
         probe.wait_for_stamp(topic, t1)
     window = t1 - t0
 
@@ -134,18 +156,20 @@ def test_publishes_the_robot_state_and_starts_in_damping(rig):
 
     cycles = grew("cycles")
     read = cycles - grew("cycles_without_state")  # deadline cycles that read a LowState (all valid here)
+    low = probe.stamped_between("/low_state", t0, t1)
     published = {topic: probe.stamped_between(topic, t0, t1) for topic in STATE_TOPICS}
     report = (f"over {window:.2f} s: loop {cycles / window:.0f} Hz ({grew('skipped_cycles')} cycles skipped), "
-              f"{read} states read, published {published}")
+              f"{read} states read, /low_state {low}, published {published}")
     print(report)
     # The loop, by its own count: 500 Hz less what the loaded machine takes from it.
     assert cycles / window >= LOOP_RATE_FLOOR, report
     assert float(values["rate_hz"]) >= LOOP_RATE_FLOOR, values["rate_hz"]  # its 5 s period statistics agree
-    for topic, n in published.items():
-        # Each state read is published once on each topic. Not exactly: the diagnostics read the counters and
-        # take their stamp a few Python statements apart, while the loop thread runs on (more under load).
-        assert abs(n - read) <= max(5, 0.03 * read), f"{topic}: {report}"
-        assert n >= STATE_FRACTION_FLOOR * cycles, f"{topic}: {report}"
+    # Each state read is published once on /low_state. Not exactly: the diagnostics read the counters and take
+    # their stamp a few Python statements apart, while the loop thread runs on (more under load).
+    assert abs(low - read) <= max(5, 0.03 * read), report
+    assert low >= STATE_FRACTION_FLOOR * cycles, report
+    for topic, n in published.items():  # one state in each 1/TOOLS_RATE slot of the stamps
+        assert abs(n - TOOLS_RATE * window) <= max(3, 0.05 * TOOLS_RATE * window), f"{topic}: {report}"
     js = probe.latest["/joint_states"]
     assert tuple(js.name) == spec.JOINT_NAMES
     np.testing.assert_allclose(js.position, spec.DEFAULT_JOINT_POS, rtol=1e-6)
@@ -165,9 +189,7 @@ def test_stand_up_then_follow_commands_and_sigkill_of_the_publisher_damps_within
     stand_up(probe)
     assert fake.commands[-1][1].kp[0] == spec.STAND_KP
     pub = publisher("--rate", "50")
-    enable(probe)
-    time.sleep(0.5)
-    assert fake.commands[-1][1].kp[0] == spec.POLICY_KP
+    follow(probe, fake)
     t_kill = time.monotonic()
     os.kill(pub.pid, signal.SIGKILL)
     time.sleep(0.5)
@@ -372,10 +394,15 @@ def test_can_transport_node_in_process():
     executor.add_node(node)
     spinner = threading.Thread(target=executor.spin, daemon=True)
     spinner.start()
+    probe.count(LowState, "/low_state")
     probe.count(JointState, "/joint_states")
+    probe.count(Imu, "/imu/data")
     try:
-        time.sleep(0.5)
-        assert probe.counts["/joint_states"] > 50 and "/imu/data" not in probe.counts  # no IMU on a CAN bus
+        deadline = time.monotonic() + 20.0
+        while probe.counts["/low_state"] <= 50 or not probe.counts["/joint_states"]:
+            assert time.monotonic() < deadline, f"state topics in 20 s: {dict(probe.counts)}"
+            time.sleep(0.05)
+        assert probe.counts["/imu/data"] == 0 and not probe.latest["/low_state"].imu_valid  # no IMU on a CAN bus
         assert not any(m.motor_mode for m in emulator.motors.values())  # never implicit
         assert probe.call("/hw_bridge/enter_motor_mode").success
         assert probe.call("/hw_bridge/stand_up").success

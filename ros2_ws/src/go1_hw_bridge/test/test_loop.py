@@ -100,7 +100,7 @@ def test_a_new_command_is_sent_at_once():
         for _ in range(3):
             t_in = time.monotonic()
             sup.submit_command(cmd, t_in)
-            loop.wake()
+            loop.express()
             time.sleep(0.005)
             with transport.lock:
                 after = [t for t, targets in transport.sent if t >= t_in and np.all(targets.kp == 20.0)]
