@@ -96,8 +96,8 @@ hw_bridge:
       # rtprio limit (`ulimit -r`); without, the node warns and runs normally.
       realtime_priority: 0
       # Hz of the standard state topics for tools (/joint_states, /imu/data, /foot_contacts); 0 = every state.
-      # /low_state carries every state for the controller. Three more messages per 2 ms cycle cost the loop thread
-      # about 0.6 ms a cycle in serialization (benchmarks/hw_bridge.json, before and after).
+      # /low_state carries every state for the controller. The three at every state cost the loop thread ~0.15 ms
+      # per state and 8 % of a core (benchmarks/hw_bridge.json: all_topics against default).
       state_topics_rate: 50.0
 
     plausibility:
