@@ -2,7 +2,9 @@
 turning, stop-and-go) with both cores kept busy by other processes, and runtime_bench.py's 5 kHz floods on
 /cmd_vel and /faults -> no forced damping, no fall, still walking.
 
-They assert behaviour only; the timing figures of the same runs are printed, and belong to the benchmarks."""
+They assert behaviour only; the timing figures of the same runs are printed, and belong to the benchmarks. A
+failure names the busiest processes from before the run: a node left behind by an earlier test competes with the
+stack at the same real-time priority (one did, on a development machine, and skewed a benchmark for an hour)."""
 
 from __future__ import annotations
 
@@ -14,7 +16,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
-from runtime_bench import SCENARIOS, run_stack  # noqa: E402
+from runtime_bench import SCENARIOS, busiest_processes, run_stack  # noqa: E402
 from soak_bench import soak  # noqa: E402
 
 from impaired_loco.policy_bundle import POLICIES_DIR  # noqa: E402
@@ -23,30 +25,25 @@ from impaired_loco_controller.processes import REALTIME_PRIORITY, realtime_avail
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
 
-@pytest.mark.xfail(reason="one clean-clone run damped before walking began (issue 10: the busy-machine suite is open)",
-                   strict=False)
 def test_a_minute_of_walking_on_busy_cores_without_a_forced_damping_or_a_fall(tmp_path):
+    before = busiest_processes()
     result = soak(1.0, os.cpu_count() or 2, POLICIES_DIR / "go1_fault_aware", "onnxruntime", tmp_path,
                   progress=False)
     print({k: v for k, v in result.items() if k != "meets"})
     assert "error" not in result, result["error"]
     assert result["final_state"] == "walk"
     assert result["forced_dampings"] == 0 and result["falls"] == 0 and result["falls_from_odom"] == 0, (
-        (tmp_path / "soak" / "logs" / "policy_node.log").read_text()[-3000:])
+        before, (tmp_path / "soak" / "logs" / "policy_node.log").read_text()[-3000:])
 
 
-# Issue 10 is open on this: on these 2 cores a 5 kHz /cmd_vel flood still stalls the state path past the 250 ms
-# damping rung now and then (1 forced damping in about 1 of 3 runs, in the benchmark too). The test keeps running
-# and reports XPASS when it holds; it becomes a plain test again once the stall is gone.
-@pytest.mark.xfail(reason="a 5 kHz flood can still stall the state path past 250 ms on 2 cores (issue 10)",
-                   strict=False)
 @pytest.mark.parametrize("scenario", ["flood_cmd_vel", "flood_faults"])
 def test_a_5_khz_flood_does_not_force_damping(tmp_path, scenario):
     rt = REALTIME_PRIORITY if realtime_available() else 0
+    before = busiest_processes()
     result = run_stack(scenario, rt, POLICIES_DIR / "go1_fault_aware", 10.0, tmp_path, "onnxruntime",
                        load=SCENARIOS[scenario])
     print({k: v for k, v in result.items() if k != "meets"})
     assert "error" not in result, result["error"]
     assert result["final_state"] == "walk" and result["forced_dampings"] == 0 and result["falls"] == 0, (
-        (tmp_path / scenario / "logs" / "policy_node.log").read_text()[-3000:])
+        before, (tmp_path / scenario / "logs" / "policy_node.log").read_text()[-3000:])
     assert result["load_reached"], "the flood did not run"
