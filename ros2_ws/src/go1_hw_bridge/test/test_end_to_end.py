@@ -147,10 +147,16 @@ def test_sigkill_of_the_policy_node_damps_within_100_ms(random_bundle, udp_ports
     policy = start_policy_node(random_bundle, domain)
     try:
         fake.wait_for_commands()
-        hand_over(probe)
-        time.sleep(0.5)
-        fake.wait_until(time.monotonic())  # the fake Go1 has read what the bridge sent up to now
-        assert not is_damping(fake.commands[-1][1])
+        for attempt in range(1, 4):
+            hand_over(probe)
+            time.sleep(0.5)
+            fake.wait_until(time.monotonic())  # the fake Go1 has read what the bridge sent up to now
+            if not is_damping(fake.commands[-1][1]):
+                break
+            # Damped before the kill: a state gap past a watchdog on a loaded machine (the fake Go1 is a thread
+            # of this process), by design and not the subject here; handed over again, as an operator would.
+            _, message, _ = probe.bridge_status()
+            assert attempt < 3, f"damped before the kill in 3 hand-overs; bridge: {message}"
         t_kill = time.monotonic()
         os.kill(policy.pid, signal.SIGKILL)
         # Times are the LowCmds' arrival at the fake's socket (kernel timestamps), so a test process that the

@@ -142,22 +142,27 @@ class GraphClient:
         return True
 
     # --- services -----------------------------------------------------------------------------------------
-    def call(self, srv_type: type, name: str, request: Any, timeout: float = 10.0) -> Any:
-        """Call a service and wait for the answer.
+    def call(self, srv_type: type, name: str, request: Any, timeout: float = 10.0, attempts: int = 1) -> Any:
+        """Call a service and wait for the answer; with `attempts` > 1, send the request again after each
+        `timeout` without one. Only for a request that may be repeated: on a busy machine a server can answer
+        before it has matched this client's response reader, and the response is then lost (FastDDS).
 
         Raises:
-            GraphError: when the service does not appear or answer within `timeout` s.
+            GraphError: when the service does not appear or answer within `timeout` s (each attempt).
         """
         client = self.node.create_client(srv_type, name)
         try:
             if not client.wait_for_service(timeout_sec=timeout):
                 raise GraphError(f"service {name} is not available (is the node running, in this ROS_DOMAIN_ID?)")
-            future = client.call_async(request)
-            done = threading.Event()
-            future.add_done_callback(lambda _f: done.set())
-            if not done.wait(timeout):
-                raise GraphError(f"service {name} did not answer within {timeout:.0f} s")
-            return future.result()
+            for _ in range(attempts):
+                future = client.call_async(request)
+                done = threading.Event()
+                future.add_done_callback(lambda _f: done.set())
+                if done.wait(timeout):
+                    return future.result()
+                client.remove_pending_request(future)
+            raise GraphError(f"service {name} did not answer within {timeout:.0f} s"
+                             + (f" ({attempts} attempts)" if attempts > 1 else ""))
         finally:
             self.node.destroy_client(client)
 

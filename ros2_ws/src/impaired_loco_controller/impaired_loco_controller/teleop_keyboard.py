@@ -15,12 +15,15 @@ import time
 
 import rclpy
 from geometry_msgs.msg import Twist
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from impaired_loco_controller.processes import interrupt_on_signals
 from impaired_loco_controller.teleop import TeleopConfig, TeleopState
 from impaired_loco_ros.qos import RELIABLE_QOS
+
+STOP_ACK_TIMEOUT = 1.0  # s the zero command on the way out may take to be acknowledged
 
 
 class RawTerminal:
@@ -66,6 +69,11 @@ class TeleopNode(Node):
         msg = Twist()
         msg.linear.x, msg.linear.y, msg.angular.z = (float(v) for v in self.state.command)
         self._pub.publish(msg)
+
+    def wait_for_delivery(self) -> bool:
+        """Whether every subscriber acknowledged what was published, within STOP_ACK_TIMEOUT: the last (zero)
+        command must not die with this process in a send queue on a busy machine."""
+        return self._pub.wait_for_all_acked(Duration(seconds=STOP_ACK_TIMEOUT))
 
 
 def run(node: TeleopNode, terminal: RawTerminal) -> None:
@@ -114,6 +122,9 @@ def main(args: list[str] | None = None) -> int:
         if node is not None:
             node.state.press("x")
             node.publish()  # zero on every way out: the robot stops now, not after the policy node's timeout
+            if not node.wait_for_delivery():
+                print(f"teleop_keyboard: the zero command was not acknowledged within {STOP_ACK_TIMEOUT:g} s; "
+                      "the policy node stops on its /cmd_vel timeout", file=sys.stderr)
             node.destroy_node()
         rclpy.try_shutdown()
     return code

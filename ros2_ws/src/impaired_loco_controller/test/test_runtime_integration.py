@@ -265,7 +265,9 @@ def test_parameter_changes_are_validated(stack, random_bundle):
         else:
             v = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
         request = SetParameters.Request(parameters=[Parameter(name=name, value=v)])
-        return stack.client.call(SetParameters, "/policy_node/set_parameters", request, timeout=30.0).results[0]
+        # Each request may be repeated (one is refused, the other sets the same value again).
+        return stack.client.call(SetParameters, "/policy_node/set_parameters", request, timeout=10.0,
+                                 attempts=3).results[0]
 
     refused = set_param("state_timeout", 0.5)
     assert not refused.successful and "state_timeout must be <= 0.1" in refused.reason
