@@ -27,7 +27,6 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist
 from impaired_loco_interfaces.msg import JointCommand, JointStatusEstimate, LowState
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -49,6 +48,7 @@ from impaired_loco_controller.controller import (
 )
 from impaired_loco_controller.loop_timing import DeadlineLoop, PhaseAligner, RateMeter, RollingStats
 from impaired_loco_ros.node_main import StartupError, run_node
+from impaired_loco_ros.polled_topic import PolledTopic
 from impaired_loco_ros.qos import RELIABLE_QOS, SENSOR_QOS
 
 STATS_WINDOW = 500  # control steps (10 s) behind each percentile in /diagnostics
@@ -121,10 +121,7 @@ class PolicyNode(Node):
                                               DiagnosisConfig.from_metadata(self.bundle.metadata))
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE_QOS)
         self.create_subscription(LowState, "/low_state", self._on_low_state, SENSOR_QOS)
-        self._cmd_node = Node("policy_node_cmd_vel", context=self.context)
-        self._cmd_node.create_subscription(Twist, "/cmd_vel", self._on_cmd_vel, CMD_VEL_QOS)
-        self._cmd_executor = SingleThreadedExecutor(context=self.context)
-        self._cmd_executor.add_node(self._cmd_node)
+        self._cmd_vel = PolledTopic(self, "cmd_vel", Twist, "/cmd_vel", self._on_cmd_vel, CMD_VEL_QOS)
         for name in REQUESTS:
             self.create_service(Trigger, f"~/{name}", self._service(name))
         self.create_timer(self.config.diagnostics_period, self._publish_diagnostics)
@@ -220,8 +217,7 @@ class PolicyNode(Node):
         if self._thread.is_alive():
             self._thread.join(timeout=1.0)
         self._write_timing_log()
-        self._cmd_executor.shutdown(timeout_sec=1.0)
-        self._cmd_node.destroy_node()
+        self._cmd_vel.close()
 
     def _set_realtime_priority(self) -> None:
         """SCHED_FIFO for every thread of the process, not only the control thread: a control thread that
@@ -256,7 +252,7 @@ class PolicyNode(Node):
                 if self._status_pub is not None and result.status_prob is not None:
                     self._status_pub.publish(self._status_msg(result))
                 # The next /cmd_vel, if one came: taken here, after the command is out, at most one per step.
-                self._cmd_executor.spin_once(timeout_sec=0.0)
+                self._cmd_vel.poll()
             except Exception:
                 # rclpy's SIGINT/SIGTERM handler shuts the context down before spin() returns; publishing
                 # then fails. That is the normal way out, not an error worth a traceback.
