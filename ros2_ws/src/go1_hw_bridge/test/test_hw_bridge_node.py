@@ -119,9 +119,9 @@ def follow(probe, fake, attempts: int = 3) -> None:
 RATE_WINDOW = 3.0
 LOOP_RATE_FLOOR = 300.0  # Hz
 # The fake Go1 answers each LowCmd at once, but it is a thread of this loaded test process: measured, its reply
-# missed the bridge's next read in up to 12 cycles in 100. A bridge that read or published only every other state
-# would be at 0.5.
-STATE_FRACTION_FLOOR = 0.7  # of the loop's cycles that read and publish a state
+# missed the bridge's next read in up to 12 cycles in 100 next to a training run, and in 33 in 100 in a whole
+# `make test` next to two busy loops. A bridge that read or published only every other state would be at 0.5.
+STATE_FRACTION_FLOOR = 0.6  # of the loop's cycles that read and publish a state
 STATE_TOPICS = ("/joint_states", "/imu/data", "/foot_contacts")  # for tools, at loop.state_topics_rate
 TOOLS_RATE = settings.HwBridgeConfig().loop.state_topics_rate
 
