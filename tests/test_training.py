@@ -13,7 +13,15 @@ from impaired_loco import policy_bundle
 from impaired_loco import robot_spec as spec
 from impaired_loco.faults import FaultMode
 from impaired_loco.train import rewards, scenarios
-from impaired_loco.train.env import EnvConfig, Go1MaskingEnv, nominal_env_config, restitution_to_damping_ratio
+from impaired_loco.train.env import (
+    DYNAMICS_DIM,
+    NUM_MASK_CLASSES,
+    PRIV_DIM,
+    EnvConfig,
+    Go1MaskingEnv,
+    nominal_env_config,
+    restitution_to_damping_ratio,
+)
 from impaired_loco.train.export import export_random_bundle, git_commit as export_git_commit
 from impaired_loco.train.ppo import compute_gae
 
@@ -103,10 +111,23 @@ def small_env():
 def test_env_step_shapes_and_privileged_kept_apart(small_env):
     obs, rew, done, extras = small_env.step(torch.zeros(8, 12))
     assert obs["obs"].shape == (8, 65) and obs["history"].shape == (8, 30, 65)
-    assert obs["priv"].shape[1] == 16 and rew.shape == (8,) and done.shape == (8,)
+    assert obs["priv"].shape[1] == PRIV_DIM == 16 + DYNAMICS_DIM and rew.shape == (8,) and done.shape == (8,)
     assert "time_outs" in extras
     # The actor observation is exactly what the shared builder made; privileged state lives elsewhere.
     np.testing.assert_array_equal(obs["obs"].numpy(), small_env.pipeline.history[:, -1])
+
+
+def test_the_privileged_observation_carries_the_dynamics_drawn_and_pinned(small_env):
+    env = small_env
+    dyn = env.privileged()[:, -DYNAMICS_DIM:]
+    damping = np.array([m.dof_damping[env.ids.qvel_joints].mean() for m in env.models])
+    np.testing.assert_allclose(dyn[:, 0], damping - 1.0)  # (value - centre 1.0) / scale 1.0
+    assert np.ptp(dyn[:, 0]) > 0.1  # drawn per episode, not a constant
+    env.pin_dynamics(joint_damping=np.full(8, 2.0), payload=np.full(8, 3.0))
+    dyn = env.privileged()[:, -DYNAMICS_DIM:]
+    np.testing.assert_allclose(dyn[:, 0], 1.0)
+    np.testing.assert_allclose(dyn[:, 5], 1.0)  # (3 kg - 1) / 2
+    np.testing.assert_allclose(dyn[:, 6:], 0.0)  # pinned payload sits at the trunk's CoM
 
 
 def test_pinned_faults_act_on_the_actuators(small_env):
@@ -127,7 +148,8 @@ def test_pinned_faults_act_on_the_actuators(small_env):
     assert env.models[2].actuator_gainprm[knee, 0] == spec.LOCK_KP
     assert env.buf.lock_angle[2] == pytest.approx(q_at_onset)
     priv = env.privileged()
-    assert priv[1, 2 + knee + 1] == 1.0 and priv[1, -1] == 0.0 and priv[2, -1] == 1.0
+    locked = 2 + NUM_MASK_CLASSES
+    assert priv[1, 2 + knee + 1] == 1.0 and priv[1, locked] == 0.0 and priv[2, locked] == 1.0
     for _ in range(3):  # the faults end at step 6: the joint gets this episode's healthy motor board back
         env.step(torch.zeros(8, 12))
     assert env.buf.mask.tolist()[:3] == [0, 0, 0]

@@ -43,7 +43,11 @@ def cmd_train(args: argparse.Namespace) -> int:
         if not latest.is_file():
             print(f"error: --resume given but no checkpoint at {latest}", file=sys.stderr)
             return 2
-        run.load(latest)
+        try:
+            run.load(latest)
+        except ValueError as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 2
         print(f"resumed {latest} at iteration {run.iteration}, curriculum level {run.curriculum.level}")
     elif args.init_from:
         try:

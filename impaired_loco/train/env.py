@@ -34,7 +34,15 @@ from impaired_loco.faults import FaultMode
 from impaired_loco.train import rewards, scenarios
 
 NUM_MASK_CLASSES: int = spec.NUM_JOINTS + 1
-PRIV_DIM: int = 2 + NUM_MASK_CLASSES + 1  # friction, restitution, one-hot mask, locked flag
+# This episode's dynamics draws, for the teacher and the critic (never the deployed policy), each as
+# (value - centre) / scale: joint damping (N m s/rad), armature (x the model's), dry friction (N m), kp and kd
+# gain (x nominal), payload (kg), the trunk's CoM shift (m, 3 axes). Means over the joints. Without them neither
+# the teacher's latent nor the critic could tell a stiff joint from a loose one: the policy learned the average
+# of the range, and walked 1.13 m/s on a 1.0 m/s command on the model's damping of 0.1.
+DYNAMICS_CENTRE = np.array([1.0, 1.15, 0.3, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
+DYNAMICS_SCALE = np.array([1.0, 0.35, 0.3, 0.2, 0.3, 2.0, 0.01, 0.01, 0.01])
+DYNAMICS_DIM: int = DYNAMICS_CENTRE.size
+PRIV_DIM: int = 2 + NUM_MASK_CLASSES + 1 + DYNAMICS_DIM  # friction, restitution, one-hot mask, locked, dynamics
 CRITIC_EXTRA_DIM: int = PRIV_DIM + 3 + 1  # + base linear velocity (trunk frame) + trunk height
 
 
@@ -132,6 +140,7 @@ class _Buffers:
     bias_q: np.ndarray  # (N, 12) rad
     bias_gyro: np.ndarray  # (N, 3)
     bias_rot: np.ndarray  # (N, 2) rad, IMU tilt about x, y
+    dynamics: np.ndarray  # (N, DYNAMICS_DIM), normalized as DYNAMICS_CENTRE / DYNAMICS_SCALE say
     sensordata: np.ndarray = field(default=None)
 
 
@@ -189,6 +198,7 @@ class Go1MaskingEnv:
             bias_q=np.zeros((n, spec.NUM_JOINTS)),
             bias_gyro=np.zeros((n, 3)),
             bias_rot=np.zeros((n, 2)),
+            dynamics=np.zeros((n, DYNAMICS_DIM)),
         )
         self._control = np.zeros((n, spec.CONTROL_DECIMATION, spec.NUM_JOINTS))
         self._state_out = np.zeros((n, spec.CONTROL_DECIMATION, self.nstate))
@@ -310,6 +320,7 @@ class Go1MaskingEnv:
             m.body_mass[self.ids.trunk_body] = total
             m.body_ipos[self.ids.trunk_body] = self._trunk_ipos + added_mass[k] * com_offset[k] / total
             self._draw_dynamics(i)
+            self._record_dynamics(i)
         # Locked at reset: half at the standing angle, half at a random angle near it.
         span = np.tile(np.array(cfg.lock_angle_span), spec.NUM_LEGS)
         for k, i in enumerate(env_ids):
@@ -331,6 +342,16 @@ class Go1MaskingEnv:
         b.last_contact[env_ids] = False
         b.push_countdown[env_ids] = rng.integers(1, int(cfg.push_interval_s / self.dt), n)
         self.pipeline.reset(env_ids)
+
+    def _record_dynamics(self, i: int) -> None:
+        m, b, dofs = self.models[i], self.buf, self.ids.qvel_joints
+        raw = np.concatenate([
+            [m.dof_damping[dofs].mean(), (m.dof_armature[dofs] / self._base_armature[dofs]).mean(),
+             m.dof_frictionloss[dofs].mean(), b.kp_gain[i].mean(), b.kd_gain[i].mean(),
+             m.body_mass[self.ids.trunk_body] - self._trunk_mass],
+            m.body_ipos[self.ids.trunk_body] - self._trunk_ipos,
+        ])
+        b.dynamics[i] = (raw - DYNAMICS_CENTRE) / DYNAMICS_SCALE
 
     def pin_dynamics(self, joint_damping: np.ndarray | None = None, payload: np.ndarray | None = None,
                      friction: np.ndarray | None = None, latency_substeps: np.ndarray | None = None,
@@ -358,6 +379,7 @@ class Go1MaskingEnv:
                 for joint in range(spec.NUM_JOINTS):
                     if b.mask[i] != joint + 1:
                         self._set_healthy_actuator(i, joint)
+            self._record_dynamics(i)
 
     def restart(self) -> None:
         """Reset every env now (evaluation: after pinning scenarios and commands) and observe."""
@@ -413,11 +435,12 @@ class Go1MaskingEnv:
         return self.pipeline.observe(q, dq, gyro, quat, force, self.buf.command)
 
     def privileged(self) -> np.ndarray:
-        """e_t = [friction, restitution, one-hot mask id (0 normal, k joint k-1), locked flag]."""
+        """e_t = [friction, restitution, one-hot mask id (0 normal, k joint k-1), locked flag, dynamics]."""
         b = self.buf
         onehot = np.eye(NUM_MASK_CLASSES)[b.mask]
         locked = ((b.mask > 0) & (b.scenario_mode == FaultMode.LOCKED)).astype(np.float64)
-        return np.concatenate([b.friction[:, None], b.restitution[:, None], onehot, locked[:, None]], axis=1)
+        return np.concatenate([b.friction[:, None], b.restitution[:, None], onehot, locked[:, None], b.dynamics],
+                              axis=1)
 
     def _critic_extras(self) -> np.ndarray:
         lin_vel = self._sensor("trunk_linvel")

@@ -99,7 +99,12 @@ class Runner:
 
     def load(self, path: Path) -> None:
         ckpt = torch.load(path, map_location="cpu", weights_only=False)
-        self.ac.load_state_dict(ckpt["model"])
+        try:
+            self.ac.load_state_dict(ckpt["model"])
+        except RuntimeError as err:  # a checkpoint of other network shapes (an older privileged observation)
+            raise ValueError(f"{path} does not fit this code's networks (privileged observation {PRIV_DIM}, "
+                             f"critic {obs_mod.OBS_DIM + CRITIC_EXTRA_DIM} inputs): fine-tune its bundle with "
+                             f"--init-from instead of --resume. {str(err).splitlines()[0]}") from None
         self.ppo.optimizer.load_state_dict(ckpt["optimizer"])
         if self.ppo.student_optimizer and ckpt["student_optimizer"]:
             self.ppo.student_optimizer.load_state_dict(ckpt["student_optimizer"])
