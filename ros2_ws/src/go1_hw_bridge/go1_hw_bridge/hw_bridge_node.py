@@ -23,7 +23,6 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from impaired_loco_interfaces.msg import FaultState, JointCommand
 from impaired_loco_ros.node_main import run_node
-from impaired_loco_ros.polled_topic import PolledTopic
 from impaired_loco_ros.qos import FAULTS_QOS, RELIABLE_QOS, SENSOR_QOS
 from impaired_loco_ros.state_topics import StateTopics
 from rcl_interfaces.msg import ParameterDescriptor
@@ -47,9 +46,6 @@ from go1_hw_bridge.transport_can import SPECIAL_REQUESTS, MitCanTransport, bus_l
 from go1_hw_bridge.transport_udp import SdkUdpTransport
 
 DIAGNOSTICS_PERIOD = 1.0  # s
-# /faults is polled, the newest message only (impaired_loco_ros.polled_topic): a flood of it must not hold the
-# executor that hands /joint_commands to the loop. A fault applies at most this much later.
-FAULTS_POLL_PERIOD = 0.01  # s
 COMMAND_TOPIC = "/joint_commands"
 GRAPH_CHECK_PERIOD = 0.005  # s between checks of who publishes /joint_commands (DDS discovery takes far longer)
 ERROR_LOG_PERIOD = 5.0  # s between repeated loop-error log lines
@@ -119,7 +115,7 @@ class HwBridgeNode(Node):
                          if isinstance(self.transport, SdkUdpTransport) else None)
         self._last_joy = -math.inf
         self.create_subscription(JointCommand, COMMAND_TOPIC, self._on_command, SENSOR_QOS)
-        self._faults = PolledTopic(self, "faults", FaultState, "/faults", self._on_faults, FAULTS_QOS)
+        self.create_subscription(FaultState, "/faults", self._on_faults, FAULTS_QOS)
         self.create_service(Trigger, "/estop", self._service("estop"))
         self.create_service(Trigger, "/estop_reset", self._service("estop_reset"))
         for name in REQUESTS:
@@ -135,7 +131,6 @@ class HwBridgeNode(Node):
         self._realtime = "off"
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics, clock=wall)
-        self.create_timer(FAULTS_POLL_PERIOD, self._faults.poll, clock=wall)
         self.loop = LowLevelLoop(self.transport, self.supervisor, self._publish_state, self.config.loop,
                                  on_error=self._on_loop_error, gate=StateGate(self.config.plausibility))
         self.loop.start()
@@ -348,7 +343,6 @@ class HwBridgeNode(Node):
         """Stop the loop (it sends damping as it goes), then the transport, once the loop thread has ended: closed
         under a loop still sending its damping, the bus or socket would fail it (a loaded machine can hold the
         thread past a short join)."""
-        self._faults.close()
         self.loop.stop(LOOP_STOP_TIMEOUT)
         if self.loop.alive:
             self.get_logger().error(

@@ -28,7 +28,6 @@ from builtin_interfaces.msg import Time  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402
 from impaired_loco_interfaces.msg import FaultState, JointCommand  # noqa: E402
 from impaired_loco_ros.node_main import StartupError, run_node  # noqa: E402
-from impaired_loco_ros.polled_topic import PolledTopic  # noqa: E402
 from impaired_loco_ros.qos import CLOCK_QOS, FAULTS_QOS, RELIABLE_QOS, SENSOR_QOS  # noqa: E402
 from impaired_loco_ros.state_topics import StateTopics  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
@@ -56,10 +55,6 @@ VIEWER_SYNC_STEPS = 4  # sync the viewer every 4 physics steps (62.5 Hz)
 # The executor thread, busy with incoming messages, keeps the GIL up to the switch interval (5 ms by default)
 # while the physics thread, due for its 4 ms step, waits: as in the policy node and the hw bridge, 0.2 ms.
 GIL_SWITCH_INTERVAL = 0.0002  # s
-# /faults is polled (impaired_loco_ros.polled_topic), not taken once per message by the executor: a 5 kHz flood
-# of /faults cost this node a whole core (and the physics its GIL) that way. A fault applies at most this much
-# later; its onset stamp, from which it expires, is the fault manager's.
-FAULTS_POLL_PERIOD = 0.01  # s
 ODOM_FRAME, BASE_FRAME = "odom", "base_link"
 
 
@@ -95,7 +90,7 @@ class SimBridgeNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE_QOS)
         self.create_subscription(JointCommand, "/joint_commands", self._on_command, SENSOR_QOS)
         self._last_faults: bytes | None = None  # the last /faults taken, serialized, to skip repeats
-        self._faults = PolledTopic(self, "faults", FaultState, "/faults", self._on_faults, FAULTS_QOS, raw=True)
+        self.create_subscription(FaultState, "/faults", self._on_faults, FAULTS_QOS, raw=True)
         self._init_messages()
 
         self._viewer = self._open_viewer() if self.config.viewer else None
@@ -116,7 +111,6 @@ class SimBridgeNode(Node):
         self._refusals = RefusalLog("/joint_commands")
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics, clock=wall)
-        self.create_timer(FAULTS_POLL_PERIOD, self._faults.poll, clock=wall)
 
         sys.setswitchinterval(GIL_SWITCH_INTERVAL)
         self.loop.start()
@@ -305,7 +299,6 @@ class SimBridgeNode(Node):
     def close(self) -> None:
         """Stop the physics, then the viewer and the video (which writes its file)."""
         self.loop.stop()
-        self._faults.close()
         if self._viewer is not None:
             self._viewer.close()
         if self._video is not None:

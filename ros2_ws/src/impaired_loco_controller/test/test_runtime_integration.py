@@ -133,8 +133,8 @@ def test_policy_loop_runs_at_50_hz_with_the_sim_bridge(stack, random_bundle):
     assert estimate is not None and len(estimate.probability) == 13 and len(estimate.latent) == 8
     # The node must estimate the joint status, never read the true faults.
     readers = {info.node_name for info in stack.client.node.get_subscriptions_info_by_topic("/faults")}
-    # (The bridges take /faults on a side node, impaired_loco_ros.polled_topic; so does the policy node /cmd_vel.)
-    assert not any(name.startswith("policy_node") for name in readers) and "sim_bridge_faults" in readers, readers
+    # (The policy node's side node for /cmd_vel, impaired_loco_ros.polled_topic, is no exception.)
+    assert not any(name.startswith("policy_node") for name in readers) and "sim_bridge" in readers, readers
     assert abs(sum(estimate.probability) - 1.0) < 1e-4
     # status and confidence are the diagnosis filter's (an average over steps), not this step's argmax.
     assert 0.0 < estimate.confidence <= 1.0 and (estimate.status == 0) == (estimate.impaired_joint == "")
