@@ -37,8 +37,8 @@ NUM_MASK_CLASSES: int = spec.NUM_JOINTS + 1
 # This episode's dynamics draws, for the teacher and the critic (never the deployed policy), each as
 # (value - centre) / scale: joint damping (N m s/rad), armature (x the model's), dry friction (N m), kp and kd
 # gain (x nominal), payload (kg), the trunk's CoM shift (m, 3 axes). Means over the joints. Without them neither
-# the teacher's latent nor the critic could tell a stiff joint from a loose one: the policy learned the average
-# of the range, and walked 1.13 m/s on a 1.0 m/s command on the model's damping of 0.1.
+# the teacher's latent nor the critic can tell a stiff joint from a loose one (a fine-tune without them drifted to
+# 1.13 m/s on a 1.0 m/s command at the model's damping of 0.1; whether they cure that is not shown yet).
 DYNAMICS_CENTRE = np.array([1.0, 1.15, 0.3, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
 DYNAMICS_SCALE = np.array([1.0, 0.35, 0.3, 0.2, 0.3, 2.0, 0.01, 0.01, 0.01])
 DYNAMICS_DIM: int = DYNAMICS_CENTRE.size
