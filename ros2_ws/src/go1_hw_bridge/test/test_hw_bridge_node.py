@@ -170,8 +170,11 @@ def test_publishes_the_robot_state_and_starts_in_damping(rig):
     # their stamp a few Python statements apart, while the loop thread runs on (more under load).
     assert abs(low - read) <= max(5, 0.03 * read), report
     assert low >= STATE_FRACTION_FLOOR * cycles, report
-    for topic, n in published.items():  # one state in each 1/TOOLS_RATE slot of the stamps
-        assert abs(n - TOOLS_RATE * window) <= max(3, 0.05 * TOOLS_RATE * window), f"{topic}: {report}"
+    # The tool topics carry the first state of each 1/TOOLS_RATE slot of the stamps that has one: a loaded
+    # machine leaves some slots without a state (measured: 180 of 199 in a clean-clone run).
+    slots = {math.floor(t * TOOLS_RATE + 1e-6) for t in list(probe.stamps["/low_state"]) if t0 < t <= t1}
+    for topic, n in published.items():
+        assert abs(n - len(slots)) <= max(3, 0.02 * len(slots)), f"{topic}: {len(slots)} slots; {report}"
     js = probe.latest["/joint_states"]
     assert tuple(js.name) == spec.JOINT_NAMES
     np.testing.assert_allclose(js.position, spec.DEFAULT_JOINT_POS, rtol=1e-6)
