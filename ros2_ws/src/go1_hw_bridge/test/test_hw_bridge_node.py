@@ -269,17 +269,25 @@ def test_estop_latches_damping_until_reset(rig):
 def test_nan_command_is_rejected_and_damps(rig):
     fake, probe, launch, publisher = rig
     launch()
-    stand_up(probe)
-    # Five clean seconds, then NaN in FL_calf's q: enable_commands must have taken the publisher before the NaN
-    # arrives, and discovering a new publisher takes seconds on a loaded machine.
-    publisher("--rate", "50", "--nan-after", "250")
-    enable(probe)
-    deadline = time.monotonic() + 10.0
-    while True:
-        level, message, values = probe.bridge_status()
-        if values["mode"] == "damping":
+    for attempt in range(1, 4):
+        stand_up(probe, attempts=3)
+        timeouts = int(probe.bridge_status()[2].get("state_timeouts", 0))
+        # Five clean seconds, then NaN in FL_calf's q: enable_commands must have taken the publisher before the
+        # NaN arrives, and discovering a new publisher takes seconds on a loaded machine.
+        pub = publisher("--rate", "50", "--nan-after", "250")
+        enable(probe)
+        deadline = time.monotonic() + 15.0
+        while True:
+            level, message, values = probe.bridge_status()
+            if values["mode"] == "damping":
+                break
+            assert time.monotonic() < deadline
+        if int(values.get("invalid_commands", 0)) >= 1:
             break
-        assert time.monotonic() < deadline
+        # Damped before the NaN came: the in-process fake Go1 missed the state watchdog on a loaded machine (by
+        # design, and not the subject here); a new publisher and another try, as an operator would.
+        assert int(values.get("state_timeouts", 0)) > timeouts and attempt < 3, values
+        stop(pub)
     assert int(values.get("invalid_commands", 0)) >= 1 and "FL_calf" in values["last_event"], values
     assert is_damping(fake.commands[-1][1])
 
