@@ -20,6 +20,7 @@ from impaired_loco.train.env import (
     EnvConfig,
     Go1MaskingEnv,
     nominal_env_config,
+    log_uniform,
     restitution_to_damping_ratio,
 )
 from impaired_loco.train.export import export_random_bundle, git_commit as export_git_commit
@@ -159,6 +160,14 @@ def test_pinned_faults_act_on_the_actuators(small_env):
     assert env.privileged()[1, 2] == 1.0 and env.get_observations()["status"][1] == 0
     env.fixed_scenarios = None
     env.fixed_command = None
+
+
+def test_log_uniform_draws_put_the_median_at_the_geometric_mean():
+    draws = log_uniform(np.random.default_rng(0), 0.05, 2.0, 20000)
+    assert draws.min() >= 0.05 and draws.max() <= 2.0
+    assert np.median(draws) == pytest.approx(np.sqrt(0.05 * 2.0), rel=0.05)
+    # As many draws in each factor-of-4 band: the model's 0.1 is as well covered as the grid's 1.0.
+    assert np.mean(draws < 0.2) == pytest.approx(np.mean(draws > 0.5), abs=0.02)
 
 
 def test_dynamics_are_drawn_per_episode_within_their_ranges(small_env):

@@ -38,7 +38,7 @@ NUM_MASK_CLASSES: int = spec.NUM_JOINTS + 1
 # (value - centre) / scale: joint damping (N m s/rad), armature (x the model's), dry friction (N m), kp and kd
 # gain (x nominal), payload (kg), the trunk's CoM shift (m, 3 axes). Means over the joints. Without them neither
 # the teacher's latent nor the critic can tell a stiff joint from a loose one (a fine-tune without them drifted to
-# 1.13 m/s on a 1.0 m/s command at the model's damping of 0.1; whether they cure that is not shown yet).
+# 1.13 m/s on a 1.0 m/s command at the model's damping of 0.1; they did not cure that, see joint_damping_range).
 DYNAMICS_CENTRE = np.array([1.0, 1.15, 0.3, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
 DYNAMICS_SCALE = np.array([1.0, 0.35, 0.3, 0.2, 0.3, 2.0, 0.01, 0.01, 0.01])
 DYNAMICS_DIM: int = DYNAMICS_CENTRE.size
@@ -67,7 +67,9 @@ class EnvConfig:
     kp_error_range: tuple[float, float] = (0.85, 1.15)  # x kp per joint on top of strength: motor-board errors
     kd_error_range: tuple[float, float] = (0.7, 1.3)  # x kd per joint
     # None keeps the model's value (nominal evaluations).
-    joint_damping_range: tuple[float, float] | None = (0.05, 2.0)  # N m s/rad per episode, every joint (model: 0.1)
+    # N m s/rad per episode, every joint (model: 0.1), log-uniform: a uniform draw put the policy's tuning point near
+    # its mean of 1.0 (1.12 m/s at 0.1, 0.98 at 1.0 on the 1.0 m/s command); log-uniform puts it near 0.3.
+    joint_damping_range: tuple[float, float] | None = (0.05, 2.0)
     armature_scale_range: tuple[float, float] = (0.8, 1.5)  # x the model's reflected rotor inertia
     joint_friction_range: tuple[float, float] | None = (0.0, 0.6)  # N m dry friction (frictionloss) per joint (model: 0.2)
     # Share of envs with the feet of the model as written: condim 6 (torsional and rolling friction) instead of the
@@ -109,6 +111,11 @@ def nominal_env_config(**overrides: object) -> EnvConfig:
     )
     values.update(overrides)
     return EnvConfig(**values)
+
+
+def log_uniform(rng: np.random.Generator, low: float, high: float, size: int | None = None) -> np.ndarray | float:
+    """Draws whose logarithm is uniform: as many between 0.05 and 0.2 as between 0.5 and 2.0."""
+    return np.exp(rng.uniform(np.log(low), np.log(high), size))
 
 
 def restitution_to_damping_ratio(e: np.ndarray) -> np.ndarray:
@@ -234,7 +241,8 @@ class Go1MaskingEnv:
         b.kd_gain[i] = strength * rng.uniform(*cfg.kd_error_range, size=spec.NUM_JOINTS)
         dofs = self.ids.qvel_joints
         damping, friction = cfg.joint_damping_range, cfg.joint_friction_range
-        m.dof_damping[dofs] = self._base_dof_damping[dofs] if damping is None else rng.uniform(*damping)
+        m.dof_damping[dofs] = (self._base_dof_damping[dofs] if damping is None
+                               else log_uniform(rng, *damping))
         m.dof_armature[dofs] = self._base_armature[dofs] * rng.uniform(*cfg.armature_scale_range, spec.NUM_JOINTS)
         m.dof_frictionloss[dofs] = (self._base_frictionloss[dofs] if friction is None
                                     else rng.uniform(*friction, spec.NUM_JOINTS))
