@@ -356,6 +356,24 @@ def stand_up(probe: Probe, timeout: float = 10.0, attempts: int = 1) -> None:
 LOADED_MACHINE_STATE_TIMEOUT = "supervisor.state_timeout:=0.25"
 
 
+def retry_after_rig_stall(probe: Probe, attempt: Callable[[], dict[str, str] | None], attempts: int = 3) -> None:
+    """Run `attempt` until it returns None (it got what the test is about).
+
+    The fake Go1 is a thread of the test process: on a loaded machine it can miss the bridge's 50 ms state
+    watchdog, and the bridge damps, by design. That is the rig's stall, not the subject of a test, so an attempt
+    that returns the bridge's status values (it found the bridge damping too early) is made again, as an operator
+    would stand up and enable again, but only when the bridge's `state_timeouts` grew meanwhile; damping for any
+    other reason fails with the bridge's values.
+    """
+    for k in range(1, attempts + 1):
+        timeouts = int(probe.bridge_status()[2].get("state_timeouts", 0))
+        values = attempt()
+        if values is None:
+            return
+        assert int(values.get("state_timeouts", 0)) > timeouts, f"damped, not for a rig stall: {values}"
+        assert k < attempts, f"the rig stalled in each of {attempts} attempts: {values}"
+
+
 def start_bridge(robot_port: int, local_port: int, domain: int, *params: str) -> subprocess.Popen:
     args = [sys.executable, "-m", "go1_hw_bridge.hw_bridge_node", "--ros-args",
             "-p", "udp.robot_ip:=127.0.0.1", "-p", f"udp.robot_port:={robot_port}",

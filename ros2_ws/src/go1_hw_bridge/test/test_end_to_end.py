@@ -21,7 +21,17 @@ import pytest
 from geometry_msgs.msg import Twist
 from impaired_loco_ros.qos import RELIABLE_QOS
 
-from hw_bridge_rig import FakeGo1, Probe, is_damping, random_domain, ros_env, stand_up, start_bridge, stop
+from hw_bridge_rig import (
+    FakeGo1,
+    Probe,
+    is_damping,
+    random_domain,
+    retry_after_rig_stall,
+    ros_env,
+    stand_up,
+    start_bridge,
+    stop,
+)
 from impaired_loco import robot_spec as spec
 from impaired_loco.policy_bundle import POLICIES_DIR
 
@@ -147,16 +157,14 @@ def test_sigkill_of_the_policy_node_damps_within_100_ms(random_bundle, udp_ports
     policy = start_policy_node(random_bundle, domain)
     try:
         fake.wait_for_commands()
-        for attempt in range(1, 4):
+
+        def attempt() -> dict[str, str] | None:
             hand_over(probe)
             time.sleep(0.5)
             fake.wait_until(time.monotonic())  # the fake Go1 has read what the bridge sent up to now
-            if not is_damping(fake.commands[-1][1]):
-                break
-            # Damped before the kill: a state gap past a watchdog on a loaded machine (the fake Go1 is a thread
-            # of this process), by design and not the subject here; handed over again, as an operator would.
-            _, message, _ = probe.bridge_status()
-            assert attempt < 3, f"damped before the kill in 3 hand-overs; bridge: {message}"
+            return probe.bridge_status()[2] if is_damping(fake.commands[-1][1]) else None
+
+        retry_after_rig_stall(probe, attempt)  # it must walk before the kill
         t_kill = time.monotonic()
         os.kill(policy.pid, signal.SIGKILL)
         # Times are the LowCmds' arrival at the fake's socket (kernel timestamps), so a test process that the

@@ -28,6 +28,7 @@ from hw_bridge_rig import (
     Probe,
     is_damping,
     random_domain,
+    retry_after_rig_stall,
     start_bridge,
     stand_up,
     start_publisher,
@@ -93,22 +94,18 @@ def enable(probe) -> None:
 
 
 
-def follow(probe, fake, attempts: int = 3) -> None:
-    """enable_commands, then check that the bridge sends the publisher's gains half a second on.
-
-    The fake Go1 is a thread of this test process: on a loaded machine it can miss the bridge's 50 ms state
-    watchdog, and the bridge damps, by design. That is the rig's stall, not the subject of the test, so it is
-    answered as an operator would (stand up, enable again); damping for any other reason fails with its cause.
-    """
-    for attempt in range(1, attempts + 1):
-        timeouts = int(probe.bridge_status()[2].get("state_timeouts", 0))
+def follow(probe, fake) -> None:
+    """enable_commands, then check that the bridge sends the publisher's gains half a second on."""
+    def attempt() -> dict[str, str] | None:
         enable(probe)
         time.sleep(0.5)
         if fake.commands[-1][1].kp[0] == spec.POLICY_KP:
-            return
-        _, message, values = probe.wait_bridge_status(lambda _l, _m, v: v["mode"] == "damping")
-        assert int(values.get("state_timeouts", 0)) > timeouts and attempt < attempts, message
+            return None
+        values = probe.wait_bridge_status(lambda _l, _m, v: v["mode"] == "damping")[2]
         stand_up(probe, attempts=3)
+        return values
+
+    retry_after_rig_stall(probe, attempt)
 
 
 # The rate test's window (s) and floors. The loop's requirement is 500 Hz (benchmarks/hw_bridge.json measures it);
@@ -269,26 +266,23 @@ def test_estop_latches_damping_until_reset(rig):
 def test_nan_command_is_rejected_and_damps(rig):
     fake, probe, launch, publisher = rig
     launch()
-    for attempt in range(1, 4):
+    result: dict[str, str] = {}
+
+    def attempt() -> dict[str, str] | None:
         stand_up(probe, attempts=3)
-        timeouts = int(probe.bridge_status()[2].get("state_timeouts", 0))
         # Five clean seconds, then NaN in FL_calf's q: enable_commands must have taken the publisher before the
         # NaN arrives, and discovering a new publisher takes seconds on a loaded machine.
         pub = publisher("--rate", "50", "--nan-after", "250")
         enable(probe)
-        deadline = time.monotonic() + 15.0
-        while True:
-            level, message, values = probe.bridge_status()
-            if values["mode"] == "damping":
-                break
-            assert time.monotonic() < deadline
+        _, _, values = probe.wait_bridge_status(lambda _l, _m, v: v["mode"] == "damping", timeout=15.0)
+        result.update(values)
         if int(values.get("invalid_commands", 0)) >= 1:
-            break
-        # Damped before the NaN came: the in-process fake Go1 missed the state watchdog on a loaded machine (by
-        # design, and not the subject here); a new publisher and another try, as an operator would.
-        assert int(values.get("state_timeouts", 0)) > timeouts and attempt < 3, values
-        stop(pub)
-    assert int(values.get("invalid_commands", 0)) >= 1 and "FL_calf" in values["last_event"], values
+            return None
+        stop(pub)  # damped before the NaN came
+        return values
+
+    retry_after_rig_stall(probe, attempt)
+    assert "FL_calf" in result["last_event"], result
     assert is_damping(fake.commands[-1][1])
 
 
