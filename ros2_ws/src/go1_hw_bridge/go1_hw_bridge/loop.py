@@ -123,33 +123,25 @@ class Ring:
 
 
 class DeadlineClock:
-    """Absolute-deadline pacing; `wake_event` ends a wait early (to stop)."""
+    """Absolute-deadline pacing: sleeps until `spin_s` before each deadline, then busy-waits the rest."""
 
     def __init__(self, period: float, spin_s: float, clock: Callable[[], float] = time.monotonic) -> None:
         self.period, self.spin_s, self._clock = period, spin_s, clock
-        self.wake_event = threading.Event()
         self.next_deadline = clock() + period
         self.overruns = 0
         self.skipped = 0
 
-    def wait(self, stop: threading.Event) -> tuple[bool, float, float]:
-        """Block until the next deadline, `wake_event` or `stop`.
-
-        Returns (on_deadline, deadline, woke): on_deadline False when woken early.
-        """
+    def wait(self, stop: threading.Event) -> tuple[float, float] | None:
+        """Block until the next deadline: (deadline, time woken), or None as soon as `stop` is set."""
         deadline = self.next_deadline
-        while not stop.is_set():
-            remaining = deadline - self._clock() - self.spin_s
-            if remaining <= 0.0:
-                break
-            if self.wake_event.wait(remaining):
-                self.wake_event.clear()
-                return False, deadline, self._clock()
+        remaining = deadline - self._clock() - self.spin_s
+        if (remaining > 0.0 and stop.wait(remaining)) or stop.is_set():
+            return None
         now = self._clock()
         while now < deadline:  # final spin: at most spin_s plus the wake-up latency of the wait above
             now = self._clock()
         self.next_deadline = deadline + self.period
-        return True, deadline, now
+        return deadline, now
 
     def end_cycle(self) -> None:
         """Account for the work done since the deadline: overrun, and skipping if a period or more behind."""
@@ -206,7 +198,6 @@ class LowLevelLoop:
 
     def stop(self, timeout: float = 1.0) -> None:
         self._stop.set()
-        self.clock.wake_event.set()
         if self._thread.is_alive():
             self._thread.join(timeout)
 
@@ -230,9 +221,10 @@ class LowLevelLoop:
         self._cpu0, self._wall0 = time.thread_time(), self._clock()
         self.clock.next_deadline = self._clock() + self.clock.period
         while not self._stop.is_set():
-            on_deadline, deadline, woke = self.clock.wait(self._stop)
-            if self._stop.is_set() or not on_deadline:
+            woken = self.clock.wait(self._stop)
+            if woken is None:
                 break
+            deadline, woke = woken
             if self._last_wake is not None:
                 self.periods.add(woke - self._last_wake)
             self._last_wake = woke

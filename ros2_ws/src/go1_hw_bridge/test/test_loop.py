@@ -55,8 +55,8 @@ def test_deadlines_are_absolute():
     stop = threading.Event()
     for k in range(1, 6):
         t[0] = 0.002 * k + 0.0005  # every cycle woken late and working: the schedule does not drift
-        on_deadline, deadline, _ = clock.wait(stop)
-        assert on_deadline and deadline == pytest.approx(0.002 * k)
+        deadline, _ = clock.wait(stop)
+        assert deadline == pytest.approx(0.002 * k)
         clock.end_cycle()
     assert clock.next_deadline == pytest.approx(0.012) and clock.overruns == 0
 
@@ -71,6 +71,15 @@ def test_a_long_cycle_is_an_overrun_and_skips_missed_deadlines():
     clock.end_cycle()
     assert clock.overruns == 1 and clock.skipped == 3
     assert clock.next_deadline == pytest.approx(0.010)
+
+
+def test_a_stop_ends_the_wait_at_once():
+    clock = DeadlineClock(10.0, 0.0)  # the next deadline is 10 s away
+    stop = threading.Event()
+    threading.Timer(0.05, stop.set).start()
+    started = time.monotonic()
+    assert clock.wait(stop) is None
+    assert time.monotonic() - started < 5.0
 
 
 def test_loop_runs_near_rate_and_sends_damping_on_stop():
