@@ -18,7 +18,8 @@ Configurations: `default` (config/hw_bridge.yaml: normal scheduling, sleep + 0.2
 policy's rate: issue 9 asks the loop to keep >= 495 Hz and never damp; `published_hz` is what this process
 achieved, `mode_end` and the timeout counters say whether it damped),
 `no_spin` (sleep only: what the spin costs and buys), `sched_fifo` (all bridge threads SCHED_FIFO 80, as on the
-robot). Without the permission for it, `sched_fifo` runs normally: the bridge says so in /diagnostics `realtime`,
+robot), `sched_fifo_pinned` (the same on CPU 1, with the emulator and this harness on CPU 0: the bridge on a core
+of its own, as docs/real_go1.md advises for the robot's computer). Without the permission for it, `sched_fifo` runs normally: the bridge says so in /diagnostics `realtime`,
 recorded here.
 
     python benchmarks/hw_bridge_bench.py [--seconds 15] [--configs default,no_spin,sched_fifo]
@@ -48,6 +49,8 @@ from impaired_loco_ros.qos import RELIABLE_QOS, SENSOR_QOS
 from rclpy.executors import SingleThreadedExecutor
 from std_srvs.srv import Trigger
 
+from go1_hw_bridge.loop import set_cpu_affinity
+
 from impaired_loco import robot_spec as spec
 
 OUT = Path(__file__).resolve().parent / "hw_bridge.json"
@@ -56,9 +59,13 @@ CONFIGS: dict[str, list[str]] = {
     "all_topics": ["loop.state_topics_rate:=0.0"],  # before issue 10: /joint_states, /imu/data, /foot_contacts each state
     "no_spin": ["loop.spin_s:=0.0"],
     "sched_fifo": ["loop.realtime_priority:=80"],  # what docs/real_go1.md sets on the robot
+    # ... on a core of its own: the emulator (the robot's board, not the bridge's computer) and this harness (the
+    # policy node) on the other core, as on the robot's 4-core computer with the bridge on an isolated core.
+    "sched_fifo_pinned": ["loop.realtime_priority:=80", "loop.cpu:=1"],
     "flood_5khz": [],
 }
 PUBLISH_HZ: dict[str, float] = {"flood_5khz": 5000.0}  # others: the policy's 50 Hz
+OTHERS_CPU: dict[str, int] = {"sched_fifo_pinned": 0}  # where the emulator and this harness run; others: any CPU
 TARGETS = {"period_jitter_p99_ms": 0.5, "state_latency_p99_ms": 1.0, "command_latency_p99_ms": 1.0,
            "flood_5khz_rate_hz_min": 495.0}
 
@@ -173,8 +180,13 @@ def run_config(name: str, params: list[str], seconds: float) -> dict[str, object
     robot_port, local_port, domain = free_port(), free_port(), random.randint(1, 200)
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    others = OTHERS_CPU.get(name)
+    everywhere = os.sched_getaffinity(0)
+    if others is not None:
+        set_cpu_affinity(others)  # before the harness's DDS threads start: they inherit it
     emulator = subprocess.Popen([sys.executable, "-m", "go1_hw_bridge.go1_emulator", "--port", str(robot_port)],
-                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                preexec_fn=None if others is None else lambda: os.sched_setaffinity(0, {others}))
     emulator.stdout.readline()
     window = int(seconds * 1.0 / spec.LOWLEVEL_DT) + 500  # the whole run in one statistics window
     args = [sys.executable, "-m", "go1_hw_bridge.hw_bridge_node", "--ros-args", "-p", "udp.robot_ip:=127.0.0.1",
@@ -208,6 +220,8 @@ def run_config(name: str, params: list[str], seconds: float) -> dict[str, object
         harness.stop_publishing()
     finally:
         harness.close()
+        for task in os.listdir("/proc/self/task"):
+            os.sched_setaffinity(int(task), everywhere)
         for proc in (bridge, emulator):
             proc.send_signal(signal.SIGINT)
             try:
@@ -217,7 +231,7 @@ def run_config(name: str, params: list[str], seconds: float) -> dict[str, object
     delivery = np.array(harness.delivery)
     keys = ("rate_hz", "period_jitter_p99_ms", "period_jitter_max_ms", "lateness_p99_ms", "cycle_time_p99_ms",
             "state_latency_p50_ms", "state_latency_p99_ms", "command_latency_p50_ms", "command_latency_p99_ms",
-            "overruns", "skipped_cycles", "cpu_fraction", "mode", "express_cycles", "cycles", "realtime",
+            "overruns", "skipped_cycles", "cpu_fraction", "mode", "express_cycles", "cycles", "realtime", "cpu",
             "command_timeouts", "state_timeouts", "commands_received")
     result: dict[str, object] = {k: diag.get(k) for k in keys}
     for k, v in result.items():
@@ -251,6 +265,7 @@ def table(results: list[dict[str, object]]) -> str:
         ("loop thread CPU (core)", "cpu_fraction", None), ("bridge process CPU (core)", "bridge_process_cpu", None),
         ("emulator process CPU (core)", "emulator_process_cpu", None),
         ("load average (1 min)", "load_average_1min_end", None), ("real-time scheduling", "realtime", None),
+        ("bridge CPU", "cpu", None),
         ("commands published (Hz)", "published_hz", None), ("mode at the end", "mode_end", None),
         ("command timeouts (damping)", "command_timeouts", None),
     ]

@@ -95,6 +95,10 @@ hw_bridge:
       # bridge would preempt the emulator and the policy node it is tested with. Needs root, CAP_SYS_NICE or an
       # rtprio limit (`ulimit -r`); without, the node warns and runs normally.
       realtime_priority: 0
+      # Pin every bridge thread to this CPU; -1 = any. On the robot, a core of its own (kernel isolcpus=N, nothing
+      # else pinned there) with realtime_priority: a loop that never waits for another process's work on its core
+      # (benchmarks/hw_bridge.json: sched_fifo_pinned against sched_fifo).
+      cpu: -1
       # Hz of the standard state topics for tools (/joint_states, /imu/data, /foot_contacts); 0 = every state.
       # /low_state carries every state for the controller. The three at every state cost the loop thread ~0.15 ms
       # per state and 8 % of a core (benchmarks/hw_bridge.json: all_topics against default).

@@ -38,7 +38,7 @@ from impaired_loco.refusals import RefusalLog
 
 from go1_hw_bridge import remote, settings
 from go1_hw_bridge.errors import BridgeError
-from go1_hw_bridge.loop import LoopConfig, LowLevelLoop, Transport, set_realtime_priority
+from go1_hw_bridge.loop import LoopConfig, LowLevelLoop, Transport, set_cpu_affinity, set_realtime_priority
 from go1_hw_bridge.safety import SafetyLayer
 from go1_hw_bridge.signals import RobotState
 from go1_hw_bridge.supervisor import AMBIGUOUS, REQUESTS, Mode, Supervisor
@@ -129,6 +129,7 @@ class HwBridgeNode(Node):
         self._last_counts: Counter[str] = Counter()
         self._last_error_log = -math.inf
         self._realtime = "off"
+        self._cpu = "any"
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics, clock=wall)
         self.loop = LowLevelLoop(self.transport, self.supervisor, self._publish_state, self.config.loop,
@@ -143,6 +144,15 @@ class HwBridgeNode(Node):
             else:
                 self._realtime = f"off ({problem})"
                 self.get_logger().warning(f"cannot set SCHED_FIFO priority {priority} ({problem}): normal scheduling")
+        cpu = self.config.loop.cpu
+        if cpu >= 0:
+            problem = set_cpu_affinity(cpu)
+            if problem is None:
+                self._cpu = str(cpu)
+                self.get_logger().info(f"all threads pinned to CPU {cpu}")
+            else:
+                self._cpu = f"any ({problem})"
+                self.get_logger().warning(f"cannot pin to CPU {cpu} ({problem}): running on any CPU")
         where = (f"{self.config.udp.robot_ip}:{self.config.udp.robot_port} from port {self.config.udp.local_port}"
                  if self.config.transport == "udp" else f"{self.config.can.interface} {list(self.config.can.channels)}")
         self.get_logger().info(
@@ -319,6 +329,7 @@ class HwBridgeNode(Node):
             "last_event": sup["last_event"],
             "power_protect_count": str(sup["power_count"]),
             "realtime": self._realtime,
+            "cpu": self._cpu,
             "command_source": sup["command_source"],
             "command_publishers": ", ".join(f"{name} ({gid.hex()[:16]})" for gid, name in self._command_publishers) or "none",
             "last_state_refusal": self.loop.last_refusal or "none",

@@ -72,6 +72,7 @@ class LoopConfig:
     send_on_command: bool = True  # express cycle when a /joint_commands message arrives
     stats_window: int = 2500  # cycles in the timing statistics (5 s at 500 Hz)
     realtime_priority: int = 0  # SCHED_FIFO priority of every thread of the process; 0 = normal scheduling
+    cpu: int = -1  # pin every thread of the process to this CPU (isolated on the robot); -1 = any CPU
     state_topics_rate: float = 50.0  # Hz of /joint_states, /imu/data, /foot_contacts; 0 = every state (/low_state is)
 
     def problems(self) -> list[str]:
@@ -86,6 +87,9 @@ class LoopConfig:
             out.append(f"state_topics_rate must be >= 0 Hz (0 = every state), got {self.state_topics_rate}")
         if not 0 <= self.realtime_priority <= 99:
             out.append(f"realtime_priority must be 0 (off) .. 99, got {self.realtime_priority}")
+        cpus = os.cpu_count() or 1
+        if not -1 <= self.cpu < cpus:
+            out.append(f"cpu must be -1 (any) or a CPU of this computer, 0 .. {cpus - 1}, got {self.cpu}")
         return out
 
 
@@ -98,6 +102,20 @@ def set_realtime_priority(priority: int) -> str | None:
     try:
         for task in os.listdir("/proc/self/task"):
             os.sched_setscheduler(int(task), os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, AttributeError) as err:
+        return str(err)
+    return None
+
+
+def set_cpu_affinity(cpu: int) -> str | None:
+    """Pin every thread of this process to `cpu`; None on success, else why not.
+
+    Every thread, for the reason of set_realtime_priority: the loop needs the GIL from the executor thread that
+    runs the express cycle, and both should wait for nobody else's work on that core.
+    """
+    try:
+        for task in os.listdir("/proc/self/task"):
+            os.sched_setaffinity(int(task), {cpu})
     except (OSError, AttributeError) as err:
         return str(err)
     return None

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 import threading
 import time
 from collections import Counter
@@ -185,5 +188,20 @@ def test_a_loop_error_while_following_commands_ends_in_damping_that_stays():
 def test_config_validation():
     assert LoopConfig().problems() == []
     assert LoopConfig().rate_hz == pytest.approx(1.0 / spec.LOWLEVEL_DT)
-    for bad in (dict(rate_hz=0.0), dict(spin_s=0.01), dict(stats_window=1)):
+    for bad in (dict(rate_hz=0.0), dict(spin_s=0.01), dict(stats_window=1), dict(cpu=-2), dict(cpu=os.cpu_count())):
         assert LoopConfig(**bad).problems(), bad
+    assert LoopConfig(cpu=0).problems() == []
+
+
+def test_cpu_affinity_pins_every_thread_of_the_process():
+    # In a child process: pinning this one would leave the rest of the suite one core.
+    script = (
+        "import os, threading\n"
+        "from go1_hw_bridge.loop import set_cpu_affinity\n"
+        "threading.Thread(target=threading.Event().wait, args=(5,), daemon=True).start()\n"
+        "assert set_cpu_affinity(0) is None\n"
+        "print(sorted({frozenset(os.sched_getaffinity(int(t))) for t in os.listdir('/proc/self/task')}, key=len))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[frozenset({0})]"  # both threads, CPU 0 only

@@ -16,7 +16,7 @@ States:
 A ladder, not a cliff (docs/runtime_controller.md argues the thresholds): in stand_up and walk, input older than
 `state_timeout` makes the controller hold its last command (the bridge's PD keeps the targets; the stand-up ramp
 pauses) and say so; it resumes where it was once the input is fresh, and damps only when the gap passes
-`state_damp_timeout`.
+`state_damp_timeout` after the node itself has held for `state_damp_timeout - state_timeout`.
 """
 
 from __future__ import annotations
@@ -459,7 +459,12 @@ class Controller:
                 self._hold_since, self.hold_reason = None, ""
             return None
         gap = self._input_gap(sensors, now)
-        if gap > self.config.state_damp_timeout:
+        # Damping needs the node to have seen the gap itself for the hold's length, not only an old stamp: a node
+        # that its own computer stalled (a busy-core `make test` showed 333 ms, the bridge running meanwhile)
+        # wakes to an old state with fresh ones queued behind it, and holds instead of dropping the robot. A
+        # stream that is really gone still damps, state_damp_timeout - state_timeout after the node noticed.
+        held_for = 0.0 if self._hold_since is None else now - self._hold_since
+        if gap > self.config.state_damp_timeout and held_for >= self.hold_before_damping:
             self._force_damping(now, sensors, f"stale input ({'; '.join(stale)}; "
                                 f"> state_damp_timeout {self.config.state_damp_timeout * 1e3:.0f} ms)")
             return None
@@ -472,6 +477,11 @@ class Controller:
                 f"{self.config.state_timeout * 1e3:.0f} ms): holding the last command, damping after "
                 f"{self.config.state_damp_timeout * 1e3:.0f} ms", unsafe=False, warning=True))
         return self._result(self._held(), sensors, held=True)
+
+    @property
+    def hold_before_damping(self) -> float:
+        """s the node holds on stale input, by its own clock, before a long gap may damp."""
+        return self.config.state_damp_timeout - self.config.state_timeout
 
     def _input_gap(self, sensors: Sensors, now: float) -> float:
         """Age of the oldest input the current mode needs; infinite when one never arrived."""

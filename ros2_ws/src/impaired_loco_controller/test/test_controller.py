@@ -315,11 +315,11 @@ def test_long_state_gap_damps_and_stays_damped():
     t = walking(ctl)
     last_state = t
     ctl.step(sensors(last_state), t)
-    t = last_state + 0.1
-    assert ctl.step(sensors(last_state), t).held
-    t = last_state + ctl.config.state_damp_timeout + 0.01
-    result = ctl.step(sensors(last_state), t)
-    assert result.mode is Mode.DAMPING and not result.held
+    while (result := ctl.step(sensors(last_state), t)).mode is Mode.WALK:  # the node's steps go on, no state
+        t += DT
+    # The hold began at the first step past state_timeout (60 ms); damping once both rules hold.
+    assert ctl.config.state_damp_timeout < t - last_state <= ctl.config.state_damp_timeout + DT
+    assert not result.held
     np.testing.assert_array_equal(result.command.kp, 0.0)
     np.testing.assert_array_equal(result.command.kd, spec.DAMPING_KD)
     assert len(result.events) == 1 and result.events[0].unsafe and "state_damp_timeout 250 ms" in result.events[0].text
@@ -336,8 +336,9 @@ def test_forced_damping_during_autostart_says_what_the_operator_must_do():
     t = 0.0
     while ctl.step(sensors(t), t).mode is Mode.PASSIVE:
         t += DT
-    result = ctl.step(sensors(t), t + 0.3)
-    assert result.mode is Mode.DAMPING
+    last_state = t
+    while (result := ctl.step(sensors(last_state), t)).mode is not Mode.DAMPING:
+        t += DT
     assert "autostart stopped: call ~/stand, then ~/walk" in result.events[0].text
 
 
@@ -353,7 +354,34 @@ def test_stale_imu_or_feet_holds_then_damps_in_walk():
         ctl = make()
         t = walking(ctl)
         assert ctl.step(sensors(t, **{field: t - 0.1}), t).held, field
+        t += 0.2
         assert ctl.step(sensors(t, **{field: t - 0.3}), t).mode is Mode.DAMPING, field
+
+
+def test_a_node_that_was_stalled_itself_holds_and_resumes_on_the_states_queued_meanwhile():
+    # The busy-core case: the node's own loop did not run for 333 ms while the bridge went on publishing.
+    ctl = make(autostart=True)
+    t = walking(ctl)
+    ctl.step(sensors(t), t)
+    woke = t + 0.333
+    result = ctl.step(sensors(t), woke)  # the first step after waking still holds the old state
+    assert result.mode is Mode.WALK and result.held and result.events[0].warning
+    result = ctl.step(sensors(woke + 0.004), woke + DT)  # the queued states taken meanwhile
+    assert result.mode is Mode.WALK and not result.held and "fresh again" in result.events[0].text
+
+
+def test_after_a_stall_of_its_own_the_node_damps_if_no_state_comes():
+    ctl = make()
+    t = walking(ctl)
+    last_state = t
+    ctl.step(sensors(t), t)
+    t += 0.5  # the node slept half a second; the bridge is gone too
+    first = t
+    while (result := ctl.step(sensors(last_state), t)).mode is Mode.WALK:
+        assert result.held
+        t += DT
+    assert result.mode is Mode.DAMPING
+    assert t - first == pytest.approx(ctl.hold_before_damping, abs=DT)  # 200 ms of its own hold, not more
 
 
 def test_stand_up_ignores_imu_but_not_joint_state():
@@ -361,7 +389,7 @@ def test_stand_up_ignores_imu_but_not_joint_state():
     ctl.request("stand", sensors(0.0), 0.0)
     assert not ctl.step(Sensors(joints=sensors(0.5).joints), 0.5).held
     assert ctl.step(Sensors(joints=sensors(0.5).joints), 0.6).held
-    assert ctl.step(Sensors(joints=sensors(0.5).joints), 0.8).mode is Mode.DAMPING
+    assert ctl.step(Sensors(joints=sensors(0.5).joints), 0.8).mode is Mode.DAMPING  # 200 ms held since 0.6
 
 
 def test_a_hold_pauses_the_stand_up_ramp_and_it_resumes_where_it_stopped():
@@ -393,18 +421,24 @@ def test_implausible_state_damps_at_once():
 @settings(max_examples=200, deadline=None)
 @given(gaps=st.lists(st.floats(min_value=0.0, max_value=0.4), min_size=1, max_size=30))
 def test_every_state_gap_gives_walk_hold_or_damping_by_its_length(gaps):
-    """The ladder for any sequence of gaps: fresh -> walk, past state_timeout -> the last walk command held,
-    past state_damp_timeout -> damping; never a stiff command after that without a request."""
+    """The ladder for any sequence of gaps (each step sees the state of the step before, `gap` old): fresh ->
+    walk, past state_timeout -> the last walk command held, past state_damp_timeout once the node has held for
+    state_damp_timeout - state_timeout -> damping; never a stiff command after that without a request."""
     ctl = make()
     t = walking(ctl)
     last_walk = ctl.step(sensors(t), t).command
     damped = False
+    hold_since = None
     for gap in gaps:
         received = t
         t += gap
         gap = t - received  # the age the controller sees, rounding included
         result = ctl.step(sensors(received), t)
-        if damped or gap > ctl.config.state_damp_timeout:
+        if gap <= ctl.config.state_timeout:
+            hold_since = None
+        elif hold_since is None:
+            hold_since = t
+        if damped or (gap > ctl.config.state_damp_timeout and t - hold_since >= ctl.hold_before_damping):
             damped = True
             assert result.mode is Mode.DAMPING
             np.testing.assert_array_equal(result.command.kp, 0.0)
