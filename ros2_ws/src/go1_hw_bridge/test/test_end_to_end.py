@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from geometry_msgs.msg import Twist
+from impaired_loco_controller.processes import REALTIME_PRIORITY, realtime_available
 from impaired_loco_ros.qos import RELIABLE_QOS
 
 from hw_bridge_rig import (
@@ -39,6 +40,10 @@ pytestmark = [pytest.mark.integration, pytest.mark.slow]
 TRAINED = POLICIES_DIR / "go1_fault_aware"
 WALK_SPEED = 0.5  # m/s asked on /cmd_vel
 WALK_TIME = 8.0  # s
+# The walking stack runs as on the robot (docs/real_go1.md): emulator, bridge and policy node SCHED_FIFO, where this
+# user may. At normal priority, next to CPU burners or a training, the policy node stalled past the bridge's 100 ms
+# command watchdog in a busy-core `make test`, and the bridge damped, as it must.
+RT = REALTIME_PRIORITY if realtime_available() else 0
 
 
 @pytest.fixture(scope="module")
@@ -48,10 +53,10 @@ def random_bundle(tmp_path_factory) -> Path:
     return out
 
 
-def start_policy_node(bundle: Path, domain: int) -> subprocess.Popen:
+def start_policy_node(bundle: Path, domain: int, realtime_priority: int = 0) -> subprocess.Popen:
     return subprocess.Popen(
         [sys.executable, "-m", "impaired_loco_controller.policy_node", "--ros-args", "-p", f"policy:={bundle}",
-         "-p", "autostart:=false", "-p", "stand_duration:=1.0",
+         "-p", "autostart:=false", "-p", "stand_duration:=1.0", "-p", f"realtime_priority:={realtime_priority}",
          "-p", "state_timeout:=0.1"],  # its maximum: this machine is shared with a training run
         env=ros_env(domain), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
     )
@@ -96,12 +101,14 @@ def run_stack(bundle: Path, udp_ports, tmp_path: Path) -> tuple[dict, dict[str, 
     domain = random_domain()
     summary = tmp_path / "emulator.json"
     emulator = subprocess.Popen(
-        [sys.executable, "-m", "go1_hw_bridge.go1_emulator", "--port", str(robot_port), "--summary", str(summary)],
+        (["chrt", "--fifo", str(RT)] if RT else [])
+        + [sys.executable, "-m", "go1_hw_bridge.go1_emulator", "--port", str(robot_port), "--summary", str(summary)],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
     )
     assert "LowCmd on" in emulator.stdout.readline()
     probe = Probe(domain)
-    procs = [emulator, start_bridge(robot_port, local_port, domain), start_policy_node(bundle, domain)]
+    procs = [emulator, start_bridge(robot_port, local_port, domain, f"loop.realtime_priority:={RT}"),
+             start_policy_node(bundle, domain, RT)]
     try:
         cmd_vel = probe.node.create_publisher(Twist, "/cmd_vel", RELIABLE_QOS)
         drive(probe)
