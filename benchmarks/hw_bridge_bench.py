@@ -221,7 +221,10 @@ def run_config(name: str, params: list[str], seconds: float) -> dict[str, object
     finally:
         harness.close()
         for task in os.listdir("/proc/self/task"):
-            os.sched_setaffinity(int(task), everywhere)
+            try:
+                os.sched_setaffinity(int(task), everywhere)
+            except ProcessLookupError:
+                pass  # a thread of the harness that ended meanwhile
         for proc in (bridge, emulator):
             proc.send_signal(signal.SIGINT)
             try:

@@ -137,10 +137,13 @@ class HwBridgeNode(Node):
         self.loop.start()
         priority = self.config.loop.realtime_priority
         if priority:
-            problem = set_realtime_priority(priority)
+            # Pinned to one core, the loop must preempt the executor thread's callbacks (set_realtime_priority).
+            pinned = self.config.loop.cpu >= 0
+            problem = set_realtime_priority(priority, self.loop.native_id if pinned else None)
             if problem is None:
-                self._realtime = f"SCHED_FIFO {priority}"
-                self.get_logger().info(f"all threads run SCHED_FIFO priority {priority}")
+                self._realtime = f"SCHED_FIFO {priority}" + (", loop +1" if pinned else "")
+                self.get_logger().info(f"all threads run SCHED_FIFO priority {priority}"
+                                       + (", the 500 Hz loop one above" if pinned else ""))
             else:
                 self._realtime = f"off ({problem})"
                 self.get_logger().warning(f"cannot set SCHED_FIFO priority {priority} ({problem}): normal scheduling")

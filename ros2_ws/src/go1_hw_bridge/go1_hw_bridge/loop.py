@@ -93,15 +93,26 @@ class LoopConfig:
         return out
 
 
-def set_realtime_priority(priority: int) -> str | None:
-    """SCHED_FIFO `priority` for every thread of this process; None on success, else why not.
+def set_realtime_priority(priority: int, loop_thread: int | None = None) -> str | None:
+    """SCHED_FIFO `priority` for every thread of this process, one more for `loop_thread`; None on success, else
+    why not.
 
     Every thread, not only the loop's: a real-time loop thread waiting for the GIL held by a normal thread that
-    the kernel has preempted would gain nothing (priority inversion). Needs CAP_SYS_NICE or an rtprio limit.
+    the kernel has preempted would gain nothing (priority inversion). The loop one above the rest when the process
+    is pinned to one core: at equal FIFO priority a thread runs until it blocks, and the loop's deadline would wait
+    for the executor thread's whole callback (period jitter p99 1.3 ms); one above, it preempts and waits at most
+    the GIL's switch interval (0.43 ms). On two cores the boost only cost the express cycle (command -> packet
+    p50 0.47 -> 1.0 ms), so it is not given there.
+    Needs CAP_SYS_NICE or an rtprio limit.
     """
     try:
         for task in os.listdir("/proc/self/task"):
-            os.sched_setscheduler(int(task), os.SCHED_FIFO, os.sched_param(priority))
+            tid = int(task)
+            mine = min(priority + 1, 99) if tid == loop_thread else priority
+            try:
+                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(mine))
+            except ProcessLookupError:
+                pass  # a thread that ended meanwhile
     except (OSError, AttributeError) as err:
         return str(err)
     return None
@@ -115,7 +126,10 @@ def set_cpu_affinity(cpu: int) -> str | None:
     """
     try:
         for task in os.listdir("/proc/self/task"):
-            os.sched_setaffinity(int(task), {cpu})
+            try:
+                os.sched_setaffinity(int(task), {cpu})
+            except ProcessLookupError:
+                pass  # a thread that ended meanwhile
     except (OSError, AttributeError) as err:
         return str(err)
     return None
@@ -218,6 +232,11 @@ class LowLevelLoop:
         self._stop.set()
         if self._thread.is_alive():
             self._thread.join(timeout)
+
+    @property
+    def native_id(self) -> int | None:
+        """The loop thread's kernel id once started (for its scheduling priority)."""
+        return self._thread.native_id
 
     @property
     def alive(self) -> bool:

@@ -11,6 +11,7 @@ from go1_hw_bridge import settings
 from go1_hw_bridge.errors import ConfigError
 
 YAML = Path(__file__).resolve().parents[1] / "config" / "hw_bridge.yaml"
+REAL_GO1_YAML = YAML.with_name("hw_bridge_real_go1.yaml")
 
 
 def flatten(tree: dict, prefix: str = "") -> dict:
@@ -29,6 +30,13 @@ def test_yaml_defaults_equal_the_declared_ones():
     assert params.keys() == declared.keys()
     for name, value in declared.items():
         assert params[name] == value and type(params[name]) is type(value), name
+
+
+def test_the_real_go1_overlay_names_known_parameters_with_valid_values(monkeypatch):
+    overlay = flatten(yaml.safe_load(REAL_GO1_YAML.read_text())["hw_bridge"]["ros__parameters"])
+    monkeypatch.setattr(settings.LoopConfig.__module__ + ".os.cpu_count", lambda: 4)  # a Go1 computer's cores
+    config = settings.from_parameters(overlay)  # unknown names and invalid values raise
+    assert config.loop.cpu == 3 and config.loop.realtime_priority == 80 and config.safety.torque_limit_scale == 0.3
 
 
 def test_defaults_are_valid_and_safe():
