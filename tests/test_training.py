@@ -112,20 +112,30 @@ def small_env():
 def test_env_step_shapes_and_privileged_kept_apart(small_env):
     obs, rew, done, extras = small_env.step(torch.zeros(8, 12))
     assert obs["obs"].shape == (8, 65) and obs["history"].shape == (8, 30, 65)
-    assert obs["priv"].shape[1] == PRIV_DIM == 16 + DYNAMICS_DIM and rew.shape == (8,) and done.shape == (8,)
+    assert obs["priv"].shape[1] == PRIV_DIM == 16 + DYNAMICS_DIM + 3 and rew.shape == (8,) and done.shape == (8,)
     assert "time_outs" in extras
     # The actor observation is exactly what the shared builder made; privileged state lives elsewhere.
     np.testing.assert_array_equal(obs["obs"].numpy(), small_env.pipeline.history[:, -1])
 
 
+def dynamics_part(priv: np.ndarray) -> np.ndarray:
+    return priv[:, -DYNAMICS_DIM - 3 : -3]
+
+
+def test_the_privileged_observation_ends_with_the_true_trunk_velocity(small_env):
+    env = small_env
+    env.step(torch.zeros(8, 12))
+    np.testing.assert_array_equal(env.privileged()[:, -3:], env.buf.sensordata[:, env.ids.sensor["trunk_linvel"]])
+
+
 def test_the_privileged_observation_carries_the_dynamics_drawn_and_pinned(small_env):
     env = small_env
-    dyn = env.privileged()[:, -DYNAMICS_DIM:]
+    dyn = dynamics_part(env.privileged())
     damping = np.array([m.dof_damping[env.ids.qvel_joints].mean() for m in env.models])
     np.testing.assert_allclose(dyn[:, 0], damping - 1.0)  # (value - centre 1.0) / scale 1.0
     assert np.ptp(dyn[:, 0]) > 0.1  # drawn per episode, not a constant
     env.pin_dynamics(joint_damping=np.full(8, 2.0), payload=np.full(8, 3.0))
-    dyn = env.privileged()[:, -DYNAMICS_DIM:]
+    dyn = dynamics_part(env.privileged())
     np.testing.assert_allclose(dyn[:, 0], 1.0)
     np.testing.assert_allclose(dyn[:, 5], 1.0)  # (3 kg - 1) / 2
     np.testing.assert_allclose(dyn[:, 6:], 0.0)  # pinned payload sits at the trunk's CoM

@@ -42,8 +42,12 @@ NUM_MASK_CLASSES: int = spec.NUM_JOINTS + 1
 DYNAMICS_CENTRE = np.array([1.0, 1.15, 0.3, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
 DYNAMICS_SCALE = np.array([1.0, 0.35, 0.3, 0.2, 0.3, 2.0, 0.01, 0.01, 0.01])
 DYNAMICS_DIM: int = DYNAMICS_CENTRE.size
-PRIV_DIM: int = 2 + NUM_MASK_CLASSES + 1 + DYNAMICS_DIM  # friction, restitution, one-hot mask, locked, dynamics
-CRITIC_EXTRA_DIM: int = PRIV_DIM + 3 + 1  # + base linear velocity (trunk frame) + trunk height
+# The trunk's linear velocity (trunk frame, m/s) ends e_t: the student must then estimate it from the history,
+# and the actor tracks a commanded speed on an estimate of its own instead of on leg motion alone. Without it a
+# policy randomized over damping, friction, payload and latency walked the average of those worlds: 1.16 m/s on
+# the 1.0 m/s command at the model's nominal dynamics (go1_fault_aware_t2, iteration 650; docs/training.md).
+PRIV_DIM: int = 2 + NUM_MASK_CLASSES + 1 + DYNAMICS_DIM + 3  # friction, restitution, mask, locked, dynamics, v
+CRITIC_EXTRA_DIM: int = PRIV_DIM + 1  # + trunk height
 
 
 @dataclass
@@ -443,17 +447,17 @@ class Go1MaskingEnv:
         return self.pipeline.observe(q, dq, gyro, quat, force, self.buf.command)
 
     def privileged(self) -> np.ndarray:
-        """e_t = [friction, restitution, one-hot mask id (0 normal, k joint k-1), locked flag, dynamics]."""
+        """e_t = [friction, restitution, one-hot mask id (0 normal, k joint k-1), locked flag, dynamics,
+        trunk linear velocity (trunk frame)]."""
         b = self.buf
         onehot = np.eye(NUM_MASK_CLASSES)[b.mask]
         locked = ((b.mask > 0) & (b.scenario_mode == FaultMode.LOCKED)).astype(np.float64)
-        return np.concatenate([b.friction[:, None], b.restitution[:, None], onehot, locked[:, None], b.dynamics],
-                              axis=1)
+        return np.concatenate([b.friction[:, None], b.restitution[:, None], onehot, locked[:, None], b.dynamics,
+                               self._sensor("trunk_linvel")], axis=1)
 
     def _critic_extras(self) -> np.ndarray:
-        lin_vel = self._sensor("trunk_linvel")
         height = self.buf.state[:, self._qpos][:, 2:3]
-        return np.concatenate([self.privileged(), lin_vel, height], axis=1)
+        return np.concatenate([self.privileged(), height], axis=1)
 
     def get_observations(self) -> dict[str, torch.Tensor]:
         """obs (N, OBS_DIM), history (N, H, OBS_DIM), priv (N, PRIV_DIM), critic (N, OBS_DIM + extras), status (N,)."""
