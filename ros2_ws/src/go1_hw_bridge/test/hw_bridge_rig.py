@@ -337,10 +337,14 @@ def stand_up(probe: Probe, timeout: float = 10.0, attempts: int = 1) -> None:
     """~/stand_up, then wait (bounded) for the bridge to report HOLD.
 
     With `attempts` > 1 the request is repeated, as an operator would, when the bridge damped during the ramp
-    instead (a state gap over its watchdog on a loaded machine ends the stand-up in DAMPING, by design).
+    instead (a state gap over its watchdog on a loaded machine ends the stand-up in DAMPING, by design), or
+    refused it for want of a fresh robot state (the in-process fake Go1 stalled at that moment).
     """
     for attempt in range(1, attempts + 1):
         response = probe.call("/hw_bridge/stand_up")
+        if not response.success and "no fresh robot state" in response.message and attempt < attempts:
+            time.sleep(0.5)
+            continue
         assert response.success, response.message
         try:
             probe.wait_bridge_status(lambda _level, _message, values: values["mode"] == "hold", timeout)

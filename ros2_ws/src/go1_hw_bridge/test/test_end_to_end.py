@@ -160,8 +160,10 @@ def test_sigkill_of_the_policy_node_damps_within_100_ms(random_bundle, udp_ports
     fake = FakeGo1(robot_port)
     fake.start()
     probe = Probe(domain)
-    bridge = start_bridge(robot_port, local_port, domain)
-    policy = start_policy_node(random_bundle, domain)
+    # The 100 ms is the bridge's and the node's to keep: as on the robot, at SCHED_FIFO (a busy-core run at normal
+    # priority saw the damping reach the fake Go1 1,010 ms after the kill).
+    bridge = start_bridge(robot_port, local_port, domain, f"loop.realtime_priority:={RT}")
+    policy = start_policy_node(random_bundle, domain, RT)
     try:
         fake.wait_for_commands()
 
