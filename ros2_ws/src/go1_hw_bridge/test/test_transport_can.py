@@ -104,10 +104,11 @@ def test_enter_motor_mode_then_pd_moves_the_joints(bench):
 @pytest.mark.parametrize("bench", [dict(direction=(-1.0,) * N, zero_offset=(0.3,) * N)], indirect=True)
 def test_direction_and_zero_offset(bench):
     transport, emulator, _ = bench
-    state = cycle(transport, hold(np.zeros(N)), cycles=3)
+    state = cycle_until(transport, hold(np.zeros(N)), lambda s: s is not None, min_cycles=3)
     np.testing.assert_allclose(state.q, 0.3, atol=1e-3)  # motor at 0 -> joint at the offset
     transport.request_special("enter_motor_mode")
-    state = cycle(transport, hold(np.full(N, 0.5)), cycles=250)
+    state = cycle_until(transport, hold(np.full(N, 0.5)), lambda s: s is not None and np.allclose(s.q, 0.5, atol=0.05),
+                        min_cycles=250)
     np.testing.assert_allclose(state.q, 0.5, atol=0.05)
     np.testing.assert_allclose([m.p for m in emulator.motors.values()], -0.2, atol=0.05)  # p = -(0.5 - 0.3)
 
@@ -121,8 +122,9 @@ def test_set_zero_only_outside_motor_mode(bench):
     transport.request_special("exit_motor_mode")
     cycle(transport, hold(np.zeros(N)))
     assert transport.request_special("set_zero")[0]
-    cycle(transport, hold(np.zeros(N)))
-    assert emulator.counters["zeroed"] == N
+    # Waited for, not read after one cycle: the emulator thread answered late in a busy-core run.
+    cycle_until(transport, hold(np.zeros(N)), lambda _: emulator.counters["zeroed"] >= N)
+    assert emulator.counters["zeroed"] == N  # once per motor
     assert not transport.request_special("dance")[0]
 
 
