@@ -18,6 +18,6 @@ hw_bridge:
       # On the robot's computer (root or CAP_SYS_NICE): SCHED_FIFO for every bridge thread.
       realtime_priority: 80
       # ... on a core of its own (every computer of a Go1 has 4 or more; best with the kernel's isolcpus=3):
-      # command -> packet p99 0.7-1.5 ms against 1.3-1.8 unpinned, period jitter p99 0.26-0.43 ms
+      # command -> packet p99 0.71-1.52 ms in four runs against 1.3-1.8 unpinned, period jitter p99 0.26-0.43 ms
       # (benchmarks/hw_bridge.json, sched_fifo_pinned). -1 where the computer has fewer cores.
       cpu: 3
