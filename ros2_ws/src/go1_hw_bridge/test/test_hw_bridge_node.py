@@ -332,11 +332,13 @@ def test_bad_and_missing_low_states_are_counted_and_end_in_damping(rig):
         lambda level, message, values: int(values.get("invalid_non_finite", 0)) >= 1, after=mark)
     assert values["mode"] == "damping" and int(values["implausible_state_trips"]) == 1, message
     assert "FR_hip q is nan" in values["last_state_refusal"]
+    # Counted from here: the in-process fake Go1 can miss the watchdog once on its own (a clean-clone run saw 2).
+    timeouts = int(values.get("state_timeouts", 0))
     mark = probe.diagnostics_seen()
     fake.replying = False  # the robot goes quiet
     level, message, values = probe.wait_bridge_status(lambda level, *_: level == DiagnosticStatus.ERROR, after=mark)
     assert "no robot state" in message and values["mode"] == "damping", message
-    assert int(values["state_timeouts"]) == 1
+    assert int(values["state_timeouts"]) == timeouts + 1  # one loss, not one per cycle
     fake.wait_until(time.monotonic())  # the fake Go1 has read what the bridge sent up to now
     assert is_damping(fake.commands[-1][1])
     mark = probe.diagnostics_seen()
