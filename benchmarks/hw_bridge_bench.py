@@ -49,7 +49,7 @@ from impaired_loco_ros.qos import RELIABLE_QOS, SENSOR_QOS
 from rclpy.executors import SingleThreadedExecutor
 from std_srvs.srv import Trigger
 
-from go1_hw_bridge.loop import set_cpu_affinity
+from go1_hw_bridge.loop import for_each_thread, set_cpu_affinity
 
 from impaired_loco import robot_spec as spec
 
@@ -220,11 +220,7 @@ def run_config(name: str, params: list[str], seconds: float) -> dict[str, object
         harness.stop_publishing()
     finally:
         harness.close()
-        for task in os.listdir("/proc/self/task"):
-            try:
-                os.sched_setaffinity(int(task), everywhere)
-            except ProcessLookupError:
-                pass  # a thread of the harness that ended meanwhile
+        for_each_thread(lambda tid: os.sched_setaffinity(tid, everywhere))
         for proc in (bridge, emulator):
             proc.send_signal(signal.SIGINT)
             try:

@@ -105,17 +105,8 @@ def set_realtime_priority(priority: int, loop_thread: int | None = None) -> str 
     p50 0.47 -> 1.0 ms), so it is not given there.
     Needs CAP_SYS_NICE or an rtprio limit.
     """
-    try:
-        for task in os.listdir("/proc/self/task"):
-            tid = int(task)
-            mine = min(priority + 1, 99) if tid == loop_thread else priority
-            try:
-                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(mine))
-            except ProcessLookupError:
-                pass  # a thread that ended meanwhile
-    except (OSError, AttributeError) as err:
-        return str(err)
-    return None
+    return for_each_thread(lambda tid: os.sched_setscheduler(
+        tid, os.SCHED_FIFO, os.sched_param(min(priority + 1, 99) if tid == loop_thread else priority)))
 
 
 def set_cpu_affinity(cpu: int) -> str | None:
@@ -124,10 +115,15 @@ def set_cpu_affinity(cpu: int) -> str | None:
     Every thread, for the reason of set_realtime_priority: the loop needs the GIL from the executor thread that
     runs the express cycle, and both should wait for nobody else's work on that core.
     """
+    return for_each_thread(lambda tid: os.sched_setaffinity(tid, {cpu}))
+
+
+def for_each_thread(apply: Callable[[int], None]) -> str | None:
+    """`apply(thread id)` for every thread of this process; None on success, else why not."""
     try:
         for task in os.listdir("/proc/self/task"):
             try:
-                os.sched_setaffinity(int(task), {cpu})
+                apply(int(task))
             except ProcessLookupError:
                 pass  # a thread that ended meanwhile
     except (OSError, AttributeError) as err:
