@@ -1,8 +1,4 @@
-"""Test rig for the node-level tests: a scriptable fake Go1 on UDP, a probe ROS node, process launchers.
-
-The fake Go1 is the robot side written with this package's codec (go1_protocol); the bridge under test talks
-to it through the official SDK. It records every LowCmd with its arrival time, so tests can see exactly what
-the bridge sent and when.
+"""Test rig for the node-level tests: the fake Go1 (fake_go1.py), a probe ROS node, process launchers.
 
 These tests run beside training jobs on two cores: they wait for what they expect (with deadlines of seconds)
 instead of sleeping a fixed time and reading once, and the rig measures what the bridge did, not when the test
@@ -11,12 +7,9 @@ process got round to looking (kernel receive timestamps, diagnostics scanned in 
 
 from __future__ import annotations
 
-import bisect
 import os
 import random
 import signal
-import socket
-import struct
 import subprocess
 import sys
 import threading
@@ -28,6 +21,8 @@ from pathlib import Path
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
+from fake_go1 import FakeGo1
+from impaired_loco_controller.processes import REALTIME_PRIORITY, realtime_available
 from impaired_loco_ros.qos import RELIABLE_QOS
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -36,20 +31,14 @@ from std_srvs.srv import Trigger
 from impaired_loco import robot_spec as spec
 
 from go1_hw_bridge import go1_protocol as p
-from go1_hw_bridge.errors import ProtocolError
+
+__all__ = ["FakeGo1"]  # the tests take the fake from here with the rest of the rig
 
 N = spec.NUM_JOINTS
 HERE = Path(__file__).resolve().parent
-# Linux's SO_TIMESTAMPNS (asm-generic value, x86_64 and arm64; Python's socket module does not export it): each
-# datagram carries the CLOCK_REALTIME time the kernel queued it.
-SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)
-_TIMESPEC = struct.Struct("@qq")
-# The fake Go1 shares this process's GIL with the probe's executor thread. At the default switch interval (5 ms)
-# it waits up to 5 ms for the GIL after each datagram, misses the bridge's 2 ms cycles and answers in bursts
-# (measured under load: a third of the bridge's cycles found no state). The bridge sets 0.1 ms for the same reason.
-FAKE_SWITCH_INTERVAL = 0.0001  # s
-# After an injected packet the fake leaves this many LowCmds unanswered (see FakeGo1._let_the_bridge_read_it).
-INJECT_HOLD = 2
+# The robot side of the rig (the fake Go1, the emulator) and the processes the robot runs SCHED_FIFO, where this
+# user may (docs/real_go1.md): at normal priority next to CPU burners they stall past the bridge's watchdogs.
+RT = REALTIME_PRIORITY if realtime_available() else 0
 
 
 def ros_env(domain: int) -> dict[str, str]:
@@ -60,149 +49,6 @@ def ros_env(domain: int) -> dict[str, str]:
 
 def random_domain() -> int:
     return random.randint(1, 200)
-
-
-class FakeGo1(threading.Thread):
-    """Answers each LowCmd with a LowState of `q`, `dq`, `tau_est`, `quaternion`; `replying` False drops them;
-    packets put in `inject` are sent instead of the next replies, each one alone (nothing else reaches the bridge
-    before it has read it: see `_let_the_bridge_read_it`). An entry may be a function of the current state packet,
-    called when it is sent: a packet meant to be current must carry the tick of then, not of when it was queued
-    (the fake goes on answering meanwhile, and an older tick is rightly stale to the bridge).
-
-    `commands` holds (arrival time, command): the time the kernel queued the datagram, on time.monotonic()'s clock,
-    not the time this thread read it (on a loaded machine it can be tens of milliseconds behind)."""
-
-    def __init__(self, port: int) -> None:
-        super().__init__(daemon=True)
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", port))
-        self.sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
-        self.sock.settimeout(0.05)
-        self.q = spec.DEFAULT_JOINT_POS.copy()
-        self.dq = np.zeros(N)
-        self.tau_est = np.zeros(N)
-        self.quaternion = np.array([1.0, 0.0, 0.0, 0.0])
-        self.replying = True
-        self.inject: deque[bytes | Callable[[bytes], bytes]] = deque()
-        self.commands: deque[tuple[float, p.MotorCommands]] = deque(maxlen=50_000)
-        self.counters: Counter[str] = Counter()
-        self.tick = 0
-        self._hold = 0
-        self._switch_interval: float | None = None
-        self._halt = threading.Event()
-
-    def start(self) -> None:
-        self._switch_interval = sys.getswitchinterval()
-        sys.setswitchinterval(FAKE_SWITCH_INTERVAL)  # restored by close()
-        super().start()
-
-    def state_packet(self) -> bytes:
-        pad = np.zeros(20 - N)
-        return p.encode_low_state(p.LowStateFields(
-            motor_mode=np.full(20, p.MODE_SERVO, dtype=np.uint8), q=np.concatenate([self.q, pad]),
-            dq=np.concatenate([self.dq, pad]), ddq=np.zeros(20), tau_est=np.concatenate([self.tau_est, pad]),
-            temperature=np.full(20, 35, dtype=np.int8), quaternion=self.quaternion, gyroscope=np.zeros(3),
-            accelerometer=np.array([0.0, 0.0, 9.81]), rpy=np.zeros(3), foot_force=np.full(4, 31.0),
-            foot_force_est=np.full(4, 31.0), tick=self.tick,
-        ))
-
-    def _read(self) -> tuple[bytes, tuple, float]:
-        """One datagram, its sender and its arrival time (monotonic clock); raises socket.timeout/OSError."""
-        packet, ancillary, _, peer = self.sock.recvmsg(4096, socket.CMSG_SPACE(_TIMESPEC.size))
-        now, now_ns = time.monotonic(), time.time_ns()
-        arrival = now
-        for level, kind, data in ancillary:
-            if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS and len(data) >= _TIMESPEC.size:
-                sec, nsec = _TIMESPEC.unpack_from(data)
-                arrival = now - max(now_ns - (sec * 1_000_000_000 + nsec), 0) * 1e-9
-        return packet, peer, arrival
-
-    def _record(self, packet: bytes, arrival: float) -> bool:
-        try:
-            self.commands.append((arrival, p.decode_low_cmd(packet)))
-        except ProtocolError as err:
-            self.counters[err.counter] += 1
-            return False
-        self.tick += 2
-        return True
-
-    def run(self) -> None:
-        while not self._halt.is_set():
-            try:
-                packet, peer, arrival = self._read()
-            except (socket.timeout, OSError):
-                continue
-            if not self._record(packet, arrival) or not self.replying:
-                continue
-            if self._hold:
-                self._hold -= 1
-            elif self.inject:
-                packet = self.inject.popleft()
-                self.sock.sendto(packet(self.state_packet()) if callable(packet) else packet, peer)
-                self._let_the_bridge_read_it()
-            else:
-                self.sock.sendto(self.state_packet(), peer)
-
-    def _let_the_bridge_read_it(self) -> None:
-        """Keep every other reply back until the bridge has read the packet just sent.
-
-        The SDK's Recv() consumes every datagram queued and reports only the newest: a reply that follows an
-        injected packet before the bridge's next read hides it from the bridge's counters (under load this fake
-        answers in bursts, and bad_crc came out 5 instead of 6). The bridge reads at the start of each cycle and
-        sends after, so the second LowCmd it sends after this packet comes from a cycle that read it. LowCmds
-        queued here now were sent before it: drain them (recorded, unanswered), then leave the next INJECT_HOLD
-        unanswered (one more than needed, for loopback delivery). Exact without /joint_commands: an express cycle
-        sends without reading.
-        """
-        self.sock.settimeout(0.0)
-        try:
-            while True:
-                packet, _, arrival = self._read()
-                self._record(packet, arrival)
-        except OSError:  # BlockingIOError: drained
-            pass
-        finally:
-            self.sock.settimeout(0.05)
-        self._hold = INJECT_HOLD
-
-    def wait_for_commands(self, timeout: float = 20.0) -> None:
-        start = time.monotonic()
-        while not self.commands:
-            if time.monotonic() - start > timeout:
-                raise TimeoutError("the bridge sent no LowCmd")
-            time.sleep(0.05)
-
-    def since(self, t0: float) -> list[tuple[float, p.MotorCommands]]:
-        """The LowCmds read so far that arrived at or after `t0`."""
-        commands = list(self.commands)
-        return commands[bisect.bisect_left(commands, t0, key=lambda tc: tc[0]):]
-
-    def wait_until(self, t: float, timeout: float = 10.0) -> None:
-        """Until this fake has read the LowCmds that arrived up to `t` (one that arrived at or after it)."""
-        deadline = time.monotonic() + timeout
-        while not self.commands or self.commands[-1][0] < t:
-            if time.monotonic() > deadline:
-                raise TimeoutError(f"no LowCmd read that arrived after t={t:.3f} within {timeout} s")
-            time.sleep(0.01)
-
-    def first_since(self, t0: float, predicate: Callable[[p.MotorCommands], bool],
-                    timeout: float = 10.0) -> float:
-        """Arrival time of the first LowCmd at or after `t0` for which `predicate` holds, waiting for it."""
-        deadline = time.monotonic() + timeout
-        while True:
-            hit = next((t for t, c in self.since(t0) if predicate(c)), None)
-            if hit is not None:
-                return hit
-            if time.monotonic() > deadline:
-                raise TimeoutError(f"no such LowCmd within {timeout} s ({len(self.since(t0))} read since t0)")
-            time.sleep(0.01)
-
-    def close(self) -> None:
-        self._halt.set()
-        self.join(10.0)  # the thread stops (within its 50 ms socket timeout) before its socket closes
-        self.sock.close()
-        if self._switch_interval is not None:
-            sys.setswitchinterval(self._switch_interval)
 
 
 def is_damping(cmd: p.MotorCommands) -> bool:
@@ -338,11 +184,13 @@ def stand_up(probe: Probe, timeout: float = 10.0, attempts: int = 1) -> None:
 
     With `attempts` > 1 the request is repeated, as an operator would, when the bridge damped during the ramp
     instead (a state gap over its watchdog on a loaded machine ends the stand-up in DAMPING, by design), or
-    refused it for want of a fresh robot state (the in-process fake Go1 stalled at that moment).
+    refused it for want of a fresh robot state (the bridge, at normal scheduling in most of these tests, stalled
+    at that moment).
     """
     for attempt in range(1, attempts + 1):
         response = probe.call("/hw_bridge/stand_up")
         if not response.success and "no fresh robot state" in response.message and attempt < attempts:
+            print(f"rig stall: stand_up refused ({response.message}); again")
             time.sleep(0.5)
             continue
         assert response.success, response.message
@@ -352,6 +200,7 @@ def stand_up(probe: Probe, timeout: float = 10.0, attempts: int = 1) -> None:
         except TimeoutError as error:
             if attempt == attempts:
                 raise TimeoutError(f"stand-up did not reach hold in {attempts} attempt(s): {error}") from None
+            print(f"rig stall: stand-up did not reach hold ({error}); again")
             probe.wait_bridge_status(lambda _level, _message, values: values["mode"] == "damping", timeout)
 
 
@@ -363,8 +212,9 @@ LOADED_MACHINE_STATE_TIMEOUT = "supervisor.state_timeout:=0.25"
 def retry_after_rig_stall(probe: Probe, attempt: Callable[[], dict[str, str] | None], attempts: int = 3) -> None:
     """Run `attempt` until it returns None (it got what the test is about).
 
-    The fake Go1 is a thread of the test process: on a loaded machine it can miss the bridge's 50 ms state
-    watchdog, and the bridge damps, by design. That is the rig's stall, not the subject of a test, so an attempt
+    The bridge runs at normal scheduling in most of these tests (the default configuration): on a loaded machine
+    its loop can stall past its own state watchdog, and it damps, by design. That is the loaded machine, not the
+    subject of a test (the fake Go1 answers from a process of its own at SCHED_FIFO), so an attempt
     that returns the bridge's status values (it found the bridge damping too early) is made again, as an operator
     would stand up and enable again, but only when the bridge's `state_timeouts` grew meanwhile; damping for any
     other reason fails with the bridge's values.
@@ -376,6 +226,7 @@ def retry_after_rig_stall(probe: Probe, attempt: Callable[[], dict[str, str] | N
             return
         assert int(values.get("state_timeouts", 0)) > timeouts, f"damped, not for a rig stall: {values}"
         assert k < attempts, f"the rig stalled in each of {attempts} attempts: {values}"
+        print(f"rig stall: attempt {k} damped on a state timeout ({values.get('last_event')}); again")
 
 
 def start_bridge(robot_port: int, local_port: int, domain: int, *params: str) -> subprocess.Popen:

@@ -19,10 +19,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 from geometry_msgs.msg import Twist
-from impaired_loco_controller.processes import REALTIME_PRIORITY, realtime_available
 from impaired_loco_ros.qos import RELIABLE_QOS
 
 from hw_bridge_rig import (
+    RT,
     FakeGo1,
     Probe,
     is_damping,
@@ -40,10 +40,9 @@ pytestmark = [pytest.mark.integration, pytest.mark.slow]
 TRAINED = POLICIES_DIR / "go1_fault_aware"
 WALK_SPEED = 0.5  # m/s asked on /cmd_vel
 WALK_TIME = 8.0  # s
-# The walking stack runs as on the robot (docs/real_go1.md): emulator, bridge and policy node SCHED_FIFO, where this
-# user may. At normal priority, next to CPU burners or a training, the policy node stalled past the bridge's 100 ms
-# command watchdog in a busy-core `make test`, and the bridge damped, as it must.
-RT = REALTIME_PRIORITY if realtime_available() else 0
+# The walking stack runs as on the robot (docs/real_go1.md): emulator, bridge and policy node at the rig's RT. At
+# normal priority, next to CPU burners or a training, the policy node stalled past the bridge's 100 ms command
+# watchdog in a busy-core `make test`, and the bridge damped, as it must.
 
 
 @pytest.fixture(scope="module")
@@ -157,7 +156,7 @@ def test_trained_policy_walks_on_the_emulator(udp_ports, tmp_path):
 def test_sigkill_of_the_policy_node_damps_within_100_ms(random_bundle, udp_ports):
     robot_port, local_port = udp_ports
     domain = random_domain()
-    fake = FakeGo1(robot_port)
+    fake = FakeGo1(robot_port, RT)
     fake.start()
     probe = Probe(domain)
     # The 100 ms is the bridge's and the node's to keep: as on the robot, at SCHED_FIFO (a busy-core run at normal

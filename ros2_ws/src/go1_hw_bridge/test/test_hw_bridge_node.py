@@ -23,7 +23,9 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu, JointState
 
+from fake_go1 import FlipBit, Reseal, Resize
 from hw_bridge_rig import (
+    RT,
     FakeGo1,
     Probe,
     is_damping,
@@ -37,7 +39,6 @@ from hw_bridge_rig import (
 from impaired_loco import robot_spec as spec
 from impaired_loco.faults import FaultMode
 
-from go1_hw_bridge import go1_protocol as p
 from go1_hw_bridge import settings
 from go1_hw_bridge.can_motor_emulator import MitMotorEmulator
 
@@ -51,7 +52,7 @@ def rig(udp_ports):
     """A fake Go1, a probe node, and `launch(*params)` for the bridge process; all cleaned up."""
     robot_port, local_port = udp_ports
     domain = random_domain()
-    fake = FakeGo1(robot_port)
+    fake = FakeGo1(robot_port, RT)
     fake.start()
     probe = Probe(domain)
     procs = []
@@ -115,9 +116,10 @@ def follow(probe, fake) -> None:
 # other cycle.
 RATE_WINDOW = 3.0
 LOOP_RATE_FLOOR = 300.0  # Hz
-# The fake Go1 answers each LowCmd at once, but it is a thread of this loaded test process: measured, its reply
-# missed the bridge's next read in up to 12 cycles in 100 next to a training run, and in 33 in 100 in a whole
-# `make test` next to two busy loops. A bridge that read or published only every other state would be at 0.5.
+# The fake Go1 answers each LowCmd at once from its own SCHED_FIFO process, but the bridge here runs at normal
+# scheduling, and a cycle that reads late or early misses the reply (measured: 0.92-0.93 of the cycles read a state
+# next to a training run, 0.85-0.87 next to two busy loops; 0.67 when the fake was a thread of this process). A
+# bridge that read or published only every other state would be at 0.5.
 STATE_FRACTION_FLOOR = 0.6  # of the loop's cycles that read and publish a state
 STATE_TOPICS = ("/joint_states", "/imu/data", "/foot_contacts")  # for tools, at loop.state_topics_rate
 TOOLS_RATE = settings.HwBridgeConfig().loop.state_topics_rate
@@ -286,19 +288,6 @@ def test_nan_command_is_rejected_and_damps(rig):
     assert is_damping(fake.commands[-1][1])
 
 
-def _corrupted(good: bytes) -> bytes:
-    bad = bytearray(good)
-    bad[400] ^= 0x04
-    return bytes(bad)
-
-
-def _resealed(good: bytes, offset: int, value: bytes) -> bytes:
-    bad = bytearray(good)
-    bad[offset: offset + len(value)] = value
-    bad[803:807] = p.packet_crc(bytes(bad)).to_bytes(4, "little")
-    return bytes(bad)
-
-
 def test_bad_and_missing_low_states_are_counted_and_end_in_damping(rig):
     fake, probe, launch, _ = rig
     launch()
@@ -307,13 +296,13 @@ def test_bad_and_missing_low_states_are_counted_and_end_in_damping(rig):
     # Built when sent, from the state packet of then: each carries the current tick unless it is meant not to
     # (built earlier, the oversized one came out stale once the fake had answered on: the old flake).
     packets = (
-        _corrupted,  # bad CRC
-        lambda good: good[:700],  # truncated: bad CRC
-        lambda good: good + bytes(100),  # oversized: cut to 807 bytes by recv, a valid state
-        lambda good: _resealed(good, 755, (0).to_bytes(4, "little")),  # tick 0: older than any seen
+        FlipBit(400, 0x04),  # bad CRC
+        Resize(700),  # truncated: bad CRC
+        Resize(907),  # oversized: cut to 807 bytes by recv, a valid state
+        Reseal(755, (0).to_bytes(4, "little")),  # tick 0: older than any seen
     )
     for packet in packets * 3:
-        fake.inject.append(packet)  # the fake sends each alone, once the bridge has read the one before
+        fake.inject(packet)  # the fake sends each alone, once the bridge has read the one before
     expected = {"bad_crc": 6, "stale_state": 3}
 
     def counted(values) -> dict[str, int]:
@@ -324,15 +313,15 @@ def test_bad_and_missing_low_states_are_counted_and_end_in_damping(rig):
         lambda level, message, values: all(n >= expected[k] for k, n in counted(values).items()), after=mark)
     assert counted(values) == expected, message
     assert level == DiagnosticStatus.WARN and values["mode"] == "hold", message  # a few bad packets: carry on
-    assert not fake.inject
+    fake.wait_injected()
     # A CRC-valid NaN joint position is a robot reporting the impossible: damping at once, counted.
     mark = probe.diagnostics_seen()
-    fake.inject.append(lambda good: _resealed(good, 75 + 1, np.float32(np.nan).tobytes()))
+    fake.inject(Reseal(75 + 1, np.float32(np.nan).tobytes()))
     level, message, values = probe.wait_bridge_status(
         lambda level, message, values: int(values.get("invalid_non_finite", 0)) >= 1, after=mark)
     assert values["mode"] == "damping" and int(values["implausible_state_trips"]) == 1, message
     assert "FR_hip q is nan" in values["last_state_refusal"]
-    # Counted from here: the in-process fake Go1 can miss the watchdog once on its own (a clean-clone run saw 2).
+    # Counted from here: on a loaded machine the bridge (normal scheduling) can miss its watchdog once on its own.
     timeouts = int(values.get("state_timeouts", 0))
     mark = probe.diagnostics_seen()
     fake.replying = False  # the robot goes quiet
@@ -370,10 +359,10 @@ def test_power_protection_trips_to_damping(rig):
     fake, probe, launch, _ = rig
     launch()
     stand_up(probe)
-    fake.dq[:], fake.tau_est[:] = 3.0, 30.0  # 12 x 90 W = 1080 W > 900 W (factor 9)
-    time.sleep(0.2)
-    level, message, values = probe.bridge_status()
-    assert values["mode"] == "damping" and int(values["power_protect_trips"]) == 1 and "power" in message
+    fake.set(dq=3.0, tau_est=30.0)  # 12 x 90 W = 1080 W > 900 W (factor 9)
+    level, message, values = probe.wait_bridge_status(lambda _l, _m, v: v["mode"] == "damping")
+    assert int(values["power_protect_trips"]) == 1 and "power" in message, message
+    fake.wait_until(time.monotonic())
     assert is_damping(fake.commands[-1][1])
 
 
