@@ -53,7 +53,7 @@ def manifest(package: str) -> tuple[dict[str, set[str]], set[str]]:
 
 def needed(modules: set[str], package: str) -> tuple[set[str], set[str]]:
     """(rosdep keys, pip-only PyPI names) for these imported modules."""
-    local = {package, "hw_bridge_rig", "conftest"}  # the test directories' own helper modules
+    local = {package} | {p.stem for p in (SRC / package / "test").glob("*.py")}  # the tests' own helper modules
     unknown = modules - local - WORKSPACE - set(APT_KEYS) - set(PIP_ONLY)
     ros = {m for m in unknown if re.fullmatch(r"[a-z][a-z0-9_]*", m)}  # ROS packages are importable by their name
     keys = {APT_KEYS[m] for m in modules if m in APT_KEYS} | ros | ((modules & WORKSPACE) - {package})
