@@ -7,6 +7,8 @@ import sys
 import numpy as np
 import pytest
 import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from impaired_loco import observation as obs_mod
 from impaired_loco import policy_bundle
@@ -94,6 +96,62 @@ def test_final_level_draws_all_conditions_about_equally():
     assert np.all(end[~faulty] == -1) and 0.25 < np.mean(ends[faulty]) < 0.35
     duration = end[ends] - np.maximum(onset[ends], 0)
     assert duration.min() >= 50 and duration.max() <= 300  # 1-6 s at 50 Hz
+
+
+@settings(deadline=None, max_examples=200)
+@given(level=st.integers(0, scenarios.NUM_LEVELS - 1),
+       error=st.lists(st.floats(0.0, 5.0), min_size=scenarios.NUM_CONDITIONS, max_size=scenarios.NUM_CONDITIONS),
+       adaptive=st.floats(0.0, 1.0))
+def test_fault_sampler_draws_only_the_levels_faults_and_never_leaves_one_out(level, error, adaptive):
+    sampler = scenarios.FaultSampler(adaptive=adaptive, error=np.array(error))
+    p = sampler.fault_probabilities(level)
+    masks = scenarios.level_masks(level)[1:]
+    allowed = np.zeros(scenarios.NUM_CONDITIONS, dtype=bool)
+    allowed[scenarios.condition_index(np.repeat(masks, 2), np.tile([FaultMode.ZERO_TORQUE, FaultMode.LOCKED],
+                                                                  len(masks)))] = True
+    assert np.all(p[~allowed] == 0.0) and p[0] == 0.0  # normal walking is drawn by mask id, not here
+    if allowed.any():
+        assert p.sum() == pytest.approx(1.0)
+        assert np.all(p[allowed] >= (1.0 - adaptive) / allowed.sum() - 1e-12)
+
+
+def test_fault_sampler_draws_the_hard_fault_more_and_keeps_normal_walkings_share():
+    rr_thigh_zero_torque = scenarios.condition_index(np.array([spec.resolve_joint("RR_thigh").index + 1]),
+                                                     np.array([FaultMode.ZERO_TORQUE]))[0]
+    sampler = scenarios.FaultSampler(adaptive=0.5)
+    sampler.update(np.full(500, rr_thigh_zero_torque), np.full(500, 3.0))  # capped at the fall's 1 m/s
+    assert sampler.error[rr_thigh_zero_torque] == pytest.approx(1.0, abs=1e-3)
+    masks, modes, _, _ = scenarios.draw_scenarios(np.random.default_rng(0), 26000, 3, 1000, 0.5, 0.02,
+                                                  sampler=sampler)
+    drawn = np.bincount(scenarios.condition_index(masks, modes), minlength=scenarios.NUM_CONDITIONS)
+    normal_share = 1 / len(scenarios.level_masks(3))
+    assert drawn[0] == pytest.approx(26000 * normal_share, rel=0.05)
+    p = sampler.fault_probabilities(3)
+    hard = sampler.error[rr_thigh_zero_torque]
+    assert p[rr_thigh_zero_torque] == pytest.approx(0.5 / 24 + 0.5 * hard / (hard + 23 * 0.2))
+    assert drawn[rr_thigh_zero_torque] == pytest.approx(26000 * (1 - normal_share) * p[rr_thigh_zero_torque],
+                                                        rel=0.05)
+    assert drawn[1:].min() > 0.6 * 26000 * (1 - normal_share) * 0.5 / 24
+    other = scenarios.FaultSampler()
+    other.load_state_dict(sampler.state_dict())
+    assert np.array_equal(other.error, sampler.error)
+
+
+def test_env_scores_finished_episodes_by_tracking_error_and_falls(small_env):
+    env, b = small_env, small_env.buf
+    sampler = env.fault_sampler
+    before = sampler.error.copy()
+    ids = np.array([0, 1, 2])
+    b.scenario_mask[ids], b.scenario_mode[ids] = [3, 3, 0], [FaultMode.ZERO_TORQUE, FaultMode.LOCKED, 0]
+    b.track_sq[ids], b.track_steps[ids] = [0.25 * 100, 0.0, 0.0], [100, 50, 0]
+    env._score_episodes(ids, fell=np.array([False, True, False] + [False] * (env.num_envs - 3)))
+    zero_torque, locked = scenarios.condition_index(np.array([3, 3]), np.array([FaultMode.ZERO_TORQUE,
+                                                                                 FaultMode.LOCKED]))
+    k = sampler.smoothing
+    assert sampler.error[zero_torque] == pytest.approx(before[zero_torque] + k * (0.5 - before[zero_torque]))
+    assert sampler.error[locked] == pytest.approx(before[locked] + k * (1.0 - before[locked]))  # it fell
+    assert sampler.error[0] == before[0]  # an episode that never reached its condition says nothing
+    sampler.error[:] = before
 
 
 def test_restitution_substitute_mapping():

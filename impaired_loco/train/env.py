@@ -102,6 +102,7 @@ class EnvConfig:
     lock_angle_span: tuple[float, float, float] = (0.3, 0.5, 0.5)  # rad around the default, per joint type
     fault_end_prob: float = 0.3  # share of faults that end within the episode (the joint recovers)
     fault_duration_range: tuple[float, float] = (1.0, 6.0)  # s, U(), of a fault that ends
+    adaptive_faults: float = 0.5  # share of fault episodes drawn by difficulty (scenarios.FaultSampler); 0: uniform
 
 
 def nominal_env_config(**overrides: object) -> EnvConfig:
@@ -152,6 +153,8 @@ class _Buffers:
     bias_gyro: np.ndarray  # (N, 3)
     bias_rot: np.ndarray  # (N, 2) rad, IMU tilt about x, y
     dynamics: np.ndarray  # (N, DYNAMICS_DIM), normalized as DYNAMICS_CENTRE / DYNAMICS_SCALE say
+    track_sq: np.ndarray  # (N,) sum of squared horizontal velocity errors while the episode's fault is in force
+    track_steps: np.ndarray  # (N,) steps summed in track_sq
     sensordata: np.ndarray = field(default=None)
 
 
@@ -166,6 +169,8 @@ class Go1MaskingEnv:
         self.max_episode_length = int(round(cfg.episode_length_s / self.dt))
         self.level = level
         self.rng = np.random.default_rng(cfg.seed)
+        self.fault_sampler = (scenarios.FaultSampler(adaptive=cfg.adaptive_faults)
+                              if cfg.masking and cfg.adaptive_faults > 0 else None)
         self.base_model = _load_env_model(cfg.model_variant)
         self.ids = go1.ModelIds.of(self.base_model)
         self.models = [_load_env_model(cfg.model_variant) for _ in range(self.num_envs)]
@@ -210,6 +215,8 @@ class Go1MaskingEnv:
             bias_gyro=np.zeros((n, 3)),
             bias_rot=np.zeros((n, 2)),
             dynamics=np.zeros((n, DYNAMICS_DIM)),
+            track_sq=np.zeros(n),
+            track_steps=np.zeros(n, dtype=np.int64),
         )
         self._control = np.zeros((n, spec.CONTROL_DECIMATION, spec.NUM_JOINTS))
         self._state_out = np.zeros((n, spec.CONTROL_DECIMATION, self.nstate))
@@ -309,7 +316,7 @@ class Go1MaskingEnv:
         elif cfg.masking:
             masks, modes, onset, end = scenarios.draw_scenarios(
                 rng, n, self.level, self.max_episode_length, cfg.p_onset_at_reset, self.dt,
-                cfg.fault_end_prob, cfg.fault_duration_range,
+                cfg.fault_end_prob, cfg.fault_duration_range, self.fault_sampler,
             )
         else:
             masks, modes = np.zeros(n, np.int64), np.zeros(n, np.int64)
@@ -351,6 +358,8 @@ class Go1MaskingEnv:
         b.target[env_ids] = spec.DEFAULT_JOINT_POS
         b.latency[env_ids] = rng.integers(0, cfg.max_latency_substeps + 1, n)
         b.air_time[env_ids] = 0.0
+        b.track_sq[env_ids] = 0.0
+        b.track_steps[env_ids] = 0
         b.last_contact[env_ids] = False
         b.push_countdown[env_ids] = rng.integers(1, int(cfg.push_interval_s / self.dt), n)
         self.pipeline.reset(env_ids)
@@ -518,6 +527,9 @@ class Go1MaskingEnv:
         reward = np.where(fell, rewards.TERMINATION_PENALTY, reward)
         time_out = b.episode_step >= self.max_episode_length
         done = fell | time_out
+        in_force = (b.mask > 0) | (b.scenario_mask == 0)
+        b.track_sq += np.where(in_force, np.sum((b.command[:, :2] - inputs.base_lin_vel[:, :2]) ** 2, axis=1), 0.0)
+        b.track_steps += in_force
 
         # Mid-episode onsets, command resampling, resets.
         starting = (b.onset_step > 0) & (b.episode_step == b.onset_step) & ~done
@@ -530,6 +542,7 @@ class Go1MaskingEnv:
         if resample.any():
             b.command[resample] = self._sample_commands(np.flatnonzero(resample))
         reset_ids = np.flatnonzero(done)
+        self._score_episodes(reset_ids, fell)
         level_at_step = self.level
         # A reset env observes its new pose with the sensor readings of its last step (gyro, foot force) for
         # this one observation; the next step's physics refreshes them.
@@ -542,6 +555,16 @@ class Go1MaskingEnv:
             "level": level_at_step,
         }
         return self.get_observations(), torch.from_numpy(reward.astype(np.float32)), torch.from_numpy(done), extras
+
+    def _score_episodes(self, env_ids: np.ndarray, fell: np.ndarray) -> None:
+        """Tell the fault sampler how the episodes ending now went (those that reached their fault)."""
+        b = self.buf
+        if self.fault_sampler is None or self.fixed_scenarios is not None:
+            return
+        ids = env_ids[b.track_steps[env_ids] > 0]
+        errors = np.sqrt(b.track_sq[ids] / b.track_steps[ids])
+        errors[fell[ids]] = self.fault_sampler.fall_error
+        self.fault_sampler.update(scenarios.condition_index(b.scenario_mask[ids], b.scenario_mode[ids]), errors)
 
     def _push(self) -> None:
         b = self.buf

@@ -93,6 +93,7 @@ class Runner:
                 "config": config_dict(self.cfg),
                 "torch_rng": torch.get_rng_state(),
                 "env_rng": self.env.rng.bit_generator.state,
+                "fault_sampler": self.env.fault_sampler.state_dict() if self.env.fault_sampler else None,
             },
             path,
         )
@@ -119,6 +120,8 @@ class Runner:
         self.env.set_level(self.curriculum.level)
         torch.set_rng_state(ckpt["torch_rng"])
         self.env.rng.bit_generator.state = ckpt["env_rng"]
+        if self.env.fault_sampler and ckpt.get("fault_sampler"):  # older checkpoints start it afresh
+            self.env.fault_sampler.load_state_dict(ckpt["fault_sampler"])
 
     def export(self, out_dir: Path, description: str | None = None) -> Path:
         """Write the bundle; its commit is the code of the latest training segment, not whatever is checked out now."""
@@ -231,6 +234,11 @@ class Runner:
                 stats["episode/return_per_s"] = float(np.mean(self._finished_returns))
                 stats["episode/fall_rate"] = float(np.mean(self._finished_falls))
                 self._finished_returns, self._finished_falls = [], []
+            if self.env.fault_sampler:
+                error = self.env.fault_sampler.error
+                stats["faults/error_normal"] = float(error[0])
+                stats["faults/error_mean"] = float(error[1:].mean())
+                stats["faults/error_max"] = float(error[1:].max())
             stats["perf/steps_per_s"] = steps_per_iter / (t2 - t0)
             stats["perf/rollout_s"] = t1 - t0
             stats["perf/update_s"] = t2 - t1

@@ -7,7 +7,7 @@ knee-pitch (calf), hip-pitch (thigh), then hip-roll (hip) joints, in the paper's
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -71,17 +71,74 @@ class Curriculum:
         self._iterations_at_level = int(state["iterations"])
 
 
+# Conditions the sampler keeps a score for: 0 = normal, 1 + 2 * joint + (mode is locked) = a fault.
+NUM_CONDITIONS: int = 1 + 2 * spec.NUM_JOINTS
+
+
+def condition_index(masks: np.ndarray, modes: np.ndarray) -> np.ndarray:
+    """The condition of each (mask id, mode): 0 for normal, else 1 + 2 * joint + (mode is locked)."""
+    masks = np.asarray(masks)
+    return np.where(masks > 0, 2 * masks - 1 + (np.asarray(modes) == FaultMode.LOCKED), 0)
+
+
+@dataclass
+class FaultSampler:
+    """Draws the faults the policy walks worst under more often (not in the paper).
+
+    Each condition keeps a running average of its episodes' tracking error (horizontal velocity RMSE while the
+    fault is in force, m/s; a fall counts as `fall_error`). A share `adaptive` of fault episodes picks its
+    (joint, mode) in proportion to that error, the rest uniformly, so no fault is ever left out; normal walking
+    keeps its share of the level (one mask id of the level's). Why: fine-tuned under the transfer
+    randomization, the policy forgot what the shipped one could do under a few hard faults (RR_thigh zero
+    torque fell in 8 of 15 robustness-grid axes) while uniform draws gave each fault 1 episode in 26.
+    """
+
+    adaptive: float = 0.5
+    smoothing: float = 0.02  # weight of one episode in its condition's average
+    fall_error: float = 1.0  # m/s
+    error: np.ndarray = field(default_factory=lambda: np.full(NUM_CONDITIONS, 0.2))
+
+    def update(self, conditions: np.ndarray, errors: np.ndarray) -> None:
+        """Fold in finished episodes: their conditions and tracking errors (m/s, falls already counted)."""
+        for c, e in zip(np.asarray(conditions), np.asarray(errors)):
+            self.error[c] += self.smoothing * (min(float(e), self.fall_error) - self.error[c])
+
+    def fault_probabilities(self, level: int) -> np.ndarray:
+        """(NUM_CONDITIONS,) probabilities of each condition for a fault episode at `level` (normal: 0)."""
+        fault_masks = level_masks(level)[1:]
+        allowed = np.zeros(NUM_CONDITIONS, dtype=bool)
+        allowed[2 * fault_masks - 1] = allowed[2 * fault_masks] = True  # zero torque, locked
+        if not allowed.any():
+            return allowed.astype(float)
+        uniform = allowed / allowed.sum()
+        score = np.where(allowed, np.maximum(self.error, 1e-6), 0.0)
+        return (1.0 - self.adaptive) * uniform + self.adaptive * score / score.sum()
+
+    def state_dict(self) -> dict:
+        return {"error": self.error.tolist()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.error = np.asarray(state["error"], dtype=np.float64)
+
+
 def draw_scenarios(
     rng: np.random.Generator, n: int, level: int, episode_steps: int, p_onset_at_reset: float, control_dt: float,
-    p_end: float = 0.0, duration_s: tuple[float, float] = (1.0, 6.0),
+    p_end: float = 0.0, duration_s: tuple[float, float] = (1.0, 6.0), sampler: FaultSampler | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Draw (mask id, mode, onset step, end step) for n episodes; all conditions of the level equally likely.
+    """Draw (mask id, mode, onset step, end step) for n episodes.
 
-    Onsets are at reset (step 0) with probability `p_onset_at_reset`, else uniform in [1 s, 75 % of the episode].
-    With probability `p_end` a fault ends U(duration_s) after its onset (the joint recovers); end step -1 = never.
+    Every mask id of the level is equally likely, each mode half of a joint's draws, unless a `sampler` picks the
+    faults' (joint, mode) by difficulty (normal walking keeps its share either way). Onsets are at reset (step 0)
+    with probability `p_onset_at_reset`, else uniform in [1 s, 75 % of the episode]. With probability `p_end` a
+    fault ends U(duration_s) after its onset (the joint recovers); end step -1 = never.
     """
     masks = rng.choice(level_masks(level), size=n)
     modes = np.where(rng.random(n) < 0.5, FaultMode.ZERO_TORQUE, FaultMode.LOCKED).astype(np.int64)
+    faulty = masks > 0
+    if sampler is not None and faulty.any():
+        picked = rng.choice(NUM_CONDITIONS, size=int(faulty.sum()), p=sampler.fault_probabilities(level))
+        masks[faulty] = (picked + 1) // 2
+        modes[faulty] = np.where(picked % 2 == 0, FaultMode.LOCKED, FaultMode.ZERO_TORQUE)
     modes[masks == 0] = FaultMode.NORMAL
     first = int(round(1.0 / control_dt))
     late = rng.integers(first, max(first + 1, int(0.75 * episode_steps)), size=n)
