@@ -68,6 +68,16 @@ class SimState:
     command_age: float  # s since the last command (sim time); inf before any
 
 
+def _caps_acted(targets: JointTargets, capped: JointTargets) -> bool:
+    """Whether the caps changed what the motors do. A position target under kp = 0 or a velocity target under
+    kd = 0 acts on nothing: damping and passive commands fill q with zeros or the measured pose (a lying robot's
+    is outside the position caps), and counting those flagged every damping command as capped."""
+    moves_q, moves_dq = capped.kp > 0.0, capped.kd > 0.0
+    return not (np.array_equal(capped.kp, targets.kp) and np.array_equal(capped.kd, targets.kd)
+                and np.array_equal(capped.tau, targets.tau) and np.array_equal(capped.q[moves_q], targets.q[moves_q])
+                and np.array_equal(capped.dq[moves_dq], targets.dq[moves_dq]))
+
+
 class Go1Simulator:
     """The MuJoCo Go1 with the motor-board PD law and faults applied at every physics step. Thread-safe setters."""
 
@@ -155,11 +165,11 @@ class Go1Simulator:
                 self._command, self._command_time = None, -math.inf
                 return problem
             capped = static_caps(targets, self.limits)
-            if not all(np.array_equal(getattr(capped, f), getattr(targets, f)) for f in ("q", "dq", "kp", "kd", "tau")):
+            if _caps_acted(targets, capped):
                 self.capped_commands += 1
             self._command, self._command_time = capped, self.time
             if not self.damping:
-                self._set_effective(targets)
+                self._set_effective(capped)
         return None
 
     def set_faults(self, mode: np.ndarray, lock_position: np.ndarray, expiry: np.ndarray | None = None) -> str | None:

@@ -25,17 +25,25 @@ def sim() -> Go1Simulator:
     return Go1Simulator(model_variant="training", initial_pose="standing", command_timeout=10.0)
 
 
+def within_caps(sim: Go1Simulator, targets) -> None:
+    q, _, kp, kd, tau = targets[:5] if isinstance(targets, tuple) else (
+        targets.q, targets.dq, targets.kp, targets.kd, targets.tau)
+    assert np.all(kp <= sim.limits.kp_max) and np.all(kd <= sim.limits.kd_max)
+    pulled = kp > 0.0  # a position target under kp = 0 (the simulator's own damping) acts on nothing
+    assert np.all(q[pulled] >= sim.limits.position_lower[pulled]) and np.all(q[pulled] <= sim.limits.position_upper[pulled])
+    assert np.all(np.abs(tau) <= sim.limits.torque_limit)
+
+
 @settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(command=COMMANDS)
 def test_any_command_is_capped_and_never_diverges(sim, command):
     divergences = sim.divergences
     assert sim.set_command(command) is None
-    taken = sim._command
-    assert np.all(taken.kp <= sim.limits.kp_max) and np.all(taken.kd <= sim.limits.kd_max)
-    assert np.all(taken.q >= sim.limits.position_lower) and np.all(taken.q <= sim.limits.position_upper)
-    assert np.all(np.abs(taken.tau) <= sim.limits.torque_limit)
+    within_caps(sim, sim._command)
+    within_caps(sim, sim._effective)  # what the motors act on (it once took the command before its caps)
     for _ in range(5):
         state, _ = sim.step()
+        within_caps(sim, sim._effective)
         assert np.all(np.isfinite(state.q)) and np.all(np.abs(state.tau) <= spec.TORQUE_LIMIT + 1e-9)
     assert sim.divergences == divergences  # kd 1e300 used to reset the robot ~190 times
     sim._reset_pose()
@@ -49,6 +57,15 @@ def test_a_rogue_gain_flood_does_not_flip_the_robot():
         state, _ = sim.step()
     assert sim.divergences == 0 and sim.capped_commands == 250
     assert state.base_pos[2] > spec.FALL_HEIGHT
+
+
+def test_only_caps_that_change_the_torque_are_counted():
+    sim = Go1Simulator(model_variant="training", initial_pose="lying", command_timeout=10.0)
+    assert sim.set_command(JointTargets.damping()) is None  # q zeros, outside the calf's range, but kp = 0
+    assert sim.set_command(JointTargets.passive(spec.LYING_JOINT_POS)) is None
+    assert sim.capped_commands == 0
+    assert sim.set_command(JointTargets.hold(np.zeros(N), 35.0, 0.5)) is None  # a calf target of 0 rad, followed
+    assert sim.capped_commands == 1
 
 
 def test_nan_is_refused_as_on_the_robot():
