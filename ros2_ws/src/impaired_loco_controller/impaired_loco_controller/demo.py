@@ -86,7 +86,9 @@ def run_scenario(client: GraphClient, timeline: Timeline, fault: FaultSpec | Non
     cmd = client.publisher(Twist, "/cmd_vel")
     print("demo: waiting for the robot to stand up and walk")
     failure = group.failure if group is not None else lambda: None
-    wait_for_walk(diagnostics, WALK_TIMEOUT, failure, on_state=lambda state: print(f"demo: policy node {state}"))
+    # The demo is the operator: a stand-up that a stalled state stream ended in damping is made once more.
+    wait_for_walk(diagnostics, WALK_TIMEOUT, failure, on_state=lambda state: print(f"demo: policy node {state}"),
+                  client=client, restands=1)
     client.wait_for_subscribers(cmd)
     print(f"demo: walking; commanding {timeline.speed:.1f} m/s forward for {timeline.duration:.0f} s"
           + (f", {fault.joint} {fault.mode} after {timeline.fault_after:.0f} s" if fault else ""))

@@ -187,19 +187,41 @@ def wait_until(predicate: Callable[[], bool], timeout: float, period: float = 0.
 
 def diagnostic_values(array: Any, name_prefix: str) -> dict[str, str] | None:
     """key -> value of the first status in a DiagnosticArray whose name starts with `name_prefix`."""
-    for status in array.status:
-        if status.name.startswith(name_prefix):
-            return {kv.key: kv.value for kv in status.values}
-    return None
+    status = _status(array, name_prefix)
+    return None if status is None else {kv.key: kv.value for kv in status.values}
+
+
+def _status(array: Any, name_prefix: str) -> Any | None:
+    return next((status for status in array.status if status.name.startswith(name_prefix)), None)
 
 
 def latest_diagnostics(recording: Recording, name_prefix: str) -> dict[str, str] | None:
     """The newest values one node published on a recorded /diagnostics, which every node shares."""
+    status = latest_status(recording, name_prefix)
+    return None if status is None else {kv.key: kv.value for kv in status.values}
+
+
+def latest_status(recording: Recording, name_prefix: str) -> Any | None:
+    """The newest DiagnosticStatus (level, message, values) one node published on a recorded /diagnostics."""
     for _, array in reversed(recording.snapshot()):
-        values = diagnostic_values(array, name_prefix)
-        if values is not None:
-            return values
+        status = _status(array, name_prefix)
+        if status is not None:
+            return status
     return None
+
+
+RESTAND_SETTLE = 2.5  # s: two of the policy node's diagnostics
+# How the policy node's damping message names a state gap past state_damp_timeout (controller._ladder).
+STALE_INPUT = "stale input"
+
+
+def damped_on_stale_input(recording: Recording) -> str | None:
+    """The policy node's damping message when its latest diagnostics say it damped on a stale input, else None."""
+    status = latest_status(recording, "policy_node")
+    if status is None or STALE_INPUT not in status.message:
+        return None
+    values = {kv.key: kv.value for kv in status.values}
+    return status.message if values.get("state") == "damping" else None
 
 
 def wait_for_walk(
@@ -207,17 +229,25 @@ def wait_for_walk(
     timeout: float,
     failure: Callable[[], str | None] = lambda: None,
     on_state: Callable[[str], None] | None = None,
+    client: GraphClient | None = None,
+    restands: int = 0,
 ) -> None:
     """Until the policy node reports `walk` on a recorded /diagnostics.
 
     Args:
         failure: says why waiting is pointless (e.g. a node exited), or None.
-        on_state: called with each new state on the way (passive, stand_up).
+        on_state: called with each new state on the way (passive, stand_up, and "restand: <why>").
+        client, restands: stand up again through `client` (~/stand, then ~/walk once it stands), as an operator
+            would, at most `restands` times, when the node damped on a stale input before walking: a state gap
+            past state_damp_timeout, which a loaded machine can cause; any other damping fails at once.
     Raises:
         GraphError: when `failure()` gives a reason, the node damps before walking, or after `timeout` s.
     """
     deadline = time.monotonic() + timeout
-    shown = None
+    # After ~/stand the diagnostics say damping until the node's next status (1 Hz): "asked" skips those until
+    # one says stand_up, or for RESTAND_SETTLE s (the ramp can damp again before a status shows it); then
+    # "standing" asks ~/walk (refused until the ramp is done), and a damping counts again.
+    shown, restand, asked_at = None, "", 0.0
     while True:
         if reason := failure():
             raise GraphError(reason)
@@ -225,8 +255,21 @@ def wait_for_walk(
         state = values.get("state")
         if state == "walk":
             return
-        if state == "damping":
-            raise GraphError(f"the policy node went to damping before walking (its diagnostics: {values})")
+        if state == "stand_up" and restand:
+            restand = "standing"
+            if client.policy_state("walk")[0]:
+                restand = ""
+        elif state == "damping" and (restand != "asked" or time.monotonic() - asked_at > RESTAND_SETTLE):
+            stale = damped_on_stale_input(diagnostics)
+            if stale is None or client is None or restands <= 0:
+                raise GraphError(f"the policy node went to damping before walking (its diagnostics: {values})")
+            restands -= 1
+            if on_state is not None:
+                on_state(f"restand: {stale}; standing up again, as an operator would")
+            ok, message = client.policy_state("stand")
+            if not ok:
+                raise GraphError(f"the policy node damped on a stale input and refused ~/stand: {message}")
+            restand, asked_at = "asked", time.monotonic()
         if state is not None and state != shown and on_state is not None:
             on_state(state)
             shown = state

@@ -29,7 +29,14 @@ from nav_msgs.msg import Odometry
 from impaired_loco import robot_spec as spec
 from impaired_loco.policy_bundle import POLICIES_DIR
 from impaired_loco.train.export import export_random_bundle
-from impaired_loco_controller.graph_client import GraphClient, GraphError, latest_diagnostics, wait_for_walk, wait_until
+from impaired_loco_controller.graph_client import (
+    GraphClient,
+    GraphError,
+    damped_on_stale_input,
+    latest_diagnostics,
+    wait_for_walk,
+    wait_until,
+)
 from impaired_loco_controller.processes import (
     REALTIME_PRIORITY,
     NodeSpec,
@@ -299,14 +306,26 @@ def test_mismatched_bundle_exits_with_a_clear_message(tmp_path, random_bundle):
     assert "mismatched: joint_names" in result.stderr and "Traceback" not in result.stderr + result.stdout
 
 
-@pytest.mark.skipif(not TRAINED.is_dir(), reason=f"no trained bundle at {TRAINED} yet (make train); not faked")
-def test_trained_bundle_tracks_1_mps_and_survives_a_calf_failure(stack):
+class Stalled(Exception):
+    """The policy node damped on a stale input: a state gap past state_damp_timeout, not what a test is about."""
+
+
+def _walk_1_mps_then_lose_a_calf(stack: Stack) -> None:
     odom = stack.client.record(Odometry, "/odom")
     diagnostics = policy_diagnostics(stack)
     stack.sim()
     stack.fault_manager()
     stack.policy(TRAINED, autostart=True, **TOLERANT)
-    wait_walking(stack, diagnostics)
+
+    def check_stall() -> None:
+        if stall := damped_on_stale_input(diagnostics):
+            raise Stalled(stall)
+
+    try:
+        wait_for_walk(diagnostics, 30.0, stack.group.failure)
+    except GraphError as exc:
+        check_stall()
+        pytest.fail(f"{exc}\n{stack.logs()}")
     pub = stack.client.publisher(Twist, "/cmd_vel")
     assert stack.client.wait_for_subscribers(pub)
 
@@ -316,27 +335,50 @@ def test_trained_bundle_tracks_1_mps_and_survives_a_calf_failure(stack):
             msg = Twist()
             msg.linear.x = 1.0
             pub.publish(msg)
+            check_stall()
             time.sleep(0.1)
 
-    drive(2.0)  # accelerate
-    start = time.perf_counter()
-    drive(4.0)
-    window = [m for t, m in odom.snapshot() if t >= start]
-    speed = np.mean([m.twist.twist.linear.x for m in window])
-    assert speed >= 0.8, f"mean forward speed {speed:.2f} m/s on a 1.0 m/s command"
+    try:
+        drive(2.0)  # accelerate
+        start = time.perf_counter()
+        drive(4.0)
+        window = [m for t, m in odom.snapshot() if t >= start]
+        speed = np.mean([m.twist.twist.linear.x for m in window])
+        assert speed >= 0.8, f"mean forward speed {speed:.2f} m/s on a 1.0 m/s command"
 
-    request = InjectFault.Request(joint="FL_calf", mode="zero_torque")
-    response = stack.client.call(InjectFault, "/inject_fault", request)
-    assert response.success, response.message
-    fault_at = time.perf_counter()
-    drive(6.0)
-    after = [m for t, m in odom.snapshot() if t >= fault_at]
-    heights = np.array([m.pose.pose.position.z for m in after])
-    assert heights.min() > spec.FALL_HEIGHT, f"trunk fell to {heights.min():.3f} m after the fault"
-    values = latest_diagnostics(diagnostics, "policy_node")
-    assert values["state"] == "walk", f"not walking after the fault: {values}"
-    moved = after[-1].pose.pose.position.x - after[0].pose.pose.position.x
-    assert moved > 0.5, f"only {moved:.2f} m forward in 6 s after the fault"
+        request = InjectFault.Request(joint="FL_calf", mode="zero_torque")
+        response = stack.client.call(InjectFault, "/inject_fault", request)
+        assert response.success, response.message
+        fault_at = time.perf_counter()
+        drive(6.0)
+        after = [m for t, m in odom.snapshot() if t >= fault_at]
+        heights = np.array([m.pose.pose.position.z for m in after])
+        assert heights.min() > spec.FALL_HEIGHT, f"trunk fell to {heights.min():.3f} m after the fault"
+        values = latest_diagnostics(diagnostics, "policy_node")
+        assert values["state"] == "walk", f"not walking after the fault: {values}"
+        moved = after[-1].pose.pose.position.x - after[0].pose.pose.position.x
+        assert moved > 0.5, f"only {moved:.2f} m forward in 6 s after the fault"
+    except AssertionError:
+        time.sleep(1.5)  # a damping in the last second is in the node's next diagnostics (1 Hz)
+        check_stall()
+        raise
+
+
+@pytest.mark.skipif(not TRAINED.is_dir(), reason=f"no trained bundle at {TRAINED} yet (make train); not faked")
+def test_trained_bundle_tracks_1_mps_and_survives_a_calf_failure(tmp_path, monkeypatch):
+    """Walks at 1 m/s, then loses FL_calf and walks on. On a busy machine the sim bridge's state stream has
+    stopped for 264-276 ms (cause not found; docs/runtime_controller.md), and the node then damps, by design: that
+    run is made once more in a fresh stack, with what it said printed. Any other failure fails at once."""
+    for attempt in (1, 2):
+        stack = Stack(tmp_path / f"attempt_{attempt}", monkeypatch)
+        try:
+            _walk_1_mps_then_lose_a_calf(stack)
+            return
+        except Stalled as stall:
+            assert attempt == 1, f"the policy node damped on a stale input in both attempts: {stall}"
+            print(f"attempt {attempt}: {stall}; once more in a fresh stack")
+        finally:
+            stack.close()
 
 
 def test_demo_runs_end_to_end(tmp_path, random_bundle):
