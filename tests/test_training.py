@@ -127,11 +127,11 @@ def test_fault_sampler_draws_the_hard_fault_more_and_keeps_normal_walkings_share
     normal_share = 1 / len(scenarios.level_masks(3))
     assert drawn[0] == pytest.approx(26000 * normal_share, rel=0.05)
     p = sampler.fault_probabilities(3)
-    hard = sampler.error[rr_thigh_zero_torque]
-    assert p[rr_thigh_zero_torque] == pytest.approx(0.5 / 24 + 0.5 * hard / (hard + 23 * 0.2))
+    hard = sampler.error[rr_thigh_zero_torque] - 0.2 + sampler.floor  # its cost beyond normal walking's 0.2
+    assert p[rr_thigh_zero_torque] == pytest.approx(0.5 / 24 + 0.5 * hard / (hard + 23 * sampler.floor))
     assert drawn[rr_thigh_zero_torque] == pytest.approx(26000 * (1 - normal_share) * p[rr_thigh_zero_torque],
                                                         rel=0.05)
-    assert drawn[1:].min() > 0.6 * 26000 * (1 - normal_share) * 0.5 / 24
+    assert drawn[1:].min() > 0.8 * 26000 * (1 - normal_share) * 0.5 / 24
     other = scenarios.FaultSampler()
     other.load_state_dict(sampler.state_dict())
     assert np.array_equal(other.error, sampler.error)

@@ -87,8 +87,9 @@ class FaultSampler:
 
     Each condition keeps a running average of its episodes' tracking error (horizontal velocity RMSE while the
     fault is in force, m/s; a fall counts as `fall_error`). A share `adaptive` of fault episodes picks its
-    (joint, mode) in proportion to that error, the rest uniformly, so no fault is ever left out; normal walking
-    keeps its share of the level (one mask id of the level's). Why: fine-tuned under the transfer
+    (joint, mode) in proportion to its cost (that error beyond normal walking's, plus `floor`), the rest
+    uniformly, so no fault is ever left out; normal walking keeps its share of the level (one mask id of the
+    level's). Why: fine-tuned under the transfer
     randomization, the policy forgot what the shipped one could do under a few hard faults (RR_thigh zero
     torque fell in 8 of 15 robustness-grid axes) while uniform draws gave each fault 1 episode in 26.
     """
@@ -96,6 +97,7 @@ class FaultSampler:
     adaptive: float = 0.5
     smoothing: float = 0.02  # weight of one episode in its condition's average
     fall_error: float = 1.0  # m/s
+    floor: float = 0.01  # m/s added to every fault's cost, so that one no worse than normal walking keeps a share
     error: np.ndarray = field(default_factory=lambda: np.full(NUM_CONDITIONS, 0.2))
 
     def update(self, conditions: np.ndarray, errors: np.ndarray) -> None:
@@ -111,8 +113,15 @@ class FaultSampler:
         if not allowed.any():
             return allowed.astype(float)
         uniform = allowed / allowed.sum()
-        score = np.where(allowed, np.maximum(self.error, 1e-6), 0.0)
+        score = np.where(allowed, self.cost() + self.floor, 0.0)
         return (1.0 - self.adaptive) * uniform + self.adaptive * score / score.sum()
+
+    def cost(self) -> np.ndarray:
+        """(NUM_CONDITIONS,) what each condition costs beyond normal walking: its error less normal walking's
+        (never below 0). The randomization alone gives normal walking about 0.2 m/s (pushes, command changes,
+        payloads), so the errors themselves differ little (0.20-0.36 m/s at iteration 450) and weighted the
+        faults almost uniformly."""
+        return np.maximum(self.error - self.error[0], 0.0)
 
     def state_dict(self) -> dict:
         return {"error": self.error.tolist()}
