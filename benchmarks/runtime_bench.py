@@ -53,6 +53,7 @@ from impaired_loco_controller.graph_client import (
     diagnostic_values,
     latest_diagnostics,
     wait_for_walk,
+    wait_until,
 )
 from impaired_loco_controller.processes import (
     REALTIME_PRIORITY,
@@ -64,10 +65,12 @@ from impaired_loco_controller.processes import (
     realtime_available,
 )
 from impaired_loco_ros.qos import RELIABLE_QOS
+from stress import STARTED as LOAD_STARTED  # this script's own directory
 
 OUT = Path(__file__).resolve().parent / "runtime.json"
 TARGETS = {"inference_p99_ms": 1.0, "jitter_p99_ms": 0.5, "latency_p99_ms": 2.0, "rtf": 0.99}
 WALK_TIMEOUT = 90.0  # s for start-up, stand-up and the first walk step
+LOAD_TIMEOUT = 60.0  # s for a load process to import rclpy, discover the stack and start
 
 
 def timing_summary(csv_path: Path) -> dict:
@@ -135,6 +138,12 @@ STRESS = Path(__file__).resolve().parent / "stress.py"
 NODES = ("sim_bridge_node", "policy_node", "trial_recorder", "fault_manager")
 
 
+def load_lines(run_dir: Path, prefix: str) -> list[str]:
+    """The lines of the run's load processes' logs that start with `prefix`."""
+    return [line for log in sorted((run_dir / "logs").glob("load_*.log"))
+            for line in log.read_text().splitlines() if line.startswith(prefix)]
+
+
 def run_stack(name: str, rt: int, policy: Path, seconds: float, work: Path, backend: str,
               schedule: tuple[tuple[float, float, float, float], ...] = WALK_FORWARD,
               load: tuple[tuple[str, ...], ...] = (), progress: bool = False) -> dict:
@@ -149,7 +158,6 @@ def run_stack(name: str, rt: int, policy: Path, seconds: float, work: Path, back
     result: dict = {"config": name, "realtime_priority": rt, "inference_backend": backend, "seconds": seconds,
                     "load": [" ".join(a) for a in load], "load_average_1min_before": round(os.getloadavg()[0], 2)}
     sim: list[tuple[float, float, float]] = []
-    cpu: dict[str, float] = {}
     try:
         group.start(NodeSpec("go1_sim_bridge", "sim_bridge_node", "sim_bridge.yaml", realtime_priority=rt))
         group.start(NodeSpec("impaired_loco_controller", "fault_manager", "fault_manager.yaml"))
@@ -167,6 +175,9 @@ def run_stack(name: str, rt: int, policy: Path, seconds: float, work: Path, back
             raise RuntimeError(f"{exc}\n{policy_log}") from None
         for k, args in enumerate(load):
             group.start([sys.executable, str(STRESS), *args, "--seconds", str(seconds)], name=f"load_{k}_{args[0]}")
+        if load and not wait_until(lambda: len(load_lines(work / name, LOAD_STARTED)) == len(load), LOAD_TIMEOUT):
+            raise RuntimeError(f"the load did not start within {LOAD_TIMEOUT:.0f} s: "
+                               f"{load_lines(work / name, LOAD_STARTED)}")
         pids = {r.spec_name: r.process.pid for r in group.running if r.spec_name in NODES}
         cpu_start = {n: cpu_seconds(pid) for n, pid in pids.items()}
         cmd = client.publisher(Twist, "/cmd_vel")
@@ -206,8 +217,7 @@ def run_stack(name: str, rt: int, policy: Path, seconds: float, work: Path, back
         # Each physics step publishes one /low_state: the bridge's rate as a fraction of its 250 Hz.
         result["sim_rate_fraction"] = round((n1 - n0) * spec.PHYSICS_DT / (t1 - t0), 4)
     # What the load processes reached (a flood prints its rate): a flood that fell short measured less.
-    result["load_reached"] = [line for log in sorted((work / name / "logs").glob("load_*.log"))
-                              for line in log.read_text().splitlines() if line.startswith("flood")]
+    result["load_reached"] = load_lines(work / name, "flood ")
     policy_log = work / name / "logs" / "policy_node.log"
     if policy_log.exists():
         result.update(log_counts(policy_log.read_text()))

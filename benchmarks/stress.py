@@ -18,6 +18,10 @@ import sys
 import time
 
 FLOOD_TOPICS = ("/cmd_vel", "/faults")
+# How the line starts that each load prints once its work begins: on a loaded machine a flood's rclpy import and
+# discovery take seconds, and a benchmark that timed its window from the process start measured a walk with no
+# flood in it.
+STARTED = "started"
 
 
 def flood(topic: str, rate: float, seconds: float, vx: float) -> int:
@@ -37,6 +41,7 @@ def flood(topic: str, rate: float, seconds: float, vx: float) -> int:
     while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
         time.sleep(0.05)
     period, sent = 1.0 / rate, 0
+    print(f"{STARTED}: flood {topic} at {rate:.0f} Hz", flush=True)
     start = time.perf_counter()
     end = start + seconds
     next_t = start
@@ -59,6 +64,7 @@ def flood(topic: str, rate: float, seconds: float, vx: float) -> int:
 
 
 def burn(seconds: float) -> int:
+    print(f"{STARTED}: burn", flush=True)
     end = time.monotonic() + seconds
     x = 0
     while time.monotonic() < end:
