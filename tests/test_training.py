@@ -62,6 +62,21 @@ def test_gait_terms_count_only_in_normal_scenarios():
     assert total[0] != total[1]
 
 
+def test_air_time_pays_up_to_its_cap_and_no_more():
+    n = 4
+    r = rewards.RewardInputs(
+        command=np.tile([1.0, 0, 0], (n, 1)), base_lin_vel=np.tile([1.0, 0, 0], (n, 1)), base_ang_vel=np.zeros((n, 3)),
+        gravity=np.tile([0, 0, -1.0], (n, 1)), torques=np.zeros((n, 12)), action=np.zeros((n, 12)),
+        last_action=np.zeros((n, 12)), joint_pos_error=np.zeros((n, 12)), first_contact=np.ones((n, 4), bool),
+        air_time=np.repeat([[0.1], [0.25], [rewards.AIR_TIME_MAX], [1.0]], 4, axis=1), foot_force=np.zeros((n, 4)),
+        foot_vel_xy=np.zeros((n, 4)), foot_height=np.zeros((n, 4)), desired_contact=np.ones((n, 4)),
+        swing_progress=np.zeros((n, 4)),
+    )
+    paid = rewards.feet_air_time(r)
+    np.testing.assert_allclose(paid[:3], 4 * (np.array([0.1, 0.25, rewards.AIR_TIME_MAX]) - rewards.AIR_TIME_TARGET))
+    assert paid[3] == paid[2]  # a one-second stride earns what the cap does
+
+
 def test_curriculum_levels_follow_the_papers_order():
     assert list(scenarios.level_masks(0)) == [0]
     knees = [j + 1 for j in spec.joint_type_indices("calf")]

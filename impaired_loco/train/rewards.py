@@ -18,6 +18,7 @@ STANCE_SLIP_SIGMA: float = 0.25  # (m/s)^2, the paper's exp(-|v_xy|^2 / 0.25)
 SWING_HEIGHT: float = 0.08  # m of foot clearance commanded at mid-swing
 FOOT_RADIUS: float = 0.023  # m: foot site height when standing on the floor
 AIR_TIME_TARGET: float = 0.2  # s, the swing duration of the 2.5 Hz trot clock
+AIR_TIME_MAX: float = 0.3  # s: a longer swing earns no more than this one
 
 WEIGHTS: dict[str, float] = {
     "tracking_lin_vel": 1.5,
@@ -88,8 +89,12 @@ def action_rate(r: RewardInputs) -> np.ndarray:
 
 
 def feet_air_time(r: RewardInputs) -> np.ndarray:
+    """Swings about as long as the clock's, no gain beyond AIR_TIME_MAX: under a fault the gait terms are off,
+    and an unbounded air-time reward paid for ever longer strides (fine-tunes ran 1.2-1.35 m/s on the 1.0 m/s
+    command under calf faults, with the teacher's true latent too)."""
     moving = np.linalg.norm(r.command[:, :2], axis=1) > 0.1
-    return np.sum((r.air_time - AIR_TIME_TARGET) * r.first_contact, axis=1) * moving
+    air = np.minimum(r.air_time, AIR_TIME_MAX) - AIR_TIME_TARGET
+    return np.sum(air * r.first_contact, axis=1) * moving
 
 
 def pose(r: RewardInputs) -> np.ndarray:
