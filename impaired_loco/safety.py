@@ -83,6 +83,21 @@ def static_caps(t: JointTargets, limits: Limits) -> JointTargets:
                         _clip(kd, 0.0, limits.kd_max), _clip(tau, -limits.torque_limit, limits.torque_limit))
 
 
+def caps_changed(t: JointTargets, capped: JointTargets) -> dict[str, bool]:
+    """Which of `static_caps` changed what the motors do, by kind: "gains", "position", "velocity", "torque".
+
+    A position target under kp = 0, or a velocity target under kd = 0, acts on nothing: damping and passive
+    commands fill q with zeros or the measured pose (a lying robot's is outside the position caps), and counting
+    those made every damping command look capped."""
+    pulled, damped = capped.kp > 0.0, capped.kd > 0.0
+    return {
+        "gains": not (np.array_equal(capped.kp, t.kp) and np.array_equal(capped.kd, t.kd)),
+        "position": not np.array_equal(capped.q[pulled], t.q[pulled]),
+        "velocity": not np.array_equal(capped.dq[damped], t.dq[damped]),
+        "torque": not np.array_equal(capped.tau, t.tau),
+    }
+
+
 def limit_targets(t: JointTargets, limits: Limits, q_meas: np.ndarray | None = None,
                   dq_meas: np.ndarray | None = None, wire: WireImage | None = None, capped: bool = False) -> JointTargets:
     """`t` made to satisfy the invariant of the module docstring. `q_meas`, `dq_meas`: a plausible measured state

@@ -25,7 +25,7 @@ import numpy as np
 
 from impaired_loco import robot_spec as spec
 from impaired_loco.command import JointTargets
-from impaired_loco.safety import Limits, WireImage, limit_targets, static_caps
+from impaired_loco.safety import Limits, WireImage, caps_changed, limit_targets, static_caps
 
 from go1_hw_bridge.signals import RobotState
 
@@ -123,9 +123,10 @@ class SafetyLayer:
     def limit(self, targets: JointTargets, state: RobotState | None) -> JointTargets:
         """The torque invariant alone (no trip checks, no PowerProtect counting)."""
         capped = static_caps(targets, self._limits)
-        self._count("gain_clamped", not (np.array_equal(capped.kp, targets.kp) and np.array_equal(capped.kd, targets.kd)))
-        self._count("position_clamped", not np.array_equal(capped.q, targets.q))
-        self._count("velocity_clamped", not np.array_equal(capped.dq, targets.dq))
+        changed = caps_changed(targets, capped)
+        self._count("gain_clamped", changed["gains"])
+        self._count("position_clamped", changed["position"])
+        self._count("velocity_clamped", changed["velocity"])
         if state is None:
             return capped
         out = limit_targets(capped, self._limits, state.q, state.dq, self._wire, capped=True)

@@ -43,6 +43,13 @@ def test_position_targets_are_clamped_to_the_safe_limits_with_margin():
     assert np.all(spec.SAFE_POSITION_LOWER >= spec.POSITION_LOWER)
 
 
+def test_a_damping_commands_unused_position_is_not_counted_as_clamped():
+    layer = SafetyLayer(SafetyConfig())
+    layer.filter(JointTargets.damping(), None)  # q zeros (outside the calf's range) under kp = 0
+    layer.filter(JointTargets.passive(spec.LYING_JOINT_POS), None)
+    assert layer.counters["position_clamped"] == 0 and layer.counters["velocity_clamped"] == 0
+
+
 def test_gains_and_velocity_targets_are_capped():
     layer = SafetyLayer(SafetyConfig(kp_max=100.0, kd_max=4.0))
     out = layer.filter(targets(kp=500.0, kd=50.0, dq=1e3), None).targets

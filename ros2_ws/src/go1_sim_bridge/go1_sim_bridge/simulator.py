@@ -33,7 +33,7 @@ from impaired_loco import model as go1
 from impaired_loco import robot_spec as spec
 from impaired_loco.command import JointTargets
 from impaired_loco.faults import FaultMode, apply_faults, describe_faults, faults_in_force, validate_fault_arrays
-from impaired_loco.safety import Limits, static_caps
+from impaired_loco.safety import Limits, caps_changed, static_caps
 
 INITIAL_POSES: tuple[str, ...] = ("standing", "lying")
 # Ground-truth sensors of the model used for odometry; the rest (gyro, accelerometer, touch) are what the robot has.
@@ -66,16 +66,6 @@ class SimState:
     base_ang_vel: np.ndarray  # (3,) rad/s, in the trunk frame (ground truth)
     damping: bool  # True when the targets were damping (no fresh command)
     command_age: float  # s since the last command (sim time); inf before any
-
-
-def _caps_acted(targets: JointTargets, capped: JointTargets) -> bool:
-    """Whether the caps changed what the motors do. A position target under kp = 0 or a velocity target under
-    kd = 0 acts on nothing: damping and passive commands fill q with zeros or the measured pose (a lying robot's
-    is outside the position caps), and counting those flagged every damping command as capped."""
-    moves_q, moves_dq = capped.kp > 0.0, capped.kd > 0.0
-    return not (np.array_equal(capped.kp, targets.kp) and np.array_equal(capped.kd, targets.kd)
-                and np.array_equal(capped.tau, targets.tau) and np.array_equal(capped.q[moves_q], targets.q[moves_q])
-                and np.array_equal(capped.dq[moves_dq], targets.dq[moves_dq]))
 
 
 class Go1Simulator:
@@ -165,7 +155,7 @@ class Go1Simulator:
                 self._command, self._command_time = None, -math.inf
                 return problem
             capped = static_caps(targets, self.limits)
-            if _caps_acted(targets, capped):
+            if any(caps_changed(targets, capped).values()):
                 self.capped_commands += 1
             self._command, self._command_time = capped, self.time
             if not self.damping:
