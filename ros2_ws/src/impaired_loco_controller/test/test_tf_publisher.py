@@ -72,6 +72,15 @@ def test_tf_tree_is_complete_and_the_feet_are_where_mujoco_has_them(tmp_path, mo
         assert reachable == {"odom", *tree.links}, f"missing: {set(tree.links) - reachable}"
 
         # One /tf message: its joint frames carry the stamp of one /joint_states message, its odom frame one of /odom.
+        # Waited for, not read once: this process's own /joint_states subscription can match the bridge late (a
+        # clean-clone run found 100 /tf messages and none whose stamp it had recorded).
+        def matched() -> int:
+            stamps = {stamp_ns(m.header) for _, m in joints.snapshot()}
+            return sum(1 for _, m in tf.snapshot() for t in m.transforms
+                       if t.child_frame_id == "FR_calf" and stamp_ns(t.header) in stamps)
+
+        assert wait_until(lambda: matched() >= 20, 30.0), (
+            f"{matched()} /tf messages carry the stamp of one of the {len(joints.snapshot())} /joint_states recorded")
         model = mujoco.MjModel.from_xml_path(str(ROBOT_XML))
         data = mujoco.MjData(model)
         qadr = [model.joint(n).qposadr[0] for n in spec.JOINT_NAMES]
