@@ -46,15 +46,21 @@ def test_reward_weights_and_terms_have_the_same_keys():
     assert rewards.GAIT_TERMS <= set(rewards.WEIGHTS)
 
 
-def test_gait_terms_count_only_in_normal_scenarios():
-    n = 2
-    r = rewards.RewardInputs(
+def reward_inputs(n: int, **overrides: np.ndarray) -> rewards.RewardInputs:
+    """n envs walking at their 1.0 m/s command, upright, feet on the ground; `overrides` replace fields."""
+    fields = dict(
         command=np.tile([1.0, 0, 0], (n, 1)), base_lin_vel=np.tile([1.0, 0, 0], (n, 1)), base_ang_vel=np.zeros((n, 3)),
         gravity=np.tile([0, 0, -1.0], (n, 1)), torques=np.zeros((n, 12)), action=np.zeros((n, 12)),
         last_action=np.zeros((n, 12)), joint_pos_error=np.zeros((n, 12)), first_contact=np.zeros((n, 4), bool),
         air_time=np.zeros((n, 4)), foot_force=np.zeros((n, 4)), foot_vel_xy=np.zeros((n, 4)),
-        foot_height=np.full((n, 4), 0.2), desired_contact=np.full((n, 4), 0.5), swing_progress=np.ones((n, 4)),
+        foot_height=np.zeros((n, 4)), desired_contact=np.zeros((n, 4)), swing_progress=np.zeros((n, 4)),
     )
+    return rewards.RewardInputs(**{**fields, **overrides})
+
+
+def test_gait_terms_count_only_in_normal_scenarios():
+    r = reward_inputs(2, foot_height=np.full((2, 4), 0.2), desired_contact=np.full((2, 4), 0.5),
+                      swing_progress=np.ones((2, 4)))
     total, parts = rewards.compute(r, normal=np.array([True, False]), dt=0.02)
     for name in rewards.GAIT_TERMS:
         assert parts[name][1] == 0.0
@@ -63,15 +69,8 @@ def test_gait_terms_count_only_in_normal_scenarios():
 
 
 def test_air_time_pays_up_to_its_cap_and_no_more():
-    n = 4
-    r = rewards.RewardInputs(
-        command=np.tile([1.0, 0, 0], (n, 1)), base_lin_vel=np.tile([1.0, 0, 0], (n, 1)), base_ang_vel=np.zeros((n, 3)),
-        gravity=np.tile([0, 0, -1.0], (n, 1)), torques=np.zeros((n, 12)), action=np.zeros((n, 12)),
-        last_action=np.zeros((n, 12)), joint_pos_error=np.zeros((n, 12)), first_contact=np.ones((n, 4), bool),
-        air_time=np.repeat([[0.1], [0.25], [rewards.AIR_TIME_MAX], [1.0]], 4, axis=1), foot_force=np.zeros((n, 4)),
-        foot_vel_xy=np.zeros((n, 4)), foot_height=np.zeros((n, 4)), desired_contact=np.ones((n, 4)),
-        swing_progress=np.zeros((n, 4)),
-    )
+    r = reward_inputs(4, first_contact=np.ones((4, 4), bool), desired_contact=np.ones((4, 4)),
+                      air_time=np.repeat([[0.1], [0.25], [rewards.AIR_TIME_MAX], [1.0]], 4, axis=1))
     paid = rewards.feet_air_time(r)
     np.testing.assert_allclose(paid[:3], 4 * (np.array([0.1, 0.25, rewards.AIR_TIME_MAX]) - rewards.AIR_TIME_TARGET))
     assert paid[3] == paid[2]  # a one-second stride earns what the cap does

@@ -187,7 +187,11 @@ def wait_until(predicate: Callable[[], bool], timeout: float, period: float = 0.
 
 def diagnostic_values(array: Any, name_prefix: str) -> dict[str, str] | None:
     """key -> value of the first status in a DiagnosticArray whose name starts with `name_prefix`."""
-    status = _status(array, name_prefix)
+    return status_values(_status(array, name_prefix))
+
+
+def status_values(status: Any | None) -> dict[str, str] | None:
+    """key -> value of a DiagnosticStatus, or None for None."""
     return None if status is None else {kv.key: kv.value for kv in status.values}
 
 
@@ -197,8 +201,7 @@ def _status(array: Any, name_prefix: str) -> Any | None:
 
 def latest_diagnostics(recording: Recording, name_prefix: str) -> dict[str, str] | None:
     """The newest values one node published on a recorded /diagnostics, which every node shares."""
-    status = latest_status(recording, name_prefix)
-    return None if status is None else {kv.key: kv.value for kv in status.values}
+    return status_values(latest_status(recording, name_prefix))
 
 
 def latest_status(recording: Recording, name_prefix: str) -> Any | None:
@@ -220,8 +223,7 @@ def damped_on_stale_input(recording: Recording) -> str | None:
     status = latest_status(recording, "policy_node")
     if status is None or STALE_INPUT not in status.message:
         return None
-    values = {kv.key: kv.value for kv in status.values}
-    return status.message if values.get("state") == "damping" else None
+    return status.message if status_values(status).get("state") == "damping" else None
 
 
 def wait_for_walk(
