@@ -49,9 +49,10 @@ from impaired_loco_ros.qos import RELIABLE_QOS, SENSOR_QOS
 from rclpy.executors import SingleThreadedExecutor
 from std_srvs.srv import Trigger
 
-from go1_hw_bridge.loop import for_each_thread, set_cpu_affinity
+from go1_hw_bridge.loop import set_cpu_affinity
 
 from impaired_loco import robot_spec as spec
+from impaired_loco.threads import for_each_thread
 
 OUT = Path(__file__).resolve().parent / "hw_bridge.json"
 CONFIGS: dict[str, list[str]] = {

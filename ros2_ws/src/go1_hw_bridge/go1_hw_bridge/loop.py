@@ -42,6 +42,7 @@ import numpy as np
 from impaired_loco import robot_spec as spec
 from impaired_loco.command import JointTargets
 from impaired_loco.plausibility import StateGate
+from impaired_loco.threads import for_each_thread
 
 from go1_hw_bridge.errors import TransientError
 from go1_hw_bridge.signals import RobotState
@@ -118,17 +119,6 @@ def set_cpu_affinity(cpu: int) -> str | None:
     return for_each_thread(lambda tid: os.sched_setaffinity(tid, {cpu}))
 
 
-def for_each_thread(apply: Callable[[int], None]) -> str | None:
-    """`apply(thread id)` for every thread of this process; None on success, else why not."""
-    try:
-        for task in os.listdir("/proc/self/task"):
-            try:
-                apply(int(task))
-            except ProcessLookupError:
-                pass  # a thread that ended meanwhile
-    except (OSError, AttributeError) as err:
-        return str(err)
-    return None
 
 
 class Ring:

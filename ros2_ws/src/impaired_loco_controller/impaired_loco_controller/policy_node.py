@@ -35,6 +35,7 @@ from std_srvs.srv import Trigger
 from impaired_loco import robot_spec as spec
 from impaired_loco.diagnosis import DiagnosisConfig, DiagnosisFilter
 from impaired_loco.policy_bundle import BundleError, PolicyBundle
+from impaired_loco.threads import for_each_thread
 from impaired_loco_controller.controller import (
     REQUESTS,
     CommandStatus,
@@ -226,13 +227,12 @@ class PolicyNode(Node):
         priority = self.config.realtime_priority
         if priority == 0:
             return
-        try:
-            for task in os.listdir("/proc/self/task"):
-                os.sched_setscheduler(int(task), os.SCHED_FIFO, os.sched_param(priority))
+        problem = for_each_thread(lambda tid: os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority)))
+        if problem is None:
             self.get_logger().info(f"all threads run SCHED_FIFO priority {priority}")
-        except OSError as exc:
+        else:
             self.get_logger().warning(
-                f"cannot set SCHED_FIFO priority {priority} ({exc}); normal scheduling "
+                f"cannot set SCHED_FIFO priority {priority} ({problem}); normal scheduling "
                 "(needs CAP_SYS_NICE or an rtprio limit, e.g. in /etc/security/limits.conf)"
             )
 
