@@ -43,7 +43,8 @@ def test_gae_matches_hand_computation():
 
 def test_reward_weights_and_terms_have_the_same_keys():
     assert set(rewards.WEIGHTS) == set(rewards.TERMS)
-    assert rewards.GAIT_TERMS <= set(rewards.WEIGHTS)
+    assert rewards.GAIT_TERMS <= set(rewards.WEIGHTS) and rewards.FAULT_TERMS <= set(rewards.WEIGHTS)
+    assert not rewards.GAIT_TERMS & rewards.FAULT_TERMS
 
 
 def reward_inputs(n: int, **overrides: np.ndarray) -> rewards.RewardInputs:
@@ -66,6 +67,20 @@ def test_gait_terms_count_only_in_normal_scenarios():
         assert parts[name][1] == 0.0
         assert parts[name][0] != 0.0
     assert total[0] != total[1]
+
+
+def test_fault_terms_count_only_while_a_joint_is_impaired_and_punish_overshoot():
+    speed = np.array([1.0, 1.2, 1.0, 1.2])
+    r = reward_inputs(4, base_lin_vel=np.stack([speed, np.zeros(4), np.zeros(4)], axis=1))
+    _, parts = rewards.compute(r, normal=np.array([True, True, False, False]), dt=0.02)
+    for name in rewards.FAULT_TERMS:
+        assert parts[name][0] == parts[name][1] == 0.0
+        assert parts[name][2] > 0.0
+    broad = parts["tracking_lin_vel"]
+    sharp = parts["fault_tracking_lin_vel"]
+    # 0.2 m/s too fast: the broad term keeps 85 %, the fault term under half.
+    assert broad[1] / broad[0] == pytest.approx(np.exp(-0.04 / rewards.TRACKING_SIGMA))
+    assert sharp[3] / sharp[2] == pytest.approx(np.exp(-0.04 / rewards.FAULT_TRACKING_SIGMA)) and sharp[3] / sharp[2] < 0.5
 
 
 def test_air_time_pays_up_to_its_cap_and_no_more():

@@ -3,7 +3,8 @@
 Total reward per step = clip(sum_k weight_k * term_k * dt, min=0) + termination (a one-off penalty,
 not scaled by dt, added after the clip), as in legged_gym / the CPU recipe of training_anchors section 8.
 The three gait terms of the paper's Table "selectively utilized reward terms" (swing phase tracking,
-stance phase tracking, foot swing tracking) count only while the robot's joints are all normal.
+stance phase tracking, foot swing tracking) count only while the robot's joints are all normal; the fault terms
+(not in the paper) only while a joint is impaired.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 TRACKING_SIGMA: float = 0.25  # (m/s)^2 and (rad/s)^2
+FAULT_TRACKING_SIGMA: float = 0.05  # (m/s)^2: 0.2 m/s off the command keeps 45 % of the term, not 85 %
 SWING_FORCE_SCALE: float = 30.0  # N: a swing foot pushing this hard scores exp(-1)
 STANCE_SLIP_SIGMA: float = 0.25  # (m/s)^2, the paper's exp(-|v_xy|^2 / 0.25)
 SWING_HEIGHT: float = 0.08  # m of foot clearance commanded at mid-swing
@@ -33,8 +35,10 @@ WEIGHTS: dict[str, float] = {
     "swing_phase_tracking": 1.0,
     "stance_phase_tracking": 1.0,
     "foot_swing_tracking": -30.0,
+    "fault_tracking_lin_vel": 1.5,
 }
 GAIT_TERMS: frozenset[str] = frozenset({"swing_phase_tracking", "stance_phase_tracking", "foot_swing_tracking"})
+FAULT_TERMS: frozenset[str] = frozenset({"fault_tracking_lin_vel"})
 TERMINATION_PENALTY: float = -1.0
 
 
@@ -62,6 +66,15 @@ class RewardInputs:
 def tracking_lin_vel(r: RewardInputs) -> np.ndarray:
     err = np.sum((r.command[:, :2] - r.base_lin_vel[:, :2]) ** 2, axis=1)
     return np.exp(-err / TRACKING_SIGMA)
+
+
+def fault_tracking_lin_vel(r: RewardInputs) -> np.ndarray:
+    """A sharp velocity-tracking term in place of the gait terms, which a fault switches off. With only the
+    broad term, fine-tunes ran 1.2-1.35 m/s on the 1.0 m/s command under calf faults while their latent read
+    the speed to 0.05 m/s: 0.2 m/s too fast cost 15 % of that term. This one costs 55 % there, and keeps the
+    reward of a fault episode on the scale of a normal one."""
+    err = np.sum((r.command[:, :2] - r.base_lin_vel[:, :2]) ** 2, axis=1)
+    return np.exp(-err / FAULT_TRACKING_SIGMA)
 
 
 def tracking_ang_vel(r: RewardInputs) -> np.ndarray:
@@ -124,7 +137,8 @@ def compute(r: RewardInputs, normal: np.ndarray, dt: float) -> tuple[np.ndarray,
     """Total reward before termination, shape (N,), and each weighted term for logging.
 
     Args:
-        normal: (N,) bool, True while the env's joints are all normal (gait terms count only then).
+        normal: (N,) bool, True while the env's joints are all normal (gait terms count only then, fault
+            terms only otherwise).
     """
     total = np.zeros(r.command.shape[0])
     parts = {}
@@ -132,6 +146,8 @@ def compute(r: RewardInputs, normal: np.ndarray, dt: float) -> tuple[np.ndarray,
         value = TERMS[name](r) * weight * dt
         if name in GAIT_TERMS:
             value = value * normal
+        elif name in FAULT_TERMS:
+            value = value * ~normal
         parts[name] = value
         total += value
     return np.maximum(total, 0.0), parts
