@@ -205,6 +205,20 @@ def test_env_step_shapes_and_privileged_kept_apart(small_env):
     np.testing.assert_array_equal(obs["obs"].numpy(), small_env.pipeline.history[:, -1])
 
 
+def test_an_aged_observation_reads_one_of_the_last_physics_steps_and_a_reset_env_its_new_state():
+    env = Go1MaskingEnv(nominal_env_config(num_envs=64, seed=1, max_state_age_substeps=2))
+    try:
+        env.step(torch.zeros(64, 12))
+        aged = np.arange(64) >= 8
+        state, sensordata = env._observed_state(aged)
+        ends = env._state_out[:, spec.CONTROL_DECIMATION - 3 :]  # the last three physics steps of each env
+        age = [next(k for k in range(3) if np.array_equal(state[i], ends[i, 2 - k])) for i in range(64)]
+        assert set(age[:8]) == {0} and set(age[8:]) == {0, 1, 2}
+        np.testing.assert_array_equal(sensordata[0], env.buf.sensordata[0])
+    finally:
+        env.close()
+
+
 def dynamics_part(priv: np.ndarray) -> np.ndarray:
     return priv[:, -DYNAMICS_DIM - 3 : -3]
 

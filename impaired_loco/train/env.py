@@ -82,6 +82,9 @@ class EnvConfig:
     full_contact_share: float = 0.5
     model_variant: str = "training"
     max_latency_substeps: int = 5  # latency U{0..5} physics steps = 0..20 ms
+    # Observe the state U{0..k} physics steps before the policy step's end, drawn per env and step: a node that
+    # samples the newest state a bridge published, as the ROS stack's does (0-4 ms old). 0: the end.
+    max_state_age_substeps: int = 0
     push_interval_s: float = 8.0
     push_velocity: float = 0.5  # m/s, U(-v, v) added to the trunk's horizontal velocity
     # Observation noise (uniform, +-), in physical units.
@@ -440,16 +443,31 @@ class Go1MaskingEnv:
     def _sensor(self, name: str) -> np.ndarray:
         return self.buf.sensordata[:, self.ids.sensor[name]]
 
-    def _observe(self) -> np.ndarray:
+    def _observed_state(self, aged: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """(state, sensordata) an observation reads: the policy step's last physics step, or, for the envs in
+        `aged` and with max_state_age_substeps, one drawn up to that many physics steps earlier."""
+        b, k = self.buf, self.cfg.max_state_age_substeps
+        if aged is None or k == 0:
+            return b.state, b.sensordata
+        age = self.rng.integers(0, k + 1, self.num_envs) * aged
+        rows, sub = np.arange(self.num_envs), spec.CONTROL_DECIMATION - 1 - age
+        return self._state_out[rows, sub], self._sens_out[rows, sub]
+
+    def _observe(self, aged: np.ndarray | None = None) -> np.ndarray:
         cfg, rng, n = self.cfg, self.rng, self.num_envs
-        qpos, qvel = self.buf.state[:, self._qpos], self.buf.state[:, self._qvel]
+        state, sensordata = self._observed_state(aged)
+        qpos, qvel = state[:, self._qpos], state[:, self._qvel]
         b = self.buf
+
+        def sensor(name: str) -> np.ndarray:
+            return sensordata[:, self.ids.sensor[name]]
+
         q = qpos[:, self.ids.qpos_joints] + b.bias_q + rng.uniform(-cfg.noise_joint_pos, cfg.noise_joint_pos, (n, 12))
         dq = qvel[:, self.ids.qvel_joints] + rng.uniform(-cfg.noise_joint_vel, cfg.noise_joint_vel, (n, 12))
-        gyro = self._sensor("imu_gyro") + b.bias_gyro + rng.uniform(-cfg.noise_gyro, cfg.noise_gyro, (n, 3))
+        gyro = sensor("imu_gyro") + b.bias_gyro + rng.uniform(-cfg.noise_gyro, cfg.noise_gyro, (n, 3))
         quat = _tilt_quat(qpos[:, 3:7], b.bias_rot) + rng.uniform(-cfg.noise_quat, cfg.noise_quat, (n, 4))
         quat /= np.linalg.norm(quat, axis=1, keepdims=True)
-        force = np.stack([self._sensor(f"{f}_force")[:, 0] for f in spec.FOOT_NAMES], axis=1)
+        force = np.stack([sensor(f"{f}_force")[:, 0] for f in spec.FOOT_NAMES], axis=1)
         if cfg.noise_foot_force > 0.0 or cfg.foot_force_dropout > 0.0:
             force = force * rng.uniform(1.0 - cfg.noise_foot_force, 1.0 + cfg.noise_foot_force, force.shape)
             force[rng.random(force.shape) < cfg.foot_force_dropout] = 0.0
@@ -547,7 +565,7 @@ class Go1MaskingEnv:
         # A reset env observes its new pose with the sensor readings of its last step (gyro, foot force) for
         # this one observation; the next step's physics refreshes them.
         self.reset(reset_ids)
-        self._obs = self._observe()
+        self._obs = self._observe(aged=~done)
         extras = {
             "time_outs": torch.from_numpy(time_out & ~fell),
             "log": {f"reward/{k}": float(v.mean()) for k, v in parts.items()},

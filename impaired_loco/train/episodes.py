@@ -69,14 +69,16 @@ class Traces:
     fallen: np.ndarray  # (N,) bool
     truth: np.ndarray  # (T, N) true status class at each step (0 normal, k = motor k-1)
     reported: np.ndarray  # (T, N) the filtered diagnosis the robot publishes
+    raw: np.ndarray  # (T, N) the status head's per-step argmax, before the filter
     has_estimator: bool
 
 
 def run_episodes(bundle: policy_bundle.PolicyBundle, spec: EpisodeSet, variant: str, seed: int, episode_s: float,
-                 progress: bool = True, desc: str = "") -> Traces:
+                 progress: bool = True, desc: str = "", **env_overrides: object) -> Traces:
+    """`env_overrides`: EnvConfig fields on top of the nominal evaluation config (e.g. noise off)."""
     n = len(spec)
-    cfg = nominal_env_config(num_envs=n, seed=seed, episode_length_s=episode_s + 1.0, friction_range=EVAL_FRICTION,
-                             model_variant=variant)
+    cfg = nominal_env_config(**{**dict(num_envs=n, seed=seed, episode_length_s=episode_s + 1.0,
+                                       friction_range=EVAL_FRICTION, model_variant=variant), **env_overrides})
     env = Go1MaskingEnv(cfg)
     try:
         env.fixed_scenarios = (spec.mask, spec.mode, spec.onset, spec.end)
@@ -88,12 +90,14 @@ def run_episodes(bundle: policy_bundle.PolicyBundle, spec: EpisodeSet, variant: 
         velocity = np.zeros((steps, n, 3))
         truth = np.zeros((steps, n), dtype=np.int64)
         reported = np.zeros((steps, n), dtype=np.int64)
+        raw = np.zeros((steps, n), dtype=np.int64)
         fallen = np.zeros(n, dtype=bool)
         obs = env.get_observations()
         for t in tqdm(range(steps), disable=not progress, desc=desc or bundle.name, unit="step"):
             out = bundle.act(obs["obs"].numpy(), obs["history"].numpy())
             truth[t] = env.buf.mask
             reported[t] = diagnosis.update(out.status_prob)
+            raw[t] = np.argmax(out.status_prob, axis=1)
             obs, _, _, extras = env.step(torch.as_tensor(out.action, dtype=torch.float32))
             fallen |= extras["fell"]
             v = np.concatenate([env.buf.sensordata[:, env.ids.sensor["trunk_linvel"]][:, :2],
@@ -101,7 +105,7 @@ def run_episodes(bundle: policy_bundle.PolicyBundle, spec: EpisodeSet, variant: 
             velocity[t] = np.where(fallen[:, None], 0.0, v)  # a fallen robot stands still for the rest
     finally:
         env.close()
-    return Traces(env.dt, velocity, fallen, truth, reported, bundle.has_estimator)
+    return Traces(env.dt, velocity, fallen, truth, reported, raw, bundle.has_estimator)
 
 
 def first_held(hit: np.ndarray, start: int, hold: int) -> int | None:

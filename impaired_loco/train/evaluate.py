@@ -189,7 +189,7 @@ def evaluate_bundle(bundle: policy_bundle.PolicyBundle, episodes: int, seed: int
 
 def _select(tr: ep.Traces, idx: np.ndarray) -> ep.Traces:
     return ep.Traces(tr.dt, tr.velocity[:, idx], tr.fallen[idx], tr.truth[:, idx], tr.reported[:, idx],
-                     tr.has_estimator)
+                     tr.raw[:, idx], tr.has_estimator)
 
 
 # ---------------------------------------------------------------------------------------------- commands
