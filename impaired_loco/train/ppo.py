@@ -44,6 +44,9 @@ class PPOConfig:
     student_fraction: float = 0.5  # share of each rollout the student trains on per iteration
     student_batch: int = 4096
     status_loss_coef: float = 0.1
+    # ||pi(o, z_hat) - pi(o, z)||^2 on top of L_KD: latent errors weighted by what they do to the actions. With
+    # L_KD alone the deployed actor ran 0.07-0.08 m/s faster than on the teacher's latent under calf faults.
+    action_match_coef: float = 1.0
 
 
 class ActorCritic(nn.Module):
@@ -169,7 +172,7 @@ class PPO:
         stats["policy/learning_rate"] = self.learning_rate
         stats["policy/action_std"] = ac.log_std.detach().exp().mean().item()
         if ac.student is not None:
-            stats.update(self.update_student(flat(batch.history), priv, flat(batch.status)))
+            stats.update(self.update_student(obs, flat(batch.history), priv, flat(batch.status)))
         return stats
 
     def update_critic(self, batch: RolloutBatch, last_value: torch.Tensor) -> float:
@@ -200,26 +203,33 @@ class PPO:
         for group in self.optimizer.param_groups:
             group["lr"] = self.learning_rate
 
-    def update_student(self, history: torch.Tensor, priv: torch.Tensor, status: torch.Tensor) -> dict[str, float]:
-        """L_KD = ||z_hat - z||^2 against the (just updated, frozen) teacher, plus the status head's CE."""
+    def update_student(self, obs: torch.Tensor, history: torch.Tensor, priv: torch.Tensor,
+                       status: torch.Tensor) -> dict[str, float]:
+        """L_KD = ||z_hat - z||^2 against the (just updated, frozen) teacher, the action match and the status
+        head's CE. Only the student's weights move: the policy is read, not trained, here."""
         ac, cfg = self.ac, self.cfg
         n = history.shape[0]
         idx_all = torch.randperm(n)[: int(n * cfg.student_fraction)]
-        kd_total, ce_total, correct, seen = 0.0, 0.0, 0, 0
+        kd_total, act_total, ce_total, correct, seen = 0.0, 0.0, 0.0, 0, 0
         for start in range(0, len(idx_all), cfg.student_batch):
             idx = idx_all[start : start + cfg.student_batch]
             with torch.no_grad():
                 target = ac.teacher(priv[idx])
+                target_action = ac.action_mean(obs[idx], target)
             z_hat, logits = ac.student(ac.obs_norm(history[idx]))
             kd = F.mse_loss(z_hat, target, reduction="none").sum(-1).mean()
+            act = F.mse_loss(ac.action_mean(obs[idx], z_hat), target_action, reduction="none").sum(-1).mean()
             ce = F.cross_entropy(logits, status[idx])
-            loss = kd + cfg.status_loss_coef * ce
+            loss = kd + cfg.action_match_coef * act + cfg.status_loss_coef * ce
             self.student_optimizer.zero_grad()
             loss.backward()
             nn.utils.clip_grad_norm_(ac.student.parameters(), cfg.max_grad_norm)
             self.student_optimizer.step()
             kd_total += kd.item() * len(idx)
+            act_total += act.item() * len(idx)
             ce_total += ce.item() * len(idx)
             correct += int((logits.argmax(-1) == status[idx]).sum())
             seen += len(idx)
-        return {"student/kd_loss": kd_total / seen, "student/status_ce": ce_total / seen, "student/status_accuracy": correct / seen}
+        self.optimizer.zero_grad()  # the action match left gradients on the policy, which PPO must not see
+        return {"student/kd_loss": kd_total / seen, "student/action_match": act_total / seen,
+                "student/status_ce": ce_total / seen, "student/status_accuracy": correct / seen}
