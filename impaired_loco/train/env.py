@@ -84,7 +84,7 @@ class EnvConfig:
     max_latency_substeps: int = 5  # latency U{0..5} physics steps = 0..20 ms
     # Observe the state U{0..k} physics steps before the policy step's end, drawn per env and step: a node that
     # samples the newest state a bridge published, as the ROS stack's does (0-4 ms old). 0: the end.
-    max_state_age_substeps: int = 1
+    max_state_age_substeps: int = 0
     push_interval_s: float = 8.0
     push_velocity: float = 0.5  # m/s, U(-v, v) added to the trunk's horizontal velocity
     # Observation noise (uniform, +-), in physical units.
@@ -115,7 +115,7 @@ def nominal_env_config(**overrides: object) -> EnvConfig:
         kd_error_range=(1.0, 1.0), joint_damping_range=None, armature_scale_range=(1.0, 1.0),
         joint_friction_range=None, full_contact_share=0.0, bias_joint_pos=0.0, bias_gyro=0.0,
         bias_tilt=0.0, noise_foot_force=0.0, foot_force_dropout=0.0, fault_end_prob=0.0, push_interval_s=1e6,
-        reset_velocity=0.0, max_state_age_substeps=0,
+        reset_velocity=0.0,
     )
     values.update(overrides)
     return EnvConfig(**values)
