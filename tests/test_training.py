@@ -501,6 +501,34 @@ def test_calibrated_checkpoint_changes_only_the_diagnosis(tmp_path):
     assert training["env"]["num_envs"] == 32  # the smoke run's, not the single env export builds
 
 
+def test_distilled_checkpoint_changes_only_the_student(tmp_path):
+    """distill-student trains the student on its own rollouts: policy and teacher stay bit for bit, z_hat moves,
+    the report travels into the bundle and a status-head calibration of the old features is dropped."""
+    cli = [sys.executable, "-m", "impaired_loco.train.cli"]
+    run = subprocess.run(cli + ["train", "--smoke", "--no-progress", "--name", "dis", "--log-dir", str(tmp_path)],
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-2000:]
+    ckpt, distilled = tmp_path / "dis" / "latest.pt", tmp_path / "distilled.pt"
+    dis = subprocess.run(cli + ["distill-student", str(ckpt), str(distilled), "--iterations", "3", "--num-envs", "8",
+                                "--no-progress"], capture_output=True, text=True, timeout=300)
+    assert dis.returncode == 0, dis.stderr[-2000:]
+    assert "action match" in dis.stdout
+    before, after = (torch.load(p, map_location="cpu", weights_only=False)["model"] for p in (ckpt, distilled))
+    for name, value in before.items():
+        if name.startswith("student."):
+            continue
+        assert torch.equal(value, after[name]), name
+    assert any(not torch.equal(before[n], after[n]) for n in before if n.startswith("student.latent_head"))
+    exp = subprocess.run(cli + ["export", str(distilled), str(tmp_path / "bundle")], capture_output=True, text=True,
+                         timeout=120)
+    assert exp.returncode == 0, exp.stderr[-2000:]
+    training = policy_bundle.PolicyBundle.load(tmp_path / "bundle").metadata["training"]
+    report = training["student_distillation"]
+    assert report["config"]["iterations"] == 3 and report["env_steps"] == 3 * 24 * 8
+    assert set(report["last"]) >= {"student/kd_loss", "student/action_match", "falls_per_1000_env_steps"}
+    assert training["status_head_calibration"] is None
+
+
 def test_warm_start_copies_the_bundle_and_keeps_its_actions():
     from impaired_loco.train import runner as runner_mod
     from impaired_loco.train import warm_start

@@ -13,7 +13,7 @@ import torch
 from impaired_loco import policy_bundle
 from impaired_loco.train import export
 from impaired_loco.train import runner as runner_mod
-from impaired_loco.train import status_head, warm_start
+from impaired_loco.train import distill, status_head, warm_start
 
 
 def _train_config(args: argparse.Namespace) -> runner_mod.TrainConfig:
@@ -106,6 +106,7 @@ def _runner_from_checkpoint(path: Path, name: str | None = None) -> tuple[runner
     run.curriculum.load_state_dict(ckpt["curriculum"])
     run.code_commits = list(ckpt.get("code_commits", []))
     run.status_head_calibration = ckpt.get("status_head_calibration")
+    run.student_distillation = ckpt.get("student_distillation")
     run.warm_start = ckpt.get("warm_start")
     return run, ckpt
 
@@ -134,6 +135,28 @@ def cmd_calibrate_status(args: argparse.Namespace) -> int:
     torch.save(ckpt, args.out)
     print(f"held-out status accuracy {report['held_out_mean_accuracy_before']:.3f} -> "
           f"{report['held_out_mean_accuracy_after']:.3f} (mean over classes); wrote {args.out}")
+    return 0
+
+
+def cmd_distill_student(args: argparse.Namespace) -> int:
+    torch.set_num_threads(2)
+    run, ckpt = _runner_from_checkpoint(args.checkpoint)
+    cfg = distill.DistillConfig(iterations=args.iterations, num_envs=args.num_envs, seed=args.seed)
+    try:
+        report = distill.distill(run, cfg, progress=not args.no_progress)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    report = {"commit": export.git_commit(), **report}
+    # The student's new weights invalidate a status head calibrated on the old features.
+    run.student_distillation, run.status_head_calibration = report, None
+    ckpt.update(model=run.ac.state_dict(), student_distillation=report, status_head_calibration=None)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    torch.save(ckpt, args.out)
+    first, last = report["first"], report["last"]
+    print(f"action match {first['student/action_match']:.4f} -> {last['student/action_match']:.4f}, L_KD "
+          f"{first['student/kd_loss']:.4f} -> {last['student/kd_loss']:.4f}, falls per 1000 env steps "
+          f"{first['falls_per_1000_env_steps']:.2f} -> {last['falls_per_1000_env_steps']:.2f}; wrote {args.out}")
     return 0
 
 
@@ -173,6 +196,16 @@ def build_parser() -> argparse.ArgumentParser:
     cal.add_argument("--seed", type=int, default=status_head.StatusHeadConfig.seed)
     cal.add_argument("--no-progress", action="store_true", help="no progress bar (for log files)")
     cal.set_defaults(func=cmd_calibrate_status)
+    dis = sub.add_parser("distill-student", help="train the student alone on rollouts it drives (DAgger), before "
+                         "calibrate-status; see impaired_loco/train/distill.py")
+    dis.add_argument("checkpoint", type=Path)
+    dis.add_argument("out", type=Path, help="checkpoint to write, e.g. runs/go1_fault_aware/distilled.pt")
+    dis.add_argument("--iterations", type=int, default=distill.DistillConfig.iterations,
+                     help="rollouts of 24 control steps per env, each followed by a student update")
+    dis.add_argument("--num-envs", type=int, default=distill.DistillConfig.num_envs)
+    dis.add_argument("--seed", type=int, default=distill.DistillConfig.seed)
+    dis.add_argument("--no-progress", action="store_true", help="no progress bar (for log files)")
+    dis.set_defaults(func=cmd_distill_student)
     return parser
 
 

@@ -69,6 +69,8 @@ class Runner:
         self.warm_start: dict | None = None
         # The report of the last status-head calibration (status_head.py), None until one ran.
         self.status_head_calibration: dict | None = None
+        # The report of the last distillation of the student on its own rollouts (distill.py), None until one ran.
+        self.student_distillation: dict | None = None
         self._episode_return = np.zeros(self.env.num_envs)
         self._episode_len = np.zeros(self.env.num_envs)
         self._finished_returns: list[float] = []
@@ -89,6 +91,7 @@ class Runner:
                 "curriculum": self.curriculum.state_dict(),
                 "code_commits": self.code_commits,
                 "status_head_calibration": self.status_head_calibration,
+                "student_distillation": self.student_distillation,
                 "warm_start": self.warm_start,
                 "config": config_dict(self.cfg),
                 "torch_rng": torch.get_rng_state(),
@@ -116,6 +119,7 @@ class Runner:
         self.curriculum.load_state_dict(ckpt["curriculum"])
         self.code_commits = list(ckpt.get("code_commits", []))
         self.status_head_calibration = ckpt.get("status_head_calibration")
+        self.student_distillation = ckpt.get("student_distillation")
         self.warm_start = ckpt.get("warm_start")
         self.env.set_level(self.curriculum.level)
         torch.set_rng_state(ckpt["torch_rng"])
@@ -131,7 +135,7 @@ class Runner:
             training={**config_dict(self.cfg), "iteration": self.iteration, "env_steps": self.total_steps,
                       "wall_time_s": round(self.wall_time, 1), "curriculum_level": self.curriculum.level,
                       "code_commits": self.code_commits, "status_head_calibration": self.status_head_calibration,
-                      "warm_start": self.warm_start},
+                      "student_distillation": self.student_distillation, "warm_start": self.warm_start},
             description=description or f"Go1 velocity policy, variant '{self.cfg.variant}'",
             commit=self.code_commits[-1]["commit"] if self.code_commits else "unknown",
         )
@@ -186,6 +190,7 @@ class Runner:
         end = self.iteration + iterations
         self.code_commits.append({"iteration": self.iteration, "commit": export.git_commit()})
         self.status_head_calibration = None  # joint training moves the head again
+        self.student_distillation = None  # and the student
         bar = tqdm(total=iterations, disable=not progress, desc=self.cfg.name, unit="it")
         try:
             stats = self._train_loop(end, writer, bar)

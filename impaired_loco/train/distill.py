@@ -1,0 +1,78 @@
+"""The student distilled on rollouts it drives itself (DAgger; the second phase of RMA).
+
+During PPO the student learns from states the teacher's latent led to. Deployed, the student's own latent drives
+the policy: its errors take the robot to states the teacher rarely reached, where it errs more. A fine-tune showed
+it (`go1_fault_aware_t5` iteration 700, training env, `full` model, 1.0 m/s command): 1.01 m/s on the teacher's
+latent, 1.11 on the student's, in normal walking.
+
+This stage rolls the deployed actor (student latent, mean action) out in the run's training environment and trains
+the student alone, with the losses it has in PPO (`PPO.update_student`: L_KD and the action match against the
+frozen teacher and policy, the status head's cross-entropy). Policy, teacher and critic stay bit for bit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass
+
+import torch
+from tqdm import tqdm
+
+from impaired_loco.train.env import Go1MaskingEnv
+from impaired_loco.train.runner import Runner
+
+
+@dataclass
+class DistillConfig:
+    iterations: int = 100
+    num_steps: int = 24  # control steps per env and iteration, as a PPO rollout
+    num_envs: int = 1024
+    seed: int = 2  # not the training seed: other episodes than the ones the run trained on
+
+
+@torch.no_grad()
+def _rollout(run: Runner, env: Go1MaskingEnv, obs: dict, steps: int) -> tuple[dict, dict, int]:
+    """`steps` control steps driven by the student; returns (the batch, the next observation, falls)."""
+    ac = run.ac
+    keys = ("obs", "history", "priv", "status")
+    store: dict[str, list[torch.Tensor]] = {k: [] for k in keys}
+    falls = 0
+    for _ in range(steps):
+        z_hat, _ = ac.student(ac.obs_norm(obs["history"]))
+        action = ac.action_mean(obs["obs"], z_hat)
+        for k in keys:
+            store[k].append(obs[k])
+        obs, _, _, extras = env.step(action)
+        falls += int(extras["fell"].sum())
+    return {k: torch.cat(v) for k, v in store.items()}, obs, falls
+
+
+def distill(run: Runner, cfg: DistillConfig, progress: bool = True) -> dict:
+    """Train `run`'s student on its own rollouts in place; returns the report the bundle carries."""
+    if run.ac.student is None:
+        raise ValueError("this policy has no estimator: there is no student to distill")
+    env = Go1MaskingEnv(dataclasses.replace(run.cfg.env, num_envs=cfg.num_envs, seed=cfg.seed),
+                        level=run.curriculum.level)
+    frozen = {n: p.detach().clone() for n, p in run.ac.named_parameters() if not n.startswith("student.")}
+    history: list[dict] = []
+    t0 = time.perf_counter()
+    try:
+        obs = env.get_observations()
+        for _ in tqdm(range(cfg.iterations), disable=not progress, desc="student on its own rollouts", unit="it"):
+            batch, obs, falls = _rollout(run, env, obs, cfg.num_steps)
+            stats = run.ppo.update_student(batch["obs"], batch["history"], batch["priv"], batch["status"].long())
+            history.append({**stats, "falls_per_1000_env_steps": 1000.0 * falls / (cfg.num_steps * cfg.num_envs)})
+    finally:
+        env.close()
+    for name, p in run.ac.named_parameters():
+        if name in frozen and not torch.equal(p, frozen[name]):
+            raise RuntimeError(f"distillation moved {name}: only the student may change")
+    window = max(1, len(history) // 10)
+
+    def mean_of(rows: list[dict]) -> dict:
+        return {k: round(sum(r[k] for r in rows) / len(rows), 4) for k in rows[0]}
+
+    return {"config": dataclasses.asdict(cfg), "env_steps": cfg.iterations * cfg.num_steps * cfg.num_envs,
+            "wall_time_s": round(time.perf_counter() - t0, 1), "first": mean_of(history[:window]),
+            "last": mean_of(history[-window:])}
