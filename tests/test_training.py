@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 from impaired_loco import observation as obs_mod
 from impaired_loco import policy_bundle
 from impaired_loco import robot_spec as spec
+from impaired_loco.diagnosis import DiagnosisConfig, DiagnosisFilter
 from impaired_loco.faults import FaultMode
 from impaired_loco.train import rewards, scenarios
 from impaired_loco.train.env import (
@@ -415,7 +416,6 @@ def test_evaluation_covers_all_conditions_and_writes_table(tmp_path, monkeypatch
 
 
 def test_diagnosis_filter_holds_steady_through_flicker_and_follows_a_real_change():
-    from impaired_loco.diagnosis import DiagnosisConfig, DiagnosisFilter
 
     filt = DiagnosisFilter(13, num_envs=1, cfg=DiagnosisConfig(tau_s=0.1, hold_s=0.1, confidence=0.6))
     normal, knee = np.eye(13)[0], np.eye(13)[3]
@@ -503,7 +503,8 @@ def test_calibrated_checkpoint_changes_only_the_diagnosis(tmp_path):
 
 def test_distilled_checkpoint_changes_only_the_student(tmp_path):
     """distill-student trains the student on its own rollouts: policy and teacher stay bit for bit, z_hat moves,
-    the report travels into the bundle and a status-head calibration of the old features is dropped."""
+    the report travels into the bundle and a status-head calibration of the old features is dropped; export
+    writes the bundle's own diagnosis filter."""
     cli = [sys.executable, "-m", "impaired_loco.train.cli"]
     run = subprocess.run(cli + ["train", "--smoke", "--no-progress", "--name", "dis", "--log-dir", str(tmp_path)],
                          capture_output=True, text=True, timeout=300)
@@ -519,10 +520,12 @@ def test_distilled_checkpoint_changes_only_the_student(tmp_path):
             continue
         assert torch.equal(value, after[name]), name
     assert any(not torch.equal(before[n], after[n]) for n in before if n.startswith("student.latent_head"))
-    exp = subprocess.run(cli + ["export", str(distilled), str(tmp_path / "bundle")], capture_output=True, text=True,
-                         timeout=120)
+    exp = subprocess.run(cli + ["export", str(distilled), str(tmp_path / "bundle"), "--diagnosis-filter", "0.1", "0.04",
+                                "0.5"], capture_output=True, text=True, timeout=120)
     assert exp.returncode == 0, exp.stderr[-2000:]
-    training = policy_bundle.PolicyBundle.load(tmp_path / "bundle").metadata["training"]
+    metadata = policy_bundle.PolicyBundle.load(tmp_path / "bundle").metadata
+    assert DiagnosisConfig.from_metadata(metadata) == DiagnosisConfig(tau_s=0.1, hold_s=0.04, confidence=0.5)
+    training = metadata["training"]
     report = training["student_distillation"]
     assert report["config"]["iterations"] == 3 and report["env_steps"] == 3 * 24 * 8
     assert set(report["last"]) >= {"student/kd_loss", "student/action_match", "falls_per_1000_env_steps"}

@@ -113,7 +113,8 @@ def _runner_from_checkpoint(path: Path, name: str | None = None) -> tuple[runner
 
 def cmd_export(args: argparse.Namespace) -> int:
     run, _ = _runner_from_checkpoint(args.checkpoint, args.name)
-    print(run.export(args.out, description=args.description))
+    diagnosis = dict(zip(("tau_s", "hold_s", "confidence"), args.diagnosis_filter)) if args.diagnosis_filter else None
+    print(run.export(args.out, description=args.description, diagnosis_filter=diagnosis))
     return 0
 
 
@@ -186,6 +187,8 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument("out", type=Path, help="bundle directory, e.g. policies/go1_fault_aware")
     exp.add_argument("--name", help="bundle name (default: the run name)")
     exp.add_argument("--description", help="what the bundle is, written into its metadata")
+    exp.add_argument("--diagnosis-filter", type=float, nargs=3, metavar=("TAU_S", "HOLD_S", "CONFIDENCE"),
+                     help="the bundle's own diagnosis filter (impaired_loco/diagnosis.py; default: its defaults)")
     exp.set_defaults(func=cmd_export)
     cal = sub.add_parser("calibrate-status", help="refit the estimator's joint-status head on rollouts of the "
                          "deployed actor (actions unchanged); see impaired_loco/train/status_head.py")

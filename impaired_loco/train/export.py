@@ -45,10 +45,12 @@ def export_bundle(
     training: dict,
     description: str,
     commit: str | None = None,
+    diagnosis_filter: dict[str, float] | None = None,
 ) -> Path:
     """Script `actor` and write `actor.pt`, `actor.onnx` and `metadata.json` into `out_dir`; returns the directory.
 
     `commit` is the code the weights were trained with; None means the checkout doing the export.
+    `diagnosis_filter`: this bundle's `impaired_loco.diagnosis.DiagnosisConfig` fields; None keeps the defaults.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -63,6 +65,7 @@ def export_bundle(
         "command_ranges": command_ranges,
         "commit": commit or git_commit(),
         "training": training,
+        **({"diagnosis_filter": diagnosis_filter} if diagnosis_filter else {}),
         **policy_bundle.contract(),
     }
     (out_dir / policy_bundle.METADATA_FILE).write_text(json.dumps(metadata, indent=2) + "\n")

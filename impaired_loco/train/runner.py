@@ -127,7 +127,8 @@ class Runner:
         if self.env.fault_sampler and ckpt.get("fault_sampler"):  # older checkpoints start it afresh
             self.env.fault_sampler.load_state_dict(ckpt["fault_sampler"])
 
-    def export(self, out_dir: Path, description: str | None = None) -> Path:
+    def export(self, out_dir: Path, description: str | None = None,
+               diagnosis_filter: dict[str, float] | None = None) -> Path:
         """Write the bundle; its commit is the code of the latest training segment, not whatever is checked out now."""
         return export.export_bundle(
             self.ac.deployed(), out_dir, name=self.cfg.name,
@@ -138,6 +139,7 @@ class Runner:
                       "student_distillation": self.student_distillation, "warm_start": self.warm_start},
             description=description or f"Go1 velocity policy, variant '{self.cfg.variant}'",
             commit=self.code_commits[-1]["commit"] if self.code_commits else "unknown",
+            diagnosis_filter=diagnosis_filter,
         )
 
     # ------------------------------------------------------------------ loop
