@@ -526,7 +526,7 @@ def test_distilled_checkpoint_changes_only_the_student(tmp_path):
     metadata = policy_bundle.PolicyBundle.load(tmp_path / "bundle").metadata
     assert DiagnosisConfig.from_metadata(metadata) == DiagnosisConfig(tau_s=0.1, hold_s=0.04, confidence=0.5)
     training = metadata["training"]
-    report = training["student_distillation"]
+    (report,) = training["student_distillation"]
     assert report["config"]["iterations"] == 3 and report["env_steps"] == 3 * 24 * 8
     assert set(report["last"]) >= {"student/kd_loss", "student/action_match", "falls_per_1000_env_steps"}
     assert training["status_head_calibration"] is None

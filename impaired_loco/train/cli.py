@@ -106,7 +106,7 @@ def _runner_from_checkpoint(path: Path, name: str | None = None) -> tuple[runner
     run.curriculum.load_state_dict(ckpt["curriculum"])
     run.code_commits = list(ckpt.get("code_commits", []))
     run.status_head_calibration = ckpt.get("status_head_calibration")
-    run.student_distillation = ckpt.get("student_distillation")
+    run.student_distillation = list(ckpt.get("student_distillation") or [])
     run.warm_start = ckpt.get("warm_start")
     return run, ckpt
 
@@ -149,9 +149,11 @@ def cmd_distill_student(args: argparse.Namespace) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     report = {"commit": export.git_commit(), **report}
-    # The student's new weights invalidate a status head calibrated on the old features.
-    run.student_distillation, run.status_head_calibration = report, None
-    ckpt.update(model=run.ac.state_dict(), student_distillation=report, status_head_calibration=None)
+    # A distillation of a distilled checkpoint adds a segment. The student's new weights invalidate a status head
+    # calibrated on the old features.
+    run.student_distillation.append(report)
+    run.status_head_calibration = None
+    ckpt.update(model=run.ac.state_dict(), student_distillation=run.student_distillation, status_head_calibration=None)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     torch.save(ckpt, args.out)
     first, last = report["first"], report["last"]

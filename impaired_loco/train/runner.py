@@ -69,8 +69,8 @@ class Runner:
         self.warm_start: dict | None = None
         # The report of the last status-head calibration (status_head.py), None until one ran.
         self.status_head_calibration: dict | None = None
-        # The report of the last distillation of the student on its own rollouts (distill.py), None until one ran.
-        self.student_distillation: dict | None = None
+        # The reports of the distillations of the student on its own rollouts since the last PPO update (distill.py).
+        self.student_distillation: list[dict] = []
         self._episode_return = np.zeros(self.env.num_envs)
         self._episode_len = np.zeros(self.env.num_envs)
         self._finished_returns: list[float] = []
@@ -119,7 +119,7 @@ class Runner:
         self.curriculum.load_state_dict(ckpt["curriculum"])
         self.code_commits = list(ckpt.get("code_commits", []))
         self.status_head_calibration = ckpt.get("status_head_calibration")
-        self.student_distillation = ckpt.get("student_distillation")
+        self.student_distillation = list(ckpt.get("student_distillation") or [])
         self.warm_start = ckpt.get("warm_start")
         self.env.set_level(self.curriculum.level)
         torch.set_rng_state(ckpt["torch_rng"])
@@ -192,7 +192,7 @@ class Runner:
         end = self.iteration + iterations
         self.code_commits.append({"iteration": self.iteration, "commit": export.git_commit()})
         self.status_head_calibration = None  # joint training moves the head again
-        self.student_distillation = None  # and the student
+        self.student_distillation = []  # and the student
         bar = tqdm(total=iterations, disable=not progress, desc=self.cfg.name, unit="it")
         try:
             stats = self._train_loop(end, writer, bar)
