@@ -108,6 +108,9 @@ class EnvConfig:
     adaptive_faults: float = 0.5  # share of fault episodes drawn by difficulty (scenarios.FaultSampler); 0: uniform
 
 
+DIVERGED_SPEED: float = 10.0  # m/s of trunk velocity: no Go1 moves this fast, a diverging simulation does
+
+
 def nominal_env_config(**overrides: object) -> EnvConfig:
     """The model as built, no randomization beyond friction and restitution: what evaluations start from."""
     values = dict(
@@ -540,7 +543,9 @@ class Go1MaskingEnv:
         reward, parts = rewards.compute(inputs, normal=b.mask == 0, dt=self.dt)
 
         fell = (qpos[:, 2] < spec.FALL_HEIGHT) | (gravity[:, 2] > -np.cos(spec.FALL_TILT))
-        unstable = ~np.isfinite(b.state).all(axis=1)
+        # A diverging simulation reaches absurd speeds a step or two before its state turns non-finite; the
+        # evaluation counted one such step as 21 m/s of tracking error instead of a fall.
+        unstable = ~np.isfinite(b.state).all(axis=1) | (np.abs(inputs.base_lin_vel) > DIVERGED_SPEED).any(axis=1)
         fell |= unstable
         reward = np.where(fell, rewards.TERMINATION_PENALTY, reward)
         time_out = b.episode_step >= self.max_episode_length
