@@ -470,21 +470,28 @@ def test_status_head_fit_learns_a_separable_problem_and_reports_held_out_accurac
     assert len(report["held_out_accuracy_after"]) == NUM_STATUS_CLASSES
 
 
+def train_cli(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
+    """`python -m impaired_loco.train.cli ARGS`, required to succeed."""
+    done = subprocess.run([sys.executable, "-m", "impaired_loco.train.cli", *args], capture_output=True, text=True,
+                          timeout=timeout)
+    assert done.returncode == 0, done.stderr[-2000:]
+    return done
+
+
+def smoke_checkpoint(log_dir, name: str):
+    """The latest.pt of a `train --smoke` run."""
+    train_cli("train", "--smoke", "--no-progress", "--name", name, "--log-dir", str(log_dir))
+    return log_dir / name / "latest.pt"
+
+
 def test_calibrated_checkpoint_changes_only_the_diagnosis(tmp_path):
     """calibrate-status refits the status head only: the exported policy acts and estimates z_hat exactly as
     before, the metadata carries the report and the configuration the run trained with."""
-    cli = [sys.executable, "-m", "impaired_loco.train.cli"]
-    run = subprocess.run(cli + ["train", "--smoke", "--no-progress", "--name", "cal", "--log-dir", str(tmp_path)],
-                         capture_output=True, text=True, timeout=300)
-    assert run.returncode == 0, run.stderr[-2000:]
-    ckpt, calibrated = tmp_path / "cal" / "latest.pt", tmp_path / "calibrated.pt"
-    cal = subprocess.run(cli + ["calibrate-status", str(ckpt), str(calibrated), "--num-envs", "8", "--steps", "60",
-                                "--no-progress"], capture_output=True, text=True, timeout=300)
-    assert cal.returncode == 0, cal.stderr[-2000:]
+    ckpt, calibrated = smoke_checkpoint(tmp_path, "cal"), tmp_path / "calibrated.pt"
+    cal = train_cli("calibrate-status", str(ckpt), str(calibrated), "--num-envs", "8", "--steps", "60", "--no-progress")
     assert "held-out status accuracy" in cal.stdout
     for src, out in ((ckpt, tmp_path / "before"), (calibrated, tmp_path / "after")):
-        exp = subprocess.run(cli + ["export", str(src), str(out)], capture_output=True, text=True, timeout=120)
-        assert exp.returncode == 0, exp.stderr[-2000:]
+        train_cli("export", str(src), str(out), timeout=120)
     before = policy_bundle.PolicyBundle.load(tmp_path / "before")
     after = policy_bundle.PolicyBundle.load(tmp_path / "after")
     rng = np.random.default_rng(0)
@@ -505,14 +512,8 @@ def test_distilled_checkpoint_changes_only_the_student(tmp_path):
     """distill-student trains the student on its own rollouts: policy and teacher stay bit for bit, z_hat moves,
     the report travels into the bundle and a status-head calibration of the old features is dropped; export
     writes the bundle's own diagnosis filter."""
-    cli = [sys.executable, "-m", "impaired_loco.train.cli"]
-    run = subprocess.run(cli + ["train", "--smoke", "--no-progress", "--name", "dis", "--log-dir", str(tmp_path)],
-                         capture_output=True, text=True, timeout=300)
-    assert run.returncode == 0, run.stderr[-2000:]
-    ckpt, distilled = tmp_path / "dis" / "latest.pt", tmp_path / "distilled.pt"
-    dis = subprocess.run(cli + ["distill-student", str(ckpt), str(distilled), "--iterations", "3", "--num-envs", "8",
-                                "--no-progress"], capture_output=True, text=True, timeout=300)
-    assert dis.returncode == 0, dis.stderr[-2000:]
+    ckpt, distilled = smoke_checkpoint(tmp_path, "dis"), tmp_path / "distilled.pt"
+    dis = train_cli("distill-student", str(ckpt), str(distilled), "--iterations", "3", "--num-envs", "8", "--no-progress")
     assert "action match" in dis.stdout
     before, after = (torch.load(p, map_location="cpu", weights_only=False)["model"] for p in (ckpt, distilled))
     for name, value in before.items():
@@ -520,9 +521,7 @@ def test_distilled_checkpoint_changes_only_the_student(tmp_path):
             continue
         assert torch.equal(value, after[name]), name
     assert any(not torch.equal(before[n], after[n]) for n in before if n.startswith("student.latent_head"))
-    exp = subprocess.run(cli + ["export", str(distilled), str(tmp_path / "bundle"), "--diagnosis-filter", "0.1", "0.04",
-                                "0.5"], capture_output=True, text=True, timeout=120)
-    assert exp.returncode == 0, exp.stderr[-2000:]
+    train_cli("export", str(distilled), str(tmp_path / "bundle"), "--diagnosis-filter", "0.1", "0.04", "0.5", timeout=120)
     metadata = policy_bundle.PolicyBundle.load(tmp_path / "bundle").metadata
     assert DiagnosisConfig.from_metadata(metadata) == DiagnosisConfig(tau_s=0.1, hold_s=0.04, confidence=0.5)
     training = metadata["training"]
