@@ -290,6 +290,23 @@ def test_pinned_faults_act_on_the_actuators(small_env):
     env.fixed_command = None
 
 
+def test_commands_keep_a_share_near_1_m_s_a_slow_share_and_standing_still(small_env):
+    cfg = small_env.cfg
+    cmd = small_env._sample_commands(np.arange(20000))
+    lateral, yaw = (0.2 * cfg.command_ranges[k][1] for k in (1, 2))
+    straight = (np.abs(cmd[:, 1]) <= lateral) & (np.abs(cmd[:, 2]) <= yaw)
+
+    def share(span: tuple[float, float]) -> float:
+        return float(np.mean(straight & (cmd[:, 0] >= span[0]) & (cmd[:, 0] <= span[1])))
+
+    moving = 1.0 - cfg.zero_command_prob
+    assert share(cfg.forward_focus_range) == pytest.approx(cfg.forward_focus_prob * moving, abs=0.02)
+    assert share(cfg.slow_focus_range) == pytest.approx(cfg.slow_focus_prob * moving, abs=0.02)
+    assert np.mean(np.all(cmd == 0.0, axis=1)) == pytest.approx(cfg.zero_command_prob, abs=0.01)
+    for axis, (lo, hi) in enumerate(cfg.command_ranges):
+        assert cmd[:, axis].min() >= lo and cmd[:, axis].max() <= hi
+
+
 def test_log_uniform_draws_put_the_median_at_the_geometric_mean():
     draws = log_uniform(np.random.default_rng(0), 0.05, 2.0, 20000)
     assert draws.min() >= 0.05 and draws.max() <= 2.0

@@ -56,14 +56,19 @@ class EnvConfig:
     episode_length_s: float = 20.0
     nthread: int = 2
     seed: int = 0
-    # Commands: half the envs anywhere in the ranges, half near the evaluation's 1 m/s forward.
+    # Commands: a share near the evaluation's 1 m/s forward, a share slow forward, the rest anywhere in the ranges.
+    # Why the slow share: with uniform draws about 1 command in 12 was slow forward, and under hip faults the
+    # policy nearly stopped at 0.4 m/s (0.07 m/s under RR_hip zero torque, go1_fault_aware_t5 iteration 700).
     command_ranges: tuple[tuple[float, float], ...] = ((-1.0, 1.5), (-0.3, 0.3), (-0.5, 0.5))
     forward_focus_range: tuple[float, float] = (0.7, 1.3)  # m/s, U()
+    forward_focus_prob: float = 0.45
+    slow_focus_range: tuple[float, float] = (0.2, 0.6)  # m/s, U()
+    slow_focus_prob: float = 0.2
     command_resample_s: float = 10.0
     reset_velocity: float = 0.3  # m/s, U(-v, v) trunk velocity at reset
     zero_command_prob: float = 0.1  # standing still, also under a fault
     # Domain randomization.
-    friction_range: tuple[float, float] = (0.3, 1.25)  # U(), foot friction
+    friction_range: tuple[float, float] = (0.2, 1.25)  # U(), foot friction; the robustness grid goes down to 0.2
     restitution_range: tuple[float, float] = (0.0, 0.4)  # U(), mapped to contact damping ratio
     added_mass_range: tuple[float, float] = (-1.0, 3.0)  # kg of payload on the trunk, U()
     com_offset: float = 0.04  # m, U(-c, c) per axis: where the payload sits relative to the trunk's CoM
@@ -420,9 +425,12 @@ class Go1MaskingEnv:
             fixed = np.asarray(self.fixed_command, dtype=np.float64)
             return fixed[env_ids].copy() if fixed.ndim == 2 else np.tile(fixed, (n, 1))
         cmd = np.stack([rng.uniform(lo, hi, n) for lo, hi in cfg.command_ranges], axis=1)
-        focus = rng.random(n) < 0.5
-        cmd[focus, 0] = rng.uniform(*cfg.forward_focus_range, int(focus.sum()))
-        cmd[focus, 1:] *= 0.2
+        share = rng.random(n)
+        for focus, span in ((share < cfg.forward_focus_prob, cfg.forward_focus_range),
+                            ((share >= cfg.forward_focus_prob)
+                             & (share < cfg.forward_focus_prob + cfg.slow_focus_prob), cfg.slow_focus_range)):
+            cmd[focus, 0] = rng.uniform(*span, int(focus.sum()))
+            cmd[focus, 1:] *= 0.2
         cmd[rng.random(n) < cfg.zero_command_prob] = 0.0
         return cmd
 
