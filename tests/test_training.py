@@ -92,12 +92,23 @@ def test_fault_terms_count_only_while_a_joint_is_impaired_and_punish_overshoot()
     _, parts = rewards.compute(r, normal=np.array([True, True, False, False]), dt=0.02)
     for name in rewards.FAULT_TERMS:
         assert parts[name][0] == parts[name][1] == 0.0
-        assert parts[name][2] > 0.0
+        assert parts[name][3] != 0.0
     broad = parts["tracking_lin_vel"]
     sharp = parts["fault_tracking_lin_vel"]
     # 0.2 m/s too fast: the broad term keeps 85 %, the fault term under half.
     assert broad[1] / broad[0] == pytest.approx(np.exp(-0.04 / rewards.TRACKING_SIGMA))
     assert sharp[3] / sharp[2] == pytest.approx(np.exp(-0.04 / rewards.FAULT_TRACKING_SIGMA)) and sharp[3] / sharp[2] < 0.5
+    over = parts["fault_overshoot"]
+    assert over[2] == 0.0 and over[3] == pytest.approx(rewards.WEIGHTS["fault_overshoot"] * 0.2 * 0.02)
+
+
+def test_the_overshoot_term_charges_only_speed_beyond_the_command_along_it():
+    command = np.array([[1.0, 0, 0], [1.0, 0, 0], [0.0, 0.3, 0], [0.0, 0, 0.5], [-0.3, 0, 0]])
+    velocity = np.array([[0.6, 0, 0], [1.3, 0.5, 0], [0.2, 0.5, 0], [0.4, 0, 0], [-0.5, 0, 0]])
+    r = reward_inputs(5, command=command, base_lin_vel=velocity)
+    # Slower than commanded: free; sideways drift: not overshoot; standing (turning on the spot) is left to the
+    # tracking terms; backward counts along the backward command.
+    np.testing.assert_allclose(rewards.fault_overshoot(r), [0.0, 0.3, 0.2, 0.0, 0.2], atol=1e-12)
 
 
 def test_air_time_pays_up_to_its_cap_and_no_more():

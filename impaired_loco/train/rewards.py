@@ -36,9 +36,10 @@ WEIGHTS: dict[str, float] = {
     "stance_phase_tracking": 1.0,
     "foot_swing_tracking": -30.0,
     "fault_tracking_lin_vel": 1.5,
+    "fault_overshoot": -4.0,
 }
 GAIT_TERMS: frozenset[str] = frozenset({"swing_phase_tracking", "stance_phase_tracking", "foot_swing_tracking"})
-FAULT_TERMS: frozenset[str] = frozenset({"fault_tracking_lin_vel"})
+FAULT_TERMS: frozenset[str] = frozenset({"fault_tracking_lin_vel", "fault_overshoot"})
 TERMINATION_PENALTY: float = -1.0
 
 
@@ -75,6 +76,16 @@ def fault_tracking_lin_vel(r: RewardInputs) -> np.ndarray:
     reward of a fault episode on the scale of a normal one."""
     err = np.sum((r.command[:, :2] - r.base_lin_vel[:, :2]) ** 2, axis=1)
     return np.exp(-err / FAULT_TRACKING_SIGMA)
+
+
+def fault_overshoot(r: RewardInputs) -> np.ndarray:
+    """Speed beyond the command along its direction (m/s; 0 when standing still, which the tracking terms
+    cover). The sharp term's pull vanishes near the command: under FR_thigh locked the teacher held 1.06-1.12 m/s
+    on the 1.0 m/s command and the deployed actor 1.17-1.22 (go1_fault_aware_t6, iterations 900-1000), so
+    overshoot alone is charged linearly; undershoot is not, so a slow command under a fault stays worth walking."""
+    speed = np.linalg.norm(r.command[:, :2], axis=1)
+    along = np.sum(r.command[:, :2] * r.base_lin_vel[:, :2], axis=1) / np.maximum(speed, 1e-6)
+    return np.where(speed > 0.1, np.maximum(along - speed, 0.0), 0.0)
 
 
 def tracking_ang_vel(r: RewardInputs) -> np.ndarray:
