@@ -186,13 +186,15 @@ class Runner:
         self._episode_len[done] = 0
 
     def train(self, iterations: int, progress: bool = True) -> dict[str, float]:
-        writer = SummaryWriter(str(self.run_dir))
         self.run_dir.mkdir(parents=True, exist_ok=True)
         (self.run_dir / "config.json").write_text(json.dumps(config_dict(self.cfg), indent=2))
         end = self.iteration + iterations
         self.code_commits.append({"iteration": self.iteration, "commit": export.git_commit()})
         self.status_head_calibration = None  # joint training moves the head again
         self.student_distillation = []  # and the student
+        # The writer comes last before the try: its event file tells a supervisor (and the SIGTERM test) that an
+        # interrupt from now on saves; created first, it left the git calls above as a window that did not.
+        writer = SummaryWriter(str(self.run_dir))
         bar = tqdm(total=iterations, disable=not progress, desc=self.cfg.name, unit="it")
         try:
             stats = self._train_loop(end, writer, bar)
