@@ -426,9 +426,9 @@ class Go1MaskingEnv:
             return fixed[env_ids].copy() if fixed.ndim == 2 else np.tile(fixed, (n, 1))
         cmd = np.stack([rng.uniform(lo, hi, n) for lo, hi in cfg.command_ranges], axis=1)
         share = rng.random(n)
-        for focus, span in ((share < cfg.forward_focus_prob, cfg.forward_focus_range),
-                            ((share >= cfg.forward_focus_prob)
-                             & (share < cfg.forward_focus_prob + cfg.slow_focus_prob), cfg.slow_focus_range)):
+        fast = share < cfg.forward_focus_prob
+        slow = ~fast & (share < cfg.forward_focus_prob + cfg.slow_focus_prob)
+        for focus, span in ((fast, cfg.forward_focus_range), (slow, cfg.slow_focus_range)):
             cmd[focus, 0] = rng.uniform(*span, int(focus.sum()))
             cmd[focus, 1:] *= 0.2
         cmd[rng.random(n) < cfg.zero_command_prob] = 0.0

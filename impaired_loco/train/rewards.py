@@ -21,6 +21,7 @@ SWING_HEIGHT: float = 0.08  # m of foot clearance commanded at mid-swing
 FOOT_RADIUS: float = 0.023  # m: foot site height when standing on the floor
 AIR_TIME_TARGET: float = 0.2  # s, the swing duration of the 2.5 Hz trot clock
 AIR_TIME_MAX: float = 0.3  # s: a longer swing earns no more than this one
+MOVING_SPEED: float = 0.1  # m/s: a planar command slower than this is standing still
 
 WEIGHTS: dict[str, float] = {
     "tracking_lin_vel": 1.5,
@@ -78,14 +79,18 @@ def fault_tracking_lin_vel(r: RewardInputs) -> np.ndarray:
     return np.exp(-err / FAULT_TRACKING_SIGMA)
 
 
+def _command_speed(r: RewardInputs) -> np.ndarray:
+    return np.linalg.norm(r.command[:, :2], axis=1)
+
+
 def fault_overshoot(r: RewardInputs) -> np.ndarray:
     """Speed beyond the command along its direction (m/s; 0 when standing still, which the tracking terms
     cover). The sharp term's pull vanishes near the command: under FR_thigh locked the teacher held 1.06-1.12 m/s
     on the 1.0 m/s command and the deployed actor 1.17-1.22 (go1_fault_aware_t6, iterations 900-1000), so
     overshoot alone is charged linearly; undershoot is not, so a slow command under a fault stays worth walking."""
-    speed = np.linalg.norm(r.command[:, :2], axis=1)
+    speed = _command_speed(r)
     along = np.sum(r.command[:, :2] * r.base_lin_vel[:, :2], axis=1) / np.maximum(speed, 1e-6)
-    return np.where(speed > 0.1, np.maximum(along - speed, 0.0), 0.0)
+    return np.where(speed > MOVING_SPEED, np.maximum(along - speed, 0.0), 0.0)
 
 
 def tracking_ang_vel(r: RewardInputs) -> np.ndarray:
@@ -116,7 +121,7 @@ def feet_air_time(r: RewardInputs) -> np.ndarray:
     """Swings about as long as the clock's, no gain beyond AIR_TIME_MAX: under a fault the gait terms are off,
     and an unbounded air-time reward paid for ever longer strides (fine-tunes ran 1.2-1.35 m/s on the 1.0 m/s
     command under calf faults, with the teacher's true latent too)."""
-    moving = np.linalg.norm(r.command[:, :2], axis=1) > 0.1
+    moving = _command_speed(r) > MOVING_SPEED
     air = np.minimum(r.air_time, AIR_TIME_MAX) - AIR_TIME_TARGET
     return np.sum(air * r.first_contact, axis=1) * moving
 
