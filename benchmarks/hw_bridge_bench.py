@@ -44,6 +44,7 @@ from pathlib import Path
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
+from impaired_loco_controller.processes import localhost_discovery
 from impaired_loco_interfaces.msg import JointCommand, LowState
 from impaired_loco_ros.qos import RELIABLE_QOS, SENSOR_QOS
 from rclpy.executors import SingleThreadedExecutor
@@ -179,7 +180,8 @@ class Harness:
 def run_config(name: str, params: list[str], seconds: float) -> dict[str, object]:
     """One configuration; `name` also picks the command rate (PUBLISH_HZ)."""
     robot_port, local_port, domain = free_port(), free_port(), random.randint(1, 200)
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
+    env.update(localhost_discovery(env))
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     others = OTHERS_CPU.get(name)
     everywhere = os.sched_getaffinity(0)

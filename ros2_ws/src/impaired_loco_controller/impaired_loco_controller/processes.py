@@ -101,12 +101,26 @@ def realtime_available() -> bool:
         return False
 
 
+# Fast DDS profile of this host-only discovery over UDP alone (the file says why: no shared-memory transport).
+LOCALHOST_UDP_PROFILE = ("impaired_loco_ros", "fastdds_localhost_udp.xml")
+
+
+def localhost_discovery(env: Mapping[str, str]) -> dict[str, str]:
+    """The variables that keep a node's discovery on this host. With Fast DDS (the Jazzy default) that is the
+    project's UDP-only profile: rmw_fastrtps's LOCALHOST mode always adds the shared-memory transport, whose
+    discovery of a newcomer stalls the node's sends for about 0.33 s. Other middlewares get LOCALHOST."""
+    if env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") not in ("rmw_fastrtps_cpp", "rmw_fastrtps_dynamic_cpp"):
+        return {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    return {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SYSTEM_DEFAULT",
+            "FASTRTPS_DEFAULT_PROFILES_FILE": str(config_path(*LOCALHOST_UDP_PROFILE))}
+
+
 def isolated_env(domain_id: int | None = None, base: Mapping[str, str] | None = None) -> dict[str, str]:
     """The environment for a private ROS graph: a random ROS_DOMAIN_ID and discovery on this host only."""
     env = dict(os.environ if base is None else base)
     # Domain ids 1..100: 0 is everybody's default, and above 101 the DDS port numbers overflow on Linux.
     env["ROS_DOMAIN_ID"] = str(random.randint(1, 100) if domain_id is None else domain_id)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env.update(localhost_discovery(env))
     env["ROS_PYTHON_CHECK_FIELDS"] = "1"  # a wrong-length array is refused at publish (rclpy skips the check by default)
     return env
 

@@ -6,6 +6,7 @@ import os
 import signal
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -110,8 +111,12 @@ def test_missing_executable_and_package_say_what_to_build():
 def test_params_and_env():
     assert format_param(False) == "false" and format_param(0.5) == "0.5" and format_param("a b") == "a b"
     env = isolated_env(42, base={"PATH": "/bin"})
-    assert env == {"PATH": "/bin", "ROS_DOMAIN_ID": "42", "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+    profile = Path(env.pop("FASTRTPS_DEFAULT_PROFILES_FILE"))
+    assert env == {"PATH": "/bin", "ROS_DOMAIN_ID": "42", "ROS_AUTOMATIC_DISCOVERY_RANGE": "SYSTEM_DEFAULT",
                    "ROS_PYTHON_CHECK_FIELDS": "1"}
+    assert profile.is_file() and "<useBuiltinTransports>false</useBuiltinTransports>" in profile.read_text()
+    cyclone = isolated_env(42, base={"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"})
+    assert cyclone["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST" and "FASTRTPS_DEFAULT_PROFILES_FILE" not in cyclone
     assert 1 <= int(isolated_env(base={})["ROS_DOMAIN_ID"]) <= 100
 
 

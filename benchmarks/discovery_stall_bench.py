@@ -1,0 +1,164 @@
+"""A node joining the graph: how long the sends of the nodes already on it stop.
+
+Not a test. A 250 Hz best-effort publisher (the shape of /low_state) and a subscriber run on a private domain;
+then `--joins` short-lived nodes join, two at a time, as an operator's teleop, RViz or a stress flood would:
+each creates a reliable publisher, waits for the subscriber, publishes 50 messages and leaves. The publisher
+times each publish() call; a call over 50 ms is a stall (the policy node holds after 50 ms without state and
+damps after 250 ms).
+
+Two ways of keeping discovery on this host, for the publisher and the subscriber (the joining nodes always run
+as a user's node would, ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST):
+  localhost      ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST: rmw_fastrtps adds the shared-memory transport
+  project        processes.localhost_discovery: the project's Fast DDS profile, the same discovery over UDP
+                 alone (what the launcher, the demo and the tests give the stack's nodes)
+
+    python benchmarks/discovery_stall_bench.py [--joins 40] [--configs localhost,project]
+Writes benchmarks/discovery_stall.json and prints the table. Run inside scripts/env.sh (make setup first).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import random
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from impaired_loco_controller.processes import interrupt_on_signals, localhost_discovery
+
+OUT = Path(__file__).resolve().parent / "discovery_stall.json"
+RATE_HZ = 250.0  # the sim bridge's /low_state
+STALL_S = 0.05  # the policy node's state_timeout: a longer gap makes it hold
+JOIN_EVERY_S = 0.6  # two joining nodes overlap (each lives about a second)
+SETTLE_S = 3.0  # for the publisher and the subscriber to discover each other before the first join
+CONFIGS = ("localhost", "project")
+
+
+def publisher(seconds: float) -> None:
+    import rclpy
+    from impaired_loco_ros.qos import SENSOR_QOS
+    from sensor_msgs.msg import JointState
+
+    rclpy.init()
+    node = rclpy.create_node("discovery_stall_publisher")
+    pub = node.create_publisher(JointState, "/state", SENSOR_QOS)
+    msg = JointState(position=[0.0] * 12)
+    durations = []
+    next_t = time.monotonic()
+    end = next_t + seconds
+    while (now := time.monotonic()) < end:
+        pub.publish(msg)
+        durations.append(time.monotonic() - now)
+        next_t += 1.0 / RATE_HZ
+        time.sleep(max(0.0, next_t - time.monotonic()))
+    print(json.dumps(durations), flush=True)
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def subscriber(seconds: float) -> None:
+    import rclpy
+    from geometry_msgs.msg import Twist
+    from impaired_loco_ros.qos import RELIABLE_QOS, SENSOR_QOS
+    from sensor_msgs.msg import JointState
+
+    rclpy.init()
+    node = rclpy.create_node("discovery_stall_subscriber")
+    node.create_subscription(JointState, "/state", lambda _: None, SENSOR_QOS)
+    node.create_subscription(Twist, "/cmd", lambda _: None, RELIABLE_QOS)
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.1)
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def joiner() -> None:
+    import rclpy
+    from geometry_msgs.msg import Twist
+    from impaired_loco_ros.qos import RELIABLE_QOS
+
+    rclpy.init()
+    node = rclpy.create_node(f"discovery_stall_joiner_{os.getpid()}")
+    pub = node.create_publisher(Twist, "/cmd", RELIABLE_QOS)
+    deadline = time.monotonic() + 10.0
+    while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    for _ in range(50):
+        pub.publish(Twist())
+        time.sleep(0.01)
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def run_config(name: str, joins: int) -> dict:
+    domain = random.randint(1, 100)
+    base = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1")
+    user = {k: v for k, v in base.items() if k != "FASTRTPS_DEFAULT_PROFILES_FILE"}
+    user["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    stack = dict(base, **localhost_discovery(base)) if name == "project" else user
+    seconds = SETTLE_S + joins * JOIN_EVERY_S + 5.0
+    me = [sys.executable, __file__, "--role"]
+    sub = subprocess.Popen([*me, "subscriber", "--seconds", str(seconds + 5.0)], env=stack)
+    pub = subprocess.Popen([*me, "publisher", "--seconds", str(seconds)], env=stack, stdout=subprocess.PIPE, text=True)
+    time.sleep(SETTLE_S)
+    joiners = []
+    for k in range(joins):
+        joiners.append(subprocess.Popen([*me, "joiner"], env=user))
+        print(f"  {name}: join {k + 1} / {joins}", end="\r", flush=True)
+        time.sleep(JOIN_EVERY_S)
+    for proc in joiners:
+        proc.wait(timeout=30)
+    out, _ = pub.communicate(timeout=seconds + 30)
+    sub.wait(timeout=30)
+    print()
+    durations = np.array(json.loads(out.strip().splitlines()[-1]))
+    stalls = durations[durations > STALL_S]
+    return {
+        "config": name, "joins": joins, "publishes": int(durations.size),
+        "stalls_over_50ms": int(stalls.size), "stalls_over_250ms": int(np.sum(stalls > 0.25)),
+        "stall_s": [round(float(s), 3) for s in stalls],
+        "publish_p99_ms": round(float(np.percentile(durations, 99)) * 1e3, 3),
+        "publish_max_ms": round(float(durations.max()) * 1e3, 1),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--joins", type=int, default=40, help="nodes that join the graph, per configuration")
+    parser.add_argument("--configs", default=",".join(CONFIGS), help=f"comma list of {', '.join(CONFIGS)}")
+    parser.add_argument("--out", type=Path, default=OUT)
+    parser.add_argument("--role", choices=("publisher", "subscriber", "joiner"), help=argparse.SUPPRESS)
+    parser.add_argument("--seconds", type=float, default=0.0, help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.role is not None:
+        {"publisher": lambda: publisher(args.seconds), "subscriber": lambda: subscriber(args.seconds),
+         "joiner": joiner}[args.role]()
+        return 0
+    configs = args.configs.split(",")
+    if unknown := [c for c in configs if c not in CONFIGS]:
+        parser.error(f"unknown configuration(s) {', '.join(unknown)}; valid: {', '.join(CONFIGS)}")
+    interrupt_on_signals()
+    results = [run_config(name, args.joins) for name in configs]
+    report = {
+        "machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
+                    "load_average_1min": round(os.getloadavg()[0], 2)},
+        "rate_hz": RATE_HZ, "stall_threshold_s": STALL_S, "results": results,
+    }
+    args.out.write_text(json.dumps(report, indent=2) + "\n")
+    for r in results:
+        print(f"{r['config']:>10}: {r['joins']} joins, {r['stalls_over_50ms']} stalls > 50 ms "
+              f"({r['stalls_over_250ms']} > 250 ms), longest {r['publish_max_ms']} ms, "
+              f"publish p99 {r['publish_p99_ms']} ms")
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
