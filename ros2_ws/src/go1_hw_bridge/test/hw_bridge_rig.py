@@ -22,7 +22,7 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from fake_go1 import FakeGo1
-from impaired_loco_controller.processes import REALTIME_PRIORITY, realtime_available
+from impaired_loco_controller.processes import REALTIME_PRIORITY, localhost_discovery, realtime_available
 from impaired_loco_ros.qos import RELIABLE_QOS
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -42,8 +42,8 @@ RT = REALTIME_PRIORITY if realtime_available() else 0
 
 
 def ros_env(domain: int) -> dict[str, str]:
-    env = dict(os.environ)
-    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1")
+    env.update(localhost_discovery(env))
     return env
 
 
@@ -209,24 +209,27 @@ def stand_up(probe: Probe, timeout: float = 10.0, attempts: int = 1) -> None:
 LOADED_MACHINE_STATE_TIMEOUT = "supervisor.state_timeout:=0.25"
 
 
-def retry_after_rig_stall(probe: Probe, attempt: Callable[[], dict[str, str] | None], attempts: int = 3) -> None:
+def retry_after_rig_stall(probe: Probe, attempt: Callable[[], dict[str, str] | None], attempts: int = 3,
+                          counters: tuple[str, ...] = ("state_timeouts",)) -> None:
     """Run `attempt` until it returns None (it got what the test is about).
 
     The bridge runs at normal scheduling in most of these tests (the default configuration): on a loaded machine
     its loop can stall past its own state watchdog, and it damps, by design. That is the loaded machine, not the
     subject of a test (the fake Go1 answers from a process of its own at SCHED_FIFO), so an attempt
     that returns the bridge's status values (it found the bridge damping too early) is made again, as an operator
-    would stand up and enable again, but only when the bridge's `state_timeouts` grew meanwhile; damping for any
-    other reason fails with the bridge's values.
+    would stand up and enable again, but only when one of the bridge's `counters` grew meanwhile; damping for any
+    other reason fails with the bridge's values. A test whose publisher is a process of its own at normal
+    scheduling adds `command_timeouts`: that process stalls on a loaded machine too.
     """
     for k in range(1, attempts + 1):
-        timeouts = int(probe.bridge_status()[2].get("state_timeouts", 0))
+        before = probe.bridge_status()[2]
         values = attempt()
         if values is None:
             return
-        assert int(values.get("state_timeouts", 0)) > timeouts, f"damped, not for a rig stall: {values}"
+        grew = [c for c in counters if int(values.get(c, 0)) > int(before.get(c, 0))]
+        assert grew, f"damped, not for a rig stall: {values}"
         assert k < attempts, f"the rig stalled in each of {attempts} attempts: {values}"
-        print(f"rig stall: attempt {k} damped on a state timeout ({values.get('last_event')}); again")
+        print(f"rig stall: attempt {k} damped on {', '.join(grew)} ({values.get('last_event')}); again")
 
 
 def start_bridge(robot_port: int, local_port: int, domain: int, *params: str) -> subprocess.Popen:

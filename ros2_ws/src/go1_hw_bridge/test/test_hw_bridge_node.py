@@ -240,10 +240,15 @@ def test_a_second_publisher_is_never_followed_and_stale_stamps_are_refused(rig):
     refused = probe.call("/hw_bridge/enable_commands")
     assert not refused.success and "several publishers" in refused.message
     stop(first)  # the operator stops the old one: the new one is the only source and can be chosen
-    while not probe.call("/hw_bridge/enable_commands").success:
-        assert time.monotonic() < deadline
-    values = probe.bridge_status()[2]
-    assert values["mode"] == "command" and values["command_source"] != "none"
+
+    def choose_the_remaining_one() -> dict[str, str] | None:
+        deadline = time.monotonic() + 30.0
+        while not probe.call("/hw_bridge/enable_commands").success:
+            assert time.monotonic() < deadline
+        values = probe.bridge_status()[2]
+        return None if values["mode"] == "command" and values["command_source"] != "none" else values
+
+    retry_after_rig_stall(probe, choose_the_remaining_one, counters=("state_timeouts", "command_timeouts"))
     stop(second)
 
 
