@@ -6,8 +6,8 @@
   the transports to this profile.
 
   Why: with the shared-memory transport, a participant that discovers a new one blocks every send of its own for
-  about 0.33 s now and then (Fast DDS 2.14 opening the newcomer's port; 3 to 7 of 40 joins here). The sim bridge's
-  /low_state stopped that long when a node joined the graph, and the policy node damped the walking robot.
+  about 0.33 s now and then (Fast DDS 2.14; in 4 to 7 of 40 joins here, none without that transport). The sim
+  bridge's /low_state stopped that long when a node joined the graph, and the policy node damped the walking robot.
   benchmarks/discovery_stall_bench.py measures it; docs/runtime_sim.md, "A node joining the graph".
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
