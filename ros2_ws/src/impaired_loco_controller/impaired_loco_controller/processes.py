@@ -108,7 +108,11 @@ LOCALHOST_UDP_PROFILE = ("impaired_loco_ros", "fastdds_localhost_udp.xml")
 def localhost_discovery(env: Mapping[str, str]) -> dict[str, str]:
     """The variables that keep a node's discovery on this host. With Fast DDS (the Jazzy default) that is the
     project's UDP-only profile: rmw_fastrtps's LOCALHOST mode always adds the shared-memory transport, whose
-    discovery of a newcomer stalls the node's sends for about 0.33 s. Other middlewares get LOCALHOST."""
+    discovery of a newcomer stalls the node's sends for about 0.33 s. Other middlewares get LOCALHOST.
+
+    For the environment of a process still to start: Fast DDS reads the profile file with a process's first
+    participant only, so a process that has already made one (a test's or benchmark's own client) and then sets
+    these gets Fast DDS's defaults, multicast included. Such in-process clients keep LOCALHOST."""
     if env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") not in ("rmw_fastrtps_cpp", "rmw_fastrtps_dynamic_cpp"):
         return {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
     return {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SYSTEM_DEFAULT",
