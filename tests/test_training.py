@@ -541,7 +541,8 @@ def test_distilled_checkpoint_changes_only_the_student(tmp_path):
     the report travels into the bundle and a status-head calibration of the old features is dropped; export
     writes the bundle's own diagnosis filter."""
     ckpt, distilled = smoke_checkpoint(tmp_path, "dis"), tmp_path / "distilled.pt"
-    dis = train_cli("distill-student", str(ckpt), str(distilled), "--iterations", "3", "--num-envs", "8", "--no-progress")
+    dis = train_cli("distill-student", str(ckpt), str(distilled), "--iterations", "3", "--num-envs", "8",
+                    "--warmup-iterations", "1", "--final-lr-fraction", "0.1", "--no-progress")
     assert "action match" in dis.stdout
     before, after = (torch.load(p, map_location="cpu", weights_only=False)["model"] for p in (ckpt, distilled))
     for name, value in before.items():
@@ -554,9 +555,20 @@ def test_distilled_checkpoint_changes_only_the_student(tmp_path):
     assert DiagnosisConfig.from_metadata(metadata) == DiagnosisConfig(tau_s=0.1, hold_s=0.04, confidence=0.5)
     training = metadata["training"]
     (report,) = training["student_distillation"]
-    assert report["config"]["iterations"] == 3 and report["env_steps"] == 3 * 24 * 8
+    assert report["config"]["iterations"] == 3 and report["env_steps"] == (1 + 3) * 24 * 8
+    assert report["config"]["warmup_iterations"] == 1 and report["config"]["final_lr_fraction"] == 0.1
     assert set(report["last"]) >= {"student/kd_loss", "student/action_match", "falls_per_1000_env_steps"}
     assert training["status_head_calibration"] is None
+
+
+def test_the_distillation_learning_rate_falls_linearly_to_its_final_fraction():
+    from impaired_loco.train.distill import student_lr
+
+    rates = [student_lr(1e-3, 0.05, it, 5) for it in range(5)]
+    assert rates[0] == pytest.approx(1e-3) and rates[-1] == pytest.approx(5e-5)
+    assert all(a > b for a, b in zip(rates, rates[1:]))
+    assert student_lr(1e-3, 1.0, 3, 5) == pytest.approx(1e-3)
+    assert student_lr(1e-3, 0.05, 0, 1) == pytest.approx(1e-3)  # a single iteration keeps the start rate
 
 
 def test_warm_start_copies_the_bundle_and_keeps_its_actions():

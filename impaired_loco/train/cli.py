@@ -142,7 +142,9 @@ def cmd_calibrate_status(args: argparse.Namespace) -> int:
 def cmd_distill_student(args: argparse.Namespace) -> int:
     torch.set_num_threads(2)
     run, ckpt = _runner_from_checkpoint(args.checkpoint)
-    cfg = distill.DistillConfig(iterations=args.iterations, num_envs=args.num_envs, seed=args.seed)
+    cfg = distill.DistillConfig(iterations=args.iterations, num_envs=args.num_envs, seed=args.seed,
+                                warmup_iterations=args.warmup_iterations, learning_rate=args.learning_rate,
+                                final_lr_fraction=args.final_lr_fraction)
     try:
         report = distill.distill(run, cfg, progress=not args.no_progress)
     except ValueError as exc:
@@ -209,6 +211,11 @@ def build_parser() -> argparse.ArgumentParser:
                      help="rollouts of 24 control steps per env, each followed by a student update")
     dis.add_argument("--num-envs", type=int, default=distill.DistillConfig.num_envs)
     dis.add_argument("--seed", type=int, default=distill.DistillConfig.seed)
+    dis.add_argument("--warmup-iterations", type=int, default=distill.DistillConfig.warmup_iterations,
+                     help="rollouts before the first update: every env of the fresh environment starts standing")
+    dis.add_argument("--learning-rate", type=float, help="the student's (default: the run's PPO student rate)")
+    dis.add_argument("--final-lr-fraction", type=float, default=distill.DistillConfig.final_lr_fraction,
+                     help="the learning rate falls linearly to this fraction of its start by the last iteration")
     dis.add_argument("--no-progress", action="store_true", help="no progress bar (for log files)")
     dis.set_defaults(func=cmd_distill_student)
     return parser

@@ -8,6 +8,12 @@ latent, 1.11 on the student's, in normal walking.
 This stage rolls the deployed actor (student latent, mean action) out in the run's training environment and trains
 the student alone, with the losses it has in PPO (`PPO.update_student`: L_KD and the action match against the
 frozen teacher and policy, the status head's cross-entropy). Policy, teacher and critic stay bit for bit.
+
+Two things keep the end point from being a random draw. Every env of a fresh environment starts standing at the same
+instant, so the first rollouts are all start-up states, on which the student's losses were 10-1000x their level at
+the end of the previous segment: `warmup_iterations` rollouts run before the first update. And the learning rate
+falls linearly to `final_lr_fraction` of its start over the iterations, so the last updates are small and the
+student that is kept is not wherever a full-size step happened to leave it.
 """
 
 from __future__ import annotations
@@ -29,6 +35,9 @@ class DistillConfig:
     num_steps: int = 24  # control steps per env and iteration, as a PPO rollout
     num_envs: int = 1024
     seed: int = 2  # not the training seed: other episodes than the ones the run trained on
+    warmup_iterations: int = 4  # rollouts before the first update (96 control steps, about 1.9 s of walking)
+    learning_rate: float | None = None  # None: the run's PPO student learning rate
+    final_lr_fraction: float = 1.0  # of learning_rate, reached linearly at the last iteration
 
 
 @torch.no_grad()
@@ -48,6 +57,12 @@ def _rollout(run: Runner, env: Go1MaskingEnv, obs: dict, steps: int) -> tuple[di
     return {k: torch.cat(v) for k, v in store.items()}, obs, falls
 
 
+def student_lr(lr0: float, final_fraction: float, iteration: int, iterations: int) -> float:
+    """Linear from lr0 at the first iteration to lr0 * final_fraction at the last."""
+    progress = iteration / max(1, iterations - 1)
+    return lr0 * (1.0 - (1.0 - final_fraction) * progress)
+
+
 def distill(run: Runner, cfg: DistillConfig, progress: bool = True) -> dict:
     """Train `run`'s student on its own rollouts in place; returns the report the bundle carries."""
     if run.ac.student is None:
@@ -55,11 +70,16 @@ def distill(run: Runner, cfg: DistillConfig, progress: bool = True) -> dict:
     env = Go1MaskingEnv(dataclasses.replace(run.cfg.env, num_envs=cfg.num_envs, seed=cfg.seed),
                         level=run.curriculum.level)
     frozen = {n: p.detach().clone() for n, p in run.ac.named_parameters() if not n.startswith("student.")}
+    lr0 = run.ppo.cfg.student_learning_rate if cfg.learning_rate is None else cfg.learning_rate
     history: list[dict] = []
     t0 = time.perf_counter()
     try:
         obs = env.get_observations()
-        for _ in tqdm(range(cfg.iterations), disable=not progress, desc="student on its own rollouts", unit="it"):
+        for _ in range(cfg.warmup_iterations):
+            _, obs, _ = _rollout(run, env, obs, cfg.num_steps)
+        for it in tqdm(range(cfg.iterations), disable=not progress, desc="student on its own rollouts", unit="it"):
+            for group in run.ppo.student_optimizer.param_groups:
+                group["lr"] = student_lr(lr0, cfg.final_lr_fraction, it, cfg.iterations)
             batch, obs, falls = _rollout(run, env, obs, cfg.num_steps)
             stats = run.ppo.update_student(batch["obs"], batch["history"], batch["priv"], batch["status"].long())
             history.append({**stats, "falls_per_1000_env_steps": 1000.0 * falls / (cfg.num_steps * cfg.num_envs)})
@@ -73,6 +93,6 @@ def distill(run: Runner, cfg: DistillConfig, progress: bool = True) -> dict:
     def mean_of(rows: list[dict]) -> dict:
         return {k: round(sum(r[k] for r in rows) / len(rows), 4) for k in rows[0]}
 
-    return {"config": dataclasses.asdict(cfg), "env_steps": cfg.iterations * cfg.num_steps * cfg.num_envs,
+    return {"config": dataclasses.asdict(cfg), "env_steps": (cfg.warmup_iterations + cfg.iterations) * cfg.num_steps * cfg.num_envs,
             "wall_time_s": round(time.perf_counter() - t0, 1), "first": mean_of(history[:window]),
             "last": mean_of(history[-window:])}
