@@ -31,13 +31,13 @@ from impaired_loco.train.runner import Runner
 
 @dataclass
 class DistillConfig:
-    iterations: int = 100
+    iterations: int = 400  # the shipped bundle's, from go1_fault_aware_t8 iteration 200
     num_steps: int = 24  # control steps per env and iteration, as a PPO rollout
     num_envs: int = 1024
     seed: int = 2  # not the training seed: other episodes than the ones the run trained on
     warmup_iterations: int = 4  # rollouts before the first update (96 control steps, about 1.9 s of walking)
     learning_rate: float | None = None  # None: the run's PPO student learning rate
-    final_lr_fraction: float = 1.0  # of learning_rate, reached linearly at the last iteration
+    final_lr_fraction: float = 0.05  # of learning_rate, reached linearly at the last iteration
 
 
 @torch.no_grad()
