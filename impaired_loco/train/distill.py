@@ -10,10 +10,11 @@ the student alone, with the losses it has in PPO (`PPO.update_student`: L_KD and
 frozen teacher and policy, the status head's cross-entropy). Policy, teacher and critic stay bit for bit.
 
 Two things keep the end point from being a random draw. Every env of a fresh environment starts standing at the same
-instant, so the first rollouts are all start-up states, on which the student's losses were 10-1000x their level at
-the end of the previous segment: `warmup_iterations` rollouts run before the first update. And the learning rate
-falls linearly to `final_lr_fraction` of its start over the iterations, so the last updates are small and the
-student that is kept is not wherever a full-size step happened to leave it.
+instant, so the first rollouts are all start-up states (in a chain of 100-iteration runs without a warm-up, L_KD
+over each run's first tenth was 13-2,000x where the run before had ended): `warmup_iterations` rollouts run before
+the first update. And the learning rate falls linearly to `final_lr_fraction` of its start, so the last updates
+are small and the student that is kept is not wherever a full-size step happened to leave it. docs/training.md
+("The distillation, warmed up and annealed") has the measurements.
 """
 
 from __future__ import annotations
@@ -93,6 +94,7 @@ def distill(run: Runner, cfg: DistillConfig, progress: bool = True) -> dict:
     def mean_of(rows: list[dict]) -> dict:
         return {k: round(sum(r[k] for r in rows) / len(rows), 4) for k in rows[0]}
 
-    return {"config": dataclasses.asdict(cfg), "env_steps": (cfg.warmup_iterations + cfg.iterations) * cfg.num_steps * cfg.num_envs,
+    env_steps = (cfg.warmup_iterations + cfg.iterations) * cfg.num_steps * cfg.num_envs
+    return {"config": dataclasses.asdict(cfg), "env_steps": env_steps,
             "wall_time_s": round(time.perf_counter() - t0, 1), "first": mean_of(history[:window]),
             "last": mean_of(history[-window:])}
