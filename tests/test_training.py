@@ -562,13 +562,23 @@ def test_distilled_checkpoint_changes_only_the_student(tmp_path):
 
 
 def test_the_distillation_learning_rate_falls_linearly_to_its_final_fraction():
-    from impaired_loco.train.distill import student_lr
+    from impaired_loco.train.distill import student_schedule
 
-    rates = [student_lr(1e-3, 0.05, it, 5) for it in range(5)]
-    assert rates[0] == pytest.approx(1e-3) and rates[-1] == pytest.approx(5e-5)
-    assert all(a > b for a, b in zip(rates, rates[1:]))
-    assert student_lr(1e-3, 1.0, 3, 5) == pytest.approx(1e-3)
-    assert student_lr(1e-3, 0.05, 0, 1) == pytest.approx(1e-3)  # a single iteration keeps the start rate
+    def rates(final_fraction: float, iterations: int) -> list[float]:
+        optimizer = torch.optim.Adam([torch.nn.Parameter(torch.zeros(1))], lr=0.1)  # replaced by the start rate
+        schedule = student_schedule(optimizer, 1e-3, final_fraction, iterations)
+        seen = []
+        for _ in range(iterations):
+            seen.append(optimizer.param_groups[0]["lr"])
+            optimizer.step()
+            schedule.step()
+        return seen
+
+    falling = rates(0.05, 5)
+    assert falling[0] == pytest.approx(1e-3) and falling[-1] == pytest.approx(5e-5)
+    assert all(a > b for a, b in zip(falling, falling[1:]))
+    assert rates(1.0, 5)[3] == pytest.approx(1e-3)
+    assert rates(0.05, 1) == [pytest.approx(1e-3)]  # a single iteration keeps the start rate
 
 
 def test_warm_start_copies_the_bundle_and_keeps_its_actions():

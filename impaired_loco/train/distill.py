@@ -24,6 +24,7 @@ import time
 from dataclasses import dataclass
 
 import torch
+from torch.optim.lr_scheduler import LinearLR
 from tqdm import tqdm
 
 from impaired_loco.train.env import Go1MaskingEnv
@@ -58,10 +59,13 @@ def _rollout(run: Runner, env: Go1MaskingEnv, obs: dict, steps: int) -> tuple[di
     return {k: torch.cat(v) for k, v in store.items()}, obs, falls
 
 
-def student_lr(lr0: float, final_fraction: float, iteration: int, iterations: int) -> float:
-    """Linear from lr0 at the first iteration to lr0 * final_fraction at the last."""
-    progress = iteration / max(1, iterations - 1)
-    return lr0 * (1.0 - (1.0 - final_fraction) * progress)
+def student_schedule(optimizer: torch.optim.Optimizer, lr0: float, final_fraction: float,
+                     iterations: int) -> LinearLR:
+    """lr0 for the first iteration, falling linearly to lr0 * final_fraction for the last; step it after each."""
+    for group in optimizer.param_groups:
+        group["lr"] = lr0
+        group.pop("initial_lr", None)  # a schedule of an earlier call would otherwise keep its start
+    return LinearLR(optimizer, start_factor=1.0, end_factor=final_fraction, total_iters=max(1, iterations - 1))
 
 
 def distill(run: Runner, cfg: DistillConfig, progress: bool = True) -> dict:
@@ -78,11 +82,11 @@ def distill(run: Runner, cfg: DistillConfig, progress: bool = True) -> dict:
         obs = env.get_observations()
         for _ in range(cfg.warmup_iterations):
             _, obs, _ = _rollout(run, env, obs, cfg.num_steps)
-        for it in tqdm(range(cfg.iterations), disable=not progress, desc="student on its own rollouts", unit="it"):
-            for group in run.ppo.student_optimizer.param_groups:
-                group["lr"] = student_lr(lr0, cfg.final_lr_fraction, it, cfg.iterations)
+        schedule = student_schedule(run.ppo.student_optimizer, lr0, cfg.final_lr_fraction, cfg.iterations)
+        for _ in tqdm(range(cfg.iterations), disable=not progress, desc="student on its own rollouts", unit="it"):
             batch, obs, falls = _rollout(run, env, obs, cfg.num_steps)
             stats = run.ppo.update_student(batch["obs"], batch["history"], batch["priv"], batch["status"].long())
+            schedule.step()
             history.append({**stats, "falls_per_1000_env_steps": 1000.0 * falls / (cfg.num_steps * cfg.num_envs)})
     finally:
         env.close()
