@@ -581,6 +581,17 @@ def test_the_distillation_learning_rate_falls_linearly_to_its_final_fraction():
     assert rates(0.05, 1) == [pytest.approx(1e-3)]  # a single iteration keeps the start rate
 
 
+def test_a_bad_distillation_setting_is_refused_with_one_line_before_anything_loads(tmp_path):
+    for flag, value, words in (("--final-lr-fraction", "1.5", "final learning-rate fraction"),
+                               ("--learning-rate", "0", "learning rate must be > 0"),
+                               ("--iterations", "0", "iterations must be >= 1")):
+        done = subprocess.run([sys.executable, "-m", "impaired_loco.train.cli", "distill-student",
+                               str(tmp_path / "missing.pt"), str(tmp_path / "out.pt"), flag, value],
+                              capture_output=True, text=True, timeout=120)
+        assert done.returncode == 2 and done.stderr.startswith("error: ") and words in done.stderr, done.stderr
+        assert "Traceback" not in done.stderr
+
+
 def test_warm_start_copies_the_bundle_and_keeps_its_actions():
     from impaired_loco.train import runner as runner_mod
     from impaired_loco.train import warm_start

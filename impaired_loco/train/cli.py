@@ -141,11 +141,11 @@ def cmd_calibrate_status(args: argparse.Namespace) -> int:
 
 def cmd_distill_student(args: argparse.Namespace) -> int:
     torch.set_num_threads(2)
-    run, ckpt = _runner_from_checkpoint(args.checkpoint)
-    cfg = distill.DistillConfig(iterations=args.iterations, num_envs=args.num_envs, seed=args.seed,
-                                warmup_iterations=args.warmup_iterations, learning_rate=args.learning_rate,
-                                final_lr_fraction=args.final_lr_fraction)
     try:
+        cfg = distill.DistillConfig(iterations=args.iterations, num_envs=args.num_envs, seed=args.seed,
+                                    warmup_iterations=args.warmup_iterations, learning_rate=args.learning_rate,
+                                    final_lr_fraction=args.final_lr_fraction)
+        run, ckpt = _runner_from_checkpoint(args.checkpoint)
         report = distill.distill(run, cfg, progress=not args.no_progress)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -41,6 +41,15 @@ class DistillConfig:
     learning_rate: float | None = None  # None: the run's PPO student learning rate
     final_lr_fraction: float = 0.05  # of learning_rate, reached linearly at the last iteration
 
+    def __post_init__(self) -> None:
+        if self.iterations < 1 or self.warmup_iterations < 0:
+            raise ValueError(f"iterations must be >= 1 and warm-up iterations >= 0, got {self.iterations} and "
+                             f"{self.warmup_iterations}")
+        if not 0.0 <= self.final_lr_fraction <= 1.0:
+            raise ValueError(f"the final learning-rate fraction must be in [0, 1], got {self.final_lr_fraction}")
+        if self.learning_rate is not None and self.learning_rate <= 0.0:
+            raise ValueError(f"the learning rate must be > 0, got {self.learning_rate}")
+
 
 @torch.no_grad()
 def _rollout(run: Runner, env: Go1MaskingEnv, obs: dict, steps: int) -> tuple[dict, dict, int]:
