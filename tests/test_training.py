@@ -4,6 +4,7 @@ import json
 import subprocess
 import sys
 
+import mujoco
 import numpy as np
 import pytest
 import torch
@@ -15,6 +16,7 @@ from impaired_loco import policy_bundle
 from impaired_loco import robot_spec as spec
 from impaired_loco.diagnosis import DiagnosisConfig, DiagnosisFilter
 from impaired_loco.faults import FaultMode
+from impaired_loco.model import load_model
 from impaired_loco.train import rewards, scenarios
 from impaired_loco.train.env import (
     DYNAMICS_DIM,
@@ -342,6 +344,24 @@ def test_dynamics_are_drawn_per_episode_within_their_ranges(small_env):
     assert condims.count(6) == round(cfg.full_contact_share * env.num_envs) and condims.count(3) > 0
 
 
+def test_a_share_of_the_condim_6_envs_gets_the_models_elliptic_cones_and_its_solver():
+    as_written = load_model("full")
+    env = Go1MaskingEnv(EnvConfig(num_envs=8, seed=3, full_contact_share=0.5, elliptic_cone_share=0.25))
+    try:
+        cones = [int(m.opt.cone) for m in env.models]
+        assert cones == [int(mujoco.mjtCone.mjCONE_ELLIPTIC)] * 2 + [int(mujoco.mjtCone.mjCONE_PYRAMIDAL)] * 6
+        for m in env.models[:2]:
+            assert m.geom_condim[env.ids.foot_geoms[0]] == 6
+            assert (m.opt.iterations, m.opt.ls_iterations) == (as_written.opt.iterations, as_written.opt.ls_iterations)
+        assert env.models[2].opt.iterations == 4
+        obs, _, _, _ = env.step(torch.zeros(8, 12))
+        assert torch.isfinite(obs["obs"]).all()
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="elliptic cones go on condim-6 feet"):
+        Go1MaskingEnv(EnvConfig(num_envs=8, seed=3, full_contact_share=0.25, elliptic_cone_share=0.5))
+
+
 def test_nominal_config_leaves_the_model_as_built():
     env = Go1MaskingEnv(nominal_env_config(num_envs=2, seed=0))
     try:
@@ -542,7 +562,8 @@ def test_distilled_checkpoint_changes_only_the_student(tmp_path):
     writes the bundle's own diagnosis filter."""
     ckpt, distilled = smoke_checkpoint(tmp_path, "dis"), tmp_path / "distilled.pt"
     dis = train_cli("distill-student", str(ckpt), str(distilled), "--iterations", "3", "--num-envs", "8",
-                    "--warmup-iterations", "1", "--final-lr-fraction", "0.1", "--no-progress")
+                    "--warmup-iterations", "1", "--final-lr-fraction", "0.1", "--elliptic-cone-share", "0.25",
+                    "--no-progress")
     assert "action match" in dis.stdout
     before, after = (torch.load(p, map_location="cpu", weights_only=False)["model"] for p in (ckpt, distilled))
     for name, value in before.items():
@@ -557,6 +578,7 @@ def test_distilled_checkpoint_changes_only_the_student(tmp_path):
     (report,) = training["student_distillation"]
     assert report["config"]["iterations"] == 3 and report["env_steps"] == (1 + 3) * 24 * 8
     assert report["config"]["warmup_iterations"] == 1 and report["config"]["final_lr_fraction"] == 0.1
+    assert report["config"]["elliptic_cone_share"] == 0.25
     assert set(report["last"]) >= {"student/kd_loss", "student/action_match", "falls_per_1000_env_steps"}
     assert training["status_head_calibration"] is None
 
@@ -584,7 +606,8 @@ def test_the_distillation_learning_rate_falls_linearly_to_its_final_fraction():
 def test_a_bad_distillation_setting_is_refused_with_one_line_before_anything_loads(tmp_path):
     for flag, value, words in (("--final-lr-fraction", "1.5", "final learning-rate fraction"),
                                ("--learning-rate", "0", "learning rate must be > 0"),
-                               ("--iterations", "0", "iterations must be >= 1")):
+                               ("--iterations", "0", "iterations must be >= 1"),
+                               ("--elliptic-cone-share", "-0.1", "elliptic cone share must be in [0, 1]")):
         done = subprocess.run([sys.executable, "-m", "impaired_loco.train.cli", "distill-student",
                                str(tmp_path / "missing.pt"), str(tmp_path / "out.pt"), flag, value],
                               capture_output=True, text=True, timeout=120)

@@ -144,7 +144,8 @@ def cmd_distill_student(args: argparse.Namespace) -> int:
     try:
         cfg = distill.DistillConfig(iterations=args.iterations, num_envs=args.num_envs, seed=args.seed,
                                     warmup_iterations=args.warmup_iterations, learning_rate=args.learning_rate,
-                                    final_lr_fraction=args.final_lr_fraction)
+                                    final_lr_fraction=args.final_lr_fraction,
+                                    elliptic_cone_share=args.elliptic_cone_share)
         run, ckpt = _runner_from_checkpoint(args.checkpoint)
         report = distill.distill(run, cfg, progress=not args.no_progress)
     except ValueError as exc:
@@ -216,6 +217,9 @@ def build_parser() -> argparse.ArgumentParser:
     dis.add_argument("--learning-rate", type=float, help="the student's (default: the run's PPO student rate)")
     dis.add_argument("--final-lr-fraction", type=float, default=distill.DistillConfig.final_lr_fraction,
                      help="the learning rate falls linearly to this fraction of its start by the last iteration")
+    dis.add_argument("--elliptic-cone-share", type=float,
+                     help="share of the rollout envs with the model's elliptic friction cones (at most the run's "
+                          "condim-6 share; default: the run's)")
     dis.add_argument("--no-progress", action="store_true", help="no progress bar (for log files)")
     dis.set_defaults(func=cmd_distill_student)
     return parser

@@ -40,6 +40,7 @@ class DistillConfig:
     warmup_iterations: int = 4  # rollouts before the first update (96 control steps, about 1.9 s of walking)
     learning_rate: float | None = None  # None: the run's PPO student learning rate
     final_lr_fraction: float = 0.05  # of learning_rate, reached linearly at the last iteration
+    elliptic_cone_share: float | None = None  # EnvConfig.elliptic_cone_share of the rollouts; None: the run's
 
     def __post_init__(self) -> None:
         if self.iterations < 1 or self.warmup_iterations < 0:
@@ -49,6 +50,8 @@ class DistillConfig:
             raise ValueError(f"the final learning-rate fraction must be in [0, 1], got {self.final_lr_fraction}")
         if self.learning_rate is not None and self.learning_rate <= 0.0:
             raise ValueError(f"the learning rate must be > 0, got {self.learning_rate}")
+        if self.elliptic_cone_share is not None and not 0.0 <= self.elliptic_cone_share <= 1.0:
+            raise ValueError(f"the elliptic cone share must be in [0, 1], got {self.elliptic_cone_share}")
 
 
 @torch.no_grad()
@@ -81,7 +84,8 @@ def distill(run: Runner, cfg: DistillConfig, progress: bool = True) -> dict:
     """Train `run`'s student on its own rollouts in place; returns the report the bundle carries."""
     if run.ac.student is None:
         raise ValueError("this policy has no estimator: there is no student to distill")
-    env = Go1MaskingEnv(dataclasses.replace(run.cfg.env, num_envs=cfg.num_envs, seed=cfg.seed),
+    overrides = {} if cfg.elliptic_cone_share is None else {"elliptic_cone_share": cfg.elliptic_cone_share}
+    env = Go1MaskingEnv(dataclasses.replace(run.cfg.env, num_envs=cfg.num_envs, seed=cfg.seed, **overrides),
                         level=run.curriculum.level)
     frozen = {n: p.detach().clone() for n, p in run.ac.named_parameters() if not n.startswith("student.")}
     lr0 = run.ppo.cfg.student_learning_rate if cfg.learning_rate is None else cfg.learning_rate

@@ -9,7 +9,7 @@ substeps (the first `latency` substeps still see the previous target).
 Transfer: besides friction and restitution, every episode draws the joint dynamics (damping up to 2 N m s/rad,
 armature, dry friction), per-joint motor-board kp/kd errors, a payload with a centre-of-mass offset, sensor
 biases, foot-force noise and dropout; a share of the envs have the condim-6 feet of the model as written
-instead of the training variant's condim 3. Faults may end
+instead of the training variant's condim 3, and a share of those its elliptic friction cones too. Faults may end
 mid-episode, after which the joint is healthy again and the status label returns to normal.
 
 Restitution: MuJoCo has no restitution coefficient. A restitution e in [0, 0.4] is mapped to the foot contact
@@ -85,6 +85,12 @@ class EnvConfig:
     # training variant's condim 3 (see use_full_contact). Only for model_variant "training"; "full" is the model
     # as written (elliptic cones, self-collisions, its own solver settings).
     full_contact_share: float = 0.5
+    # Share of all envs (taken from the condim-6 ones) whose friction cones are also the model's own: elliptic, with
+    # its solver settings (use_elliptic_cones); at 0.5 every condim-6 env has the contact model as written. Why:
+    # under FR_thigh locked at joint damping 1.0 the go1_fault_aware_t8 student left the grid's 0.25 RMSE limit in
+    # 2 % of episodes with pyramidal cones and in 38 % with elliptic ones, the rest of the model alike
+    # (docs/training.md, "The friction cone").
+    elliptic_cone_share: float = 0.5
     model_variant: str = "training"
     max_latency_substeps: int = 5  # latency U{0..5} physics steps = 0..20 ms
     # Observe the state U{0..k} physics steps before the policy step's end, drawn per env and step: a node that
@@ -186,8 +192,15 @@ class Go1MaskingEnv:
         self.ids = go1.ModelIds.of(self.base_model)
         self.models = [_load_env_model(cfg.model_variant) for _ in range(self.num_envs)]
         n_full = int(round(cfg.full_contact_share * self.num_envs)) if cfg.model_variant == "training" else 0
+        n_elliptic = int(round(cfg.elliptic_cone_share * self.num_envs)) if cfg.model_variant == "training" else 0
+        if not 0 <= n_elliptic <= n_full:
+            raise ValueError(f"elliptic_cone_share ({cfg.elliptic_cone_share}) must be in [0, full_contact_share "
+                             f"({cfg.full_contact_share})]: elliptic cones go on condim-6 feet")
         for m in self.models[:n_full]:
             use_full_contact(m)
+        as_written = go1.load_model("full") if n_elliptic else None
+        for m in self.models[:n_elliptic]:
+            use_elliptic_cones(m, as_written)
         self._base_dof_damping = self.base_model.dof_damping.copy()
         self._base_armature = self.base_model.dof_armature.copy()
         self._base_frictionloss = self.base_model.dof_frictionloss.copy()
@@ -624,12 +637,22 @@ def use_full_contact(model: mujoco.MjModel) -> None:
     """Give a training-variant model the condim-6 feet of go1.xml (torsional and rolling friction).
 
     The cones stay pyramidal: elliptic cones under the training solver's 4 Newton iterations diverged (half of
-    128 envs fell within 3 s of walking, with QACC warnings), while pyramidal condim-6 feet stay stable. The
-    gap between the variants is the feet's contact dimension: the full model with condim-3 feet tracks as well
-    as the training variant.
+    128 envs fell within 3 s of walking, with QACC warnings), while pyramidal condim-6 feet stay stable
+    (use_elliptic_cones gives a share the model's cones with the model's solver settings). In normal walking
+    the gap between the variants is the feet's contact dimension (the full model with condim-3 feet tracks as
+    well as the training variant); under a locked thigh the cone is a second one.
     """
     for name in spec.FOOT_NAMES:
         model.geom(name).condim = 6
+
+
+def use_elliptic_cones(model: mujoco.MjModel, as_written: mujoco.MjModel) -> None:
+    """Give a training-variant model the friction cones of the model as written, with the solver settings they
+    need: elliptic cones under the training variant's 4 Newton iterations diverged; under the model's own (100,
+    line search 50) a step of 256 envs costs about 12 % more than with pyramidal cones."""
+    model.opt.cone = as_written.opt.cone
+    model.opt.iterations = as_written.opt.iterations
+    model.opt.ls_iterations = as_written.opt.ls_iterations
 
 
 def _tilt_quat(quat_wxyz: np.ndarray, rot_xy: np.ndarray) -> np.ndarray:
