@@ -127,7 +127,7 @@ def nominal_env_config(**overrides: object) -> EnvConfig:
     values = dict(
         added_mass_range=(0.0, 0.0), com_offset=0.0, motor_strength_range=(1.0, 1.0), kp_error_range=(1.0, 1.0),
         kd_error_range=(1.0, 1.0), joint_damping_range=None, armature_scale_range=(1.0, 1.0),
-        joint_friction_range=None, full_contact_share=0.0, bias_joint_pos=0.0, bias_gyro=0.0,
+        joint_friction_range=None, full_contact_share=0.0, elliptic_cone_share=0.0, bias_joint_pos=0.0, bias_gyro=0.0,
         bias_tilt=0.0, noise_foot_force=0.0, foot_force_dropout=0.0, fault_end_prob=0.0, push_interval_s=1e6,
         reset_velocity=0.0,
     )
