@@ -191,8 +191,8 @@ class Go1MaskingEnv:
         self.base_model = _load_env_model(cfg.model_variant)
         self.ids = go1.ModelIds.of(self.base_model)
         self.models = [_load_env_model(cfg.model_variant) for _ in range(self.num_envs)]
-        n_full = int(round(cfg.full_contact_share * self.num_envs)) if cfg.model_variant == "training" else 0
-        n_elliptic = int(round(cfg.elliptic_cone_share * self.num_envs)) if cfg.model_variant == "training" else 0
+        shares = (cfg.full_contact_share, cfg.elliptic_cone_share) if cfg.model_variant == "training" else (0.0, 0.0)
+        n_full, n_elliptic = (int(round(share * self.num_envs)) for share in shares)
         if not 0 <= n_elliptic <= n_full:
             raise ValueError(f"elliptic_cone_share ({cfg.elliptic_cone_share}) must be in [0, full_contact_share "
                              f"({cfg.full_contact_share})]: elliptic cones go on condim-6 feet")
