@@ -563,7 +563,7 @@ def test_distilled_checkpoint_changes_only_the_student(tmp_path):
     ckpt, distilled = smoke_checkpoint(tmp_path, "dis"), tmp_path / "distilled.pt"
     dis = train_cli("distill-student", str(ckpt), str(distilled), "--iterations", "3", "--num-envs", "8",
                     "--warmup-iterations", "1", "--final-lr-fraction", "0.1", "--elliptic-cone-share", "0.25",
-                    "--no-progress")
+                    "--adaptive-faults", "0.8", "--no-progress")
     assert "action match" in dis.stdout
     before, after = (torch.load(p, map_location="cpu", weights_only=False)["model"] for p in (ckpt, distilled))
     for name, value in before.items():
@@ -578,7 +578,8 @@ def test_distilled_checkpoint_changes_only_the_student(tmp_path):
     (report,) = training["student_distillation"]
     assert report["config"]["iterations"] == 3 and report["env_steps"] == (1 + 3) * 24 * 8
     assert report["config"]["warmup_iterations"] == 1 and report["config"]["final_lr_fraction"] == 0.1
-    assert report["config"]["elliptic_cone_share"] == 0.25
+    assert report["config"]["elliptic_cone_share"] == 0.25 and report["config"]["adaptive_faults"] == 0.8
+    assert len(report["fault_error_last"]) == 25 and "RL_calf zero_torque" in report["fault_error_last"]
     assert set(report["last"]) >= {"student/kd_loss", "student/action_match", "falls_per_1000_env_steps"}
     assert training["status_head_calibration"] is None
 
@@ -607,12 +608,39 @@ def test_a_bad_distillation_setting_is_refused_with_one_line_before_anything_loa
     for flag, value, words in (("--final-lr-fraction", "1.5", "final learning-rate fraction"),
                                ("--learning-rate", "0", "learning rate must be > 0"),
                                ("--iterations", "0", "iterations must be >= 1"),
-                               ("--elliptic-cone-share", "-0.1", "elliptic cone share must be in [0, 1]")):
+                               ("--elliptic-cone-share", "-0.1", "elliptic cone share must be in [0, 1]"),
+                               ("--adaptive-faults", "1.5", "adaptive fault share must be in [0, 1]"),
+                               ("--num-envs", "8", "no checkpoint at")):
         done = subprocess.run([sys.executable, "-m", "impaired_loco.train.cli", "distill-student",
                                str(tmp_path / "missing.pt"), str(tmp_path / "out.pt"), flag, value],
                               capture_output=True, text=True, timeout=120)
         assert done.returncode == 2 and done.stderr.startswith("error: ") and words in done.stderr, done.stderr
         assert "Traceback" not in done.stderr
+
+
+def test_export_of_a_missing_checkpoint_is_one_line(tmp_path):
+    done = subprocess.run([sys.executable, "-m", "impaired_loco.train.cli", "export", str(tmp_path / "missing.pt"),
+                           str(tmp_path / "bundle")], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and done.stderr == f"error: no checkpoint at {tmp_path / 'missing.pt'}\n"
+
+
+def test_the_distillation_draws_faults_from_where_the_runs_sampler_ended():
+    """The student's rollouts start with the run's fault errors (a fault it fell under stays drawn more), and the
+    report carries each condition's error at the end."""
+    from impaired_loco.train import distill
+    from impaired_loco.train import runner as runner_mod
+
+    cfg = runner_mod.TrainConfig(name="dis", variant="fault_aware")
+    cfg.env.num_envs, cfg.ppo.num_steps_per_env = 8, 4
+    run = runner_mod.Runner(cfg)
+    run.curriculum.level = scenarios.NUM_LEVELS - 1
+    rl_calf = spec.JOINT_SHORT_NAMES.index("RL_calf") + 1
+    (hard,) = scenarios.condition_index(np.array([rl_calf]), np.array([FaultMode.ZERO_TORQUE]))
+    run.env.fault_sampler.error[hard] = 1.0
+    report = distill.distill(run, distill.DistillConfig(iterations=1, num_steps=4, num_envs=8, warmup_iterations=0),
+                             progress=False)
+    assert report["fault_error_last"]["RL_calf zero_torque"] > 0.9
+    assert report["fault_error_last"]["FL_calf zero_torque"] == pytest.approx(0.2)
 
 
 def test_warm_start_copies_the_bundle_and_keeps_its_actions():

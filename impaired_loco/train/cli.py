@@ -93,7 +93,9 @@ def _check_smoke(stats: dict, bundle: Path) -> int:
 
 def _runner_from_checkpoint(path: Path, name: str | None = None) -> tuple[runner_mod.Runner, dict]:
     """A Runner holding a checkpoint's weights, counters and configuration (its own env is a single one), and
-    the checkpoint itself."""
+    the checkpoint itself. A missing file is a ValueError, which each command turns into one line."""
+    if not Path(path).is_file():
+        raise ValueError(f"no checkpoint at {path}")
     ckpt = torch.load(path, map_location="cpu", weights_only=False)
     cfg = runner_mod.config_from_dict(ckpt["config"])
     if name:
@@ -108,11 +110,17 @@ def _runner_from_checkpoint(path: Path, name: str | None = None) -> tuple[runner
     run.status_head_calibration = ckpt.get("status_head_calibration")
     run.student_distillation = list(ckpt.get("student_distillation") or [])
     run.warm_start = ckpt.get("warm_start")
+    if run.env.fault_sampler and ckpt.get("fault_sampler"):
+        run.env.fault_sampler.load_state_dict(ckpt["fault_sampler"])
     return run, ckpt
 
 
 def cmd_export(args: argparse.Namespace) -> int:
-    run, _ = _runner_from_checkpoint(args.checkpoint, args.name)
+    try:
+        run, _ = _runner_from_checkpoint(args.checkpoint, args.name)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     diagnosis = dict(zip(("tau_s", "hold_s", "confidence"), args.diagnosis_filter)) if args.diagnosis_filter else None
     print(run.export(args.out, description=args.description, diagnosis_filter=diagnosis))
     return 0
@@ -120,9 +128,9 @@ def cmd_export(args: argparse.Namespace) -> int:
 
 def cmd_calibrate_status(args: argparse.Namespace) -> int:
     torch.set_num_threads(2)
-    run, ckpt = _runner_from_checkpoint(args.checkpoint)
     cfg = status_head.StatusHeadConfig(num_envs=args.num_envs, steps=args.steps, seed=args.seed)
     try:
+        run, ckpt = _runner_from_checkpoint(args.checkpoint)
         report = status_head.calibrate(run.ac.deployed(), run.cfg.env, cfg, progress=not args.no_progress)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -145,7 +153,8 @@ def cmd_distill_student(args: argparse.Namespace) -> int:
         cfg = distill.DistillConfig(iterations=args.iterations, num_envs=args.num_envs, seed=args.seed,
                                     warmup_iterations=args.warmup_iterations, learning_rate=args.learning_rate,
                                     final_lr_fraction=args.final_lr_fraction,
-                                    elliptic_cone_share=args.elliptic_cone_share)
+                                    elliptic_cone_share=args.elliptic_cone_share,
+                                    adaptive_faults=args.adaptive_faults)
         run, ckpt = _runner_from_checkpoint(args.checkpoint)
         report = distill.distill(run, cfg, progress=not args.no_progress)
     except ValueError as exc:
@@ -220,6 +229,9 @@ def build_parser() -> argparse.ArgumentParser:
     dis.add_argument("--elliptic-cone-share", type=float,
                      help="share of the rollout envs with the model's elliptic friction cones (at most the run's "
                           "condim-6 share; default: the run's)")
+    dis.add_argument("--adaptive-faults", type=float,
+                     help="share of the fault episodes drawn by the student's own difficulty, from where the run's "
+                          "sampler ended (default: the run's share)")
     dis.add_argument("--no-progress", action="store_true", help="no progress bar (for log files)")
     dis.set_defaults(func=cmd_distill_student)
     return parser

@@ -15,6 +15,11 @@ over each run's first tenth was 13-2,000x where the run before had ended): `warm
 the first update. And the learning rate falls linearly to `final_lr_fraction` of its start, so the last updates
 are small and the student that is kept is not wherever a full-size step happened to leave it. docs/training.md
 ("The distillation, warmed up and annealed") has the measurements.
+
+The rollouts draw their faults by the student's own difficulty (`scenarios.FaultSampler`, a fall counting as
+1 m/s of error), starting from where the PPO run's sampler ended rather than from uniform: the faults the student
+walks worst on, by its own latent, get more of its updates. `adaptive_faults` sets how large a share of the fault
+episodes that is; the report lists each condition's error at the end, so a fault the student falls under shows.
 """
 
 from __future__ import annotations
@@ -27,6 +32,8 @@ import torch
 from torch.optim.lr_scheduler import LinearLR
 from tqdm import tqdm
 
+from impaired_loco import robot_spec as spec
+from impaired_loco.train import scenarios
 from impaired_loco.train.env import Go1MaskingEnv
 from impaired_loco.train.runner import Runner
 
@@ -41,6 +48,7 @@ class DistillConfig:
     learning_rate: float | None = None  # None: the run's PPO student learning rate
     final_lr_fraction: float = 0.05  # of learning_rate, reached linearly at the last iteration
     elliptic_cone_share: float | None = None  # EnvConfig.elliptic_cone_share of the rollouts; None: the run's
+    adaptive_faults: float | None = None  # EnvConfig.adaptive_faults of the rollouts; None: the run's
 
     def __post_init__(self) -> None:
         if self.iterations < 1 or self.warmup_iterations < 0:
@@ -52,6 +60,8 @@ class DistillConfig:
             raise ValueError(f"the learning rate must be > 0, got {self.learning_rate}")
         if self.elliptic_cone_share is not None and not 0.0 <= self.elliptic_cone_share <= 1.0:
             raise ValueError(f"the elliptic cone share must be in [0, 1], got {self.elliptic_cone_share}")
+        if self.adaptive_faults is not None and not 0.0 <= self.adaptive_faults <= 1.0:
+            raise ValueError(f"the adaptive fault share must be in [0, 1], got {self.adaptive_faults}")
 
 
 @torch.no_grad()
@@ -80,13 +90,21 @@ def student_schedule(optimizer: torch.optim.Optimizer, lr0: float, final_fractio
     return LinearLR(optimizer, start_factor=1.0, end_factor=final_fraction, total_iters=max(1, iterations - 1))
 
 
+def condition_names() -> list[str]:
+    """The name of each fault-sampler condition, in `scenarios.condition_index` order."""
+    return ["normal"] + [f"{joint} {mode}" for joint in spec.JOINT_SHORT_NAMES for mode in ("zero_torque", "locked")]
+
+
 def distill(run: Runner, cfg: DistillConfig, progress: bool = True) -> dict:
     """Train `run`'s student on its own rollouts in place; returns the report the bundle carries."""
     if run.ac.student is None:
         raise ValueError("this policy has no estimator: there is no student to distill")
-    overrides = {} if cfg.elliptic_cone_share is None else {"elliptic_cone_share": cfg.elliptic_cone_share}
+    overrides = {k: v for k in ("elliptic_cone_share", "adaptive_faults") if (v := getattr(cfg, k)) is not None}
     env = Go1MaskingEnv(dataclasses.replace(run.cfg.env, num_envs=cfg.num_envs, seed=cfg.seed, **overrides),
                         level=run.curriculum.level)
+    if env.fault_sampler is not None and run.env.fault_sampler is not None:
+        env.fault_sampler.load_state_dict(run.env.fault_sampler.state_dict())
+        env.restart()  # the first episodes are drawn by the run's sampler too, not by a uniform one
     frozen = {n: p.detach().clone() for n, p in run.ac.named_parameters() if not n.startswith("student.")}
     lr0 = run.ppo.cfg.student_learning_rate if cfg.learning_rate is None else cfg.learning_rate
     history: list[dict] = []
@@ -112,6 +130,9 @@ def distill(run: Runner, cfg: DistillConfig, progress: bool = True) -> dict:
         return {k: round(sum(r[k] for r in rows) / len(rows), 4) for k in rows[0]}
 
     env_steps = (cfg.warmup_iterations + cfg.iterations) * cfg.num_steps * cfg.num_envs
-    return {"config": dataclasses.asdict(cfg), "env_steps": env_steps,
-            "wall_time_s": round(time.perf_counter() - t0, 1), "first": mean_of(history[:window]),
-            "last": mean_of(history[-window:])}
+    report = {"config": dataclasses.asdict(cfg), "env_steps": env_steps,
+              "wall_time_s": round(time.perf_counter() - t0, 1), "first": mean_of(history[:window]),
+              "last": mean_of(history[-window:])}
+    if env.fault_sampler is not None:
+        report["fault_error_last"] = dict(zip(condition_names(), env.fault_sampler.error.round(4).tolist()))
+    return report
