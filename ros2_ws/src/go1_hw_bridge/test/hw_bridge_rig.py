@@ -22,7 +22,7 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from fake_go1 import FakeGo1
-from impaired_loco_controller.processes import REALTIME_PRIORITY, localhost_discovery, realtime_available
+from impaired_loco_controller.processes import REALTIME_PRIORITY, isolated_env, realtime_available
 from impaired_loco_ros.qos import RELIABLE_QOS
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -42,13 +42,12 @@ RT = REALTIME_PRIORITY if realtime_available() else 0
 
 
 def ros_env(domain: int) -> dict[str, str]:
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED="1")
-    env.update(localhost_discovery(env))
-    return env
+    """The stack's private-graph environment (`isolated_env`), with the children's output unbuffered for the log."""
+    return {**isolated_env(domain), "PYTHONUNBUFFERED": "1"}
 
 
 def random_domain() -> int:
-    return random.randint(1, 200)
+    return random.randint(1, 100)  # isolated_env's range: above 101 the DDS port numbers overflow on Linux
 
 
 def is_damping(cmd: p.MotorCommands) -> bool:
