@@ -624,6 +624,15 @@ def test_export_of_a_missing_checkpoint_is_one_line(tmp_path):
     assert done.returncode == 2 and done.stderr == f"error: no checkpoint at {tmp_path / 'missing.pt'}\n"
 
 
+def test_condition_names_follow_the_sampler_index():
+    """The report's names and the sampler's index agree for every joint and mode (and normal is 0)."""
+    assert scenarios.CONDITION_NAMES[0] == "normal" and len(scenarios.CONDITION_NAMES) == scenarios.NUM_CONDITIONS
+    for j, joint in enumerate(spec.JOINT_SHORT_NAMES):
+        for mode, word in ((FaultMode.ZERO_TORQUE, "zero_torque"), (FaultMode.LOCKED, "locked")):
+            (index,) = scenarios.condition_index(np.array([j + 1]), np.array([mode]))
+            assert scenarios.CONDITION_NAMES[index] == f"{joint} {word}"
+
+
 def test_the_distillation_draws_faults_from_where_the_runs_sampler_ended():
     """The student's rollouts start with the run's fault errors (a fault it fell under stays drawn more), and the
     report carries each condition's error at the end."""

@@ -32,7 +32,6 @@ import torch
 from torch.optim.lr_scheduler import LinearLR
 from tqdm import tqdm
 
-from impaired_loco import robot_spec as spec
 from impaired_loco.train import scenarios
 from impaired_loco.train.env import Go1MaskingEnv
 from impaired_loco.train.runner import Runner
@@ -90,11 +89,6 @@ def student_schedule(optimizer: torch.optim.Optimizer, lr0: float, final_fractio
     return LinearLR(optimizer, start_factor=1.0, end_factor=final_fraction, total_iters=max(1, iterations - 1))
 
 
-def condition_names() -> list[str]:
-    """The name of each fault-sampler condition, in `scenarios.condition_index` order."""
-    return ["normal"] + [f"{joint} {mode}" for joint in spec.JOINT_SHORT_NAMES for mode in ("zero_torque", "locked")]
-
-
 def distill(run: Runner, cfg: DistillConfig, progress: bool = True) -> dict:
     """Train `run`'s student on its own rollouts in place; returns the report the bundle carries."""
     if run.ac.student is None:
@@ -102,14 +96,14 @@ def distill(run: Runner, cfg: DistillConfig, progress: bool = True) -> dict:
     overrides = {k: v for k in ("elliptic_cone_share", "adaptive_faults") if (v := getattr(cfg, k)) is not None}
     env = Go1MaskingEnv(dataclasses.replace(run.cfg.env, num_envs=cfg.num_envs, seed=cfg.seed, **overrides),
                         level=run.curriculum.level)
-    if env.fault_sampler is not None and run.env.fault_sampler is not None:
-        env.fault_sampler.load_state_dict(run.env.fault_sampler.state_dict())
-        env.restart()  # the first episodes are drawn by the run's sampler too, not by a uniform one
     frozen = {n: p.detach().clone() for n, p in run.ac.named_parameters() if not n.startswith("student.")}
     lr0 = run.ppo.cfg.student_learning_rate if cfg.learning_rate is None else cfg.learning_rate
     history: list[dict] = []
     t0 = time.perf_counter()
     try:
+        if env.fault_sampler is not None and run.env.fault_sampler is not None:
+            env.fault_sampler.load_state_dict(run.env.fault_sampler.state_dict())
+            env.restart()  # the first episodes are drawn by the run's sampler too, not by a uniform one
         obs = env.get_observations()
         for _ in range(cfg.warmup_iterations):
             _, obs, _ = _rollout(run, env, obs, cfg.num_steps)
@@ -134,5 +128,5 @@ def distill(run: Runner, cfg: DistillConfig, progress: bool = True) -> dict:
               "wall_time_s": round(time.perf_counter() - t0, 1), "first": mean_of(history[:window]),
               "last": mean_of(history[-window:])}
     if env.fault_sampler is not None:
-        report["fault_error_last"] = dict(zip(condition_names(), env.fault_sampler.error.round(4).tolist()))
+        report["fault_error_last"] = dict(zip(scenarios.CONDITION_NAMES, env.fault_sampler.error.round(4).tolist()))
     return report

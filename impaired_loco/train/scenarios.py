@@ -73,6 +73,8 @@ class Curriculum:
 
 # Conditions the sampler keeps a score for: 0 = normal, 1 + 2 * joint + (mode is locked) = a fault.
 NUM_CONDITIONS: int = 1 + 2 * spec.NUM_JOINTS
+CONDITION_NAMES: tuple[str, ...] = ("normal",) + tuple(
+    f"{joint} {mode}" for joint in spec.JOINT_SHORT_NAMES for mode in ("zero_torque", "locked"))
 
 
 def condition_index(masks: np.ndarray, modes: np.ndarray) -> np.ndarray:
