@@ -20,6 +20,7 @@ The rollouts draw their faults by the student's own difficulty (`scenarios.Fault
 1 m/s of error), starting from where the PPO run's sampler ended rather than from uniform: the faults the student
 walks worst on, by its own latent, get more of its updates. `adaptive_faults` sets how large a share of the fault
 episodes that is; the report lists each condition's error at the end, so a fault the student falls under shows.
+The student's Adam starts afresh: the checkpoint's moments are those of PPO's updates on teacher-driven states.
 """
 
 from __future__ import annotations
