@@ -104,14 +104,7 @@ def _runner_from_checkpoint(path: Path, name: str | None = None) -> tuple[runner
     run = runner_mod.Runner(cfg)
     cfg.env.num_envs = num_envs  # the metadata records the configuration the run trained with
     run.ac.load_state_dict(ckpt["model"])
-    run.iteration, run.total_steps, run.wall_time = ckpt["iteration"], ckpt["total_steps"], ckpt["wall_time"]
-    run.curriculum.load_state_dict(ckpt["curriculum"])
-    run.code_commits = list(ckpt.get("code_commits", []))
-    run.status_head_calibration = ckpt.get("status_head_calibration")
-    run.student_distillation = list(ckpt.get("student_distillation") or [])
-    run.warm_start = ckpt.get("warm_start")
-    if run.env.fault_sampler and ckpt.get("fault_sampler"):
-        run.env.fault_sampler.load_state_dict(ckpt["fault_sampler"])
+    run.load_progress(ckpt)
     return run, ckpt
 
 

@@ -113,17 +113,20 @@ class Runner:
         if self.ppo.student_optimizer and ckpt["student_optimizer"]:
             self.ppo.student_optimizer.load_state_dict(ckpt["student_optimizer"])
         self.ppo.learning_rate = ckpt["learning_rate"]
-        self.iteration = ckpt["iteration"]
-        self.total_steps = ckpt["total_steps"]
-        self.wall_time = ckpt["wall_time"]
+        self.load_progress(ckpt)
+        self.env.set_level(self.curriculum.level)
+        torch.set_rng_state(ckpt["torch_rng"])
+        self.env.rng.bit_generator.state = ckpt["env_rng"]
+
+    def load_progress(self, ckpt: dict) -> None:
+        """A checkpoint's counters, curriculum, provenance records and fault sampler (not weights, optimizers or
+        RNG states): what a resume and the post-training commands (export, calibration, distillation) share."""
+        self.iteration, self.total_steps, self.wall_time = ckpt["iteration"], ckpt["total_steps"], ckpt["wall_time"]
         self.curriculum.load_state_dict(ckpt["curriculum"])
         self.code_commits = list(ckpt.get("code_commits", []))
         self.status_head_calibration = ckpt.get("status_head_calibration")
         self.student_distillation = list(ckpt.get("student_distillation") or [])
         self.warm_start = ckpt.get("warm_start")
-        self.env.set_level(self.curriculum.level)
-        torch.set_rng_state(ckpt["torch_rng"])
-        self.env.rng.bit_generator.state = ckpt["env_rng"]
         if self.env.fault_sampler and ckpt.get("fault_sampler"):  # older checkpoints start it afresh
             self.env.fault_sampler.load_state_dict(ckpt["fault_sampler"])
 
