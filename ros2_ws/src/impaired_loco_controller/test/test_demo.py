@@ -17,6 +17,7 @@ from mcap_ros2.reader import read_ros2_messages
 from impaired_loco import robot_spec as spec
 from impaired_loco.policy_bundle import POLICIES_DIR
 from impaired_loco_controller import demo
+from impaired_loco_controller.trial_report import tilt
 
 pytestmark = pytest.mark.integration
 
@@ -63,6 +64,8 @@ def test_the_demo_summary_is_true_for_its_bag(tmp_path, capsys, monkeypatch):
     odom = data["/odom"]
     t = np.array([s for s, _ in odom])
     pos = np.array([[m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z] for _, m in odom])
+    quat = np.array([[m.pose.pose.orientation.w, m.pose.pose.orientation.x, m.pose.pose.orientation.y,
+                      m.pose.pose.orientation.z] for _, m in odom])
     duration = max(s for msgs in data.values() for s, _ in msgs)
     assert close(re.search(r"times from the start of the (\S+) s recording", out).group(1), duration)
 
@@ -73,12 +76,14 @@ def test_the_demo_summary_is_true_for_its_bag(tmp_path, capsys, monkeypatch):
 
     # Start: the sim starts the robot lying, as a Go1 powers up; the summary says when it was first up.
     assert pos[0, 2] < spec.FALL_HEIGHT
-    up = pos[:, 2] >= spec.FALL_HEIGHT
+    # Down, as the report defines a fall: the trunk below the fall height or tilted beyond the fall tilt (a robot
+    # that tips over crosses the tilt a few hundred milliseconds before its trunk is low).
+    up = (pos[:, 2] >= spec.FALL_HEIGHT) & (tilt(quat) <= spec.FALL_TILT)
     first_up = t[np.argmax(up)]
     start = re.fullmatch(r"lying on the floor; up from (\S+) s", lines["start"])
     assert start and close(start.group(1), first_up)
 
-    # Fell: once up, did the trunk ever drop below the fall height? (The trained policy keeps walking.)
+    # Fell: once up, did the robot ever go down? (The trained policy keeps walking.)
     dropped = np.flatnonzero(up[:-1] & ~up[1:]) + 1
     if dropped.size:
         fell = re.search(r"first at (\S+) s", lines["fell"])
