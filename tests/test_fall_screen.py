@@ -5,7 +5,7 @@ import json
 import pytest
 
 from impaired_loco import policy_bundle
-from impaired_loco.train import fall_screen
+from impaired_loco.train import evaluate, fall_screen
 from impaired_loco.train.export import export_random_bundle
 
 pytestmark = pytest.mark.slow
@@ -39,3 +39,12 @@ def test_a_screen_of_no_episodes_is_refused_with_one_line(capsys):
     with pytest.raises(SystemExit) as err:
         fall_screen.main(["go1_fault_aware", "--episodes", "0"])
     assert err.value.code == 2 and "--episodes must be >= 1" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("main, argv", [(fall_screen.main, ["no_such_bundle"]),
+                                        (evaluate.main, ["table", "no_such_bundle"])], ids=["fall_screen", "evaluate"])
+def test_a_missing_bundle_is_one_error_line_not_a_traceback(main, argv, capsys):
+    with pytest.raises(SystemExit) as err:
+        main(argv)
+    text = capsys.readouterr().err
+    assert err.value.code == 2 and "no policy bundle at 'no_such_bundle'" in text and "Traceback" not in text

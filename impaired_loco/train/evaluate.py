@@ -468,7 +468,10 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"no bundles given and none in {policy_bundle.POLICIES_DIR}")
     results = []
     for name in tqdm(names, desc="bundles", unit="bundle", disable=args.no_progress or len(names) == 1):
-        bundle = policy_bundle.PolicyBundle.load(name, backend="onnxruntime")
+        try:
+            bundle = policy_bundle.PolicyBundle.load(name, backend="onnxruntime")
+        except policy_bundle.BundleError as err:
+            parser.error(str(err))
         eval_file = bundle.path / "eval.json"
         previous = json.loads(eval_file.read_text()) if eval_file.is_file() else None
         res = evaluate_all(bundle, suites, args.episodes, args.seed, previous, progress=not args.no_progress)

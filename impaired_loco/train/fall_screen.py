@@ -79,7 +79,10 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     torch.set_num_threads(2)
-    bundle = policy_bundle.PolicyBundle.load(args.bundle, backend="onnxruntime")
+    try:
+        bundle = policy_bundle.PolicyBundle.load(args.bundle, backend="onnxruntime")
+    except policy_bundle.BundleError as err:
+        parser.error(str(err))
     res = screen(bundle, tuple(args.seeds), args.episodes, args.variant, progress=not args.no_progress)
     out = args.out or bundle.path / SCREEN_FILE
     out.write_text(json.dumps(res, indent=1) + "\n")
