@@ -101,15 +101,17 @@ def is_locked_hip(name: str) -> bool:
     return name.endswith("_hip locked")
 
 
-def _steps(seconds: float) -> int:
+def control_steps(seconds: float) -> int:
     return int(round(seconds / spec.CONTROL_DT))
 
 
-def _rmse(v: np.ndarray, target: float) -> float:
-    return float(np.sqrt(np.mean((v - target) ** 2)))
+def velocity_rmse(v: np.ndarray, target: float, axis: int | None = None) -> float | np.ndarray:
+    """RMSE of `v` against `target`: over everything, or along `axis` (time, for one figure per episode)."""
+    out = np.sqrt(np.mean((v - target) ** 2, axis=axis))
+    return float(out) if axis is None else out
 
 
-def _r(x: float | None, digits: int = 4) -> float | None:
+def rounded(x: float | None, digits: int = 4) -> float | None:
     return None if x is None or not np.isfinite(x) else round(float(x), digits)
 
 
@@ -118,14 +120,14 @@ def evaluate_bundle(bundle: policy_bundle.PolicyBundle, episodes: int, seed: int
                     variant: str = HEADLINE_VARIANT) -> dict:
     """Table I on one model variant, plus the estimator over time and recovery after faults that end."""
     conds = conditions()
-    onset, end = _steps(ONSET_S), _steps(RECOVERY_END_S)
+    onset, end = control_steps(ONSET_S), control_steps(RECOVERY_END_S)
     table = ep.EpisodeSet.concat([ep.episodes(name, episodes, mask, mode, onset) for name, mask, mode in conds])
     recovery = ep.EpisodeSet.concat([ep.episodes(name, RECOVERY_EPISODES, mask, mode, onset, end)
                                      for name, mask, mode in conds[1:]])
     tr = ep.run_episodes(bundle, ep.EpisodeSet.concat([table, recovery]), variant, seed, EPISODE_S, progress,
                          f"{bundle.name} table ({variant})")
-    window = slice(onset, _steps(EPISODE_S))
-    acc_from = onset + _steps(ACCURACY_FROM_S)
+    window = slice(onset, control_steps(EPISODE_S))
+    acc_from = onset + control_steps(ACCURACY_FROM_S)
     labels = np.array(table.label)
     rows, latencies, locked_hip_latencies = [], [], []
     for name, mask, mode in conds:
@@ -133,46 +135,46 @@ def evaluate_bundle(bundle: policy_bundle.PolicyBundle, episodes: int, seed: int
         vx = tr.velocity[window, idx, 0]
         row = {"condition": name, "joint": name.split()[0] if mask else None,
                "mode": {0: "normal", 1: "zero_torque", 2: "locked"}[mode], "episodes": len(idx),
-               "rmse": _r(_rmse(vx, COMMAND[0])), "mean_velocity": _r(vx.mean()),
-               "falls": int(tr.fallen[idx].sum()), "fall_rate": _r(tr.fallen[idx].mean()),
+               "rmse": rounded(velocity_rmse(vx, COMMAND[0])), "mean_velocity": rounded(vx.mean()),
+               "falls": int(tr.fallen[idx].sum()), "fall_rate": rounded(tr.fallen[idx].mean()),
                "paper": PAPER_TABLE_I.get(name), "estimator_accuracy": None, "detection_latency_s": None}
         if tr.has_estimator:
-            start = acc_from if mask else _steps(ep.SETTLE_S)
-            row["estimator_accuracy"] = _r((tr.reported[start:, idx] == tr.truth[start:, idx]).mean())
+            start = acc_from if mask else control_steps(ep.SETTLE_S)
+            row["estimator_accuracy"] = rounded((tr.reported[start:, idx] == tr.truth[start:, idx]).mean())
             if mask:
                 lat = [ep.detection_latency(tr, i, onset) for i in idx]
                 (locked_hip_latencies if is_locked_hip(name) else latencies).extend(lat)
-                row["detection_latency_s"] = _r(float(np.median(lat)), 3)
+                row["detection_latency_s"] = rounded(float(np.median(lat)), 3)
         rows.append(row)
     faults = [r for r in rows if r["mode"] != "normal"]
     summary = {
         "normal_rmse": rows[0]["rmse"],
-        "fault_avg_rmse": _r(np.mean([r["rmse"] for r in faults])),
-        "fault_max_rmse": _r(np.max([r["rmse"] for r in faults])),
+        "fault_avg_rmse": rounded(np.mean([r["rmse"] for r in faults])),
+        "fault_max_rmse": rounded(np.max([r["rmse"] for r in faults])),
         "worst_condition": max(faults, key=lambda r: r["rmse"])["condition"],
         "falls": int(sum(r["falls"] for r in rows)), "episodes": int(sum(r["episodes"] for r in rows)),
-        "fall_rate": _r(np.mean([r["fall_rate"] for r in rows])),
+        "fall_rate": rounded(np.mean([r["fall_rate"] for r in rows])),
     }
     estimator = None
     if tr.has_estimator:
         rec_labels = np.array(recovery.label)
         rec_idx = np.arange(len(table), len(table) + len(recovery))
         rec = [ep.recovery_time(tr, i, end) for i in rec_idx]
-        rec_by_cond = {name: _r(float(np.max([rec[k] for k in np.flatnonzero(rec_labels == name)])), 3)
+        rec_by_cond = {name: rounded(float(np.max([rec[k] for k in np.flatnonzero(rec_labels == name)])), 3)
                        for name, _, _ in conds[1:]}
         fa, normal_steps = ep.false_alarm_steps(_select(tr, np.arange(len(table))))
         estimator = {
-            "accuracy": _r(np.mean([r["estimator_accuracy"] for r in faults if not is_locked_hip(r["condition"])])),
+            "accuracy": rounded(np.mean([r["estimator_accuracy"] for r in faults if not is_locked_hip(r["condition"])])),
             "accuracy_normal": rows[0]["estimator_accuracy"],
             "accuracy_locked_hips": {r["condition"]: r["estimator_accuracy"] for r in faults
                                      if is_locked_hip(r["condition"])},
-            "detection_latency_p50_s": _r(ep.percentile(latencies, 50), 3),
-            "detection_latency_p90_s": _r(ep.percentile(latencies, 90), 3),
+            "detection_latency_p50_s": rounded(ep.percentile(latencies, 50), 3),
+            "detection_latency_p90_s": rounded(ep.percentile(latencies, 90), 3),
             "undetected_episodes": int(np.sum(~np.isfinite(latencies))),
-            "locked_hips_detection_latency_p50_s": _r(ep.percentile(locked_hip_latencies, 50), 3),
+            "locked_hips_detection_latency_p50_s": rounded(ep.percentile(locked_hip_latencies, 50), 3),
             "false_alarm_steps": fa, "normal_steps": normal_steps,
-            "recovery_p50_s": _r(ep.percentile(rec, 50), 3), "recovery_p90_s": _r(ep.percentile(rec, 90), 3),
-            "recovery_max_s": _r(float(np.max(rec)), 3), "recovery_never": int(np.sum(~np.isfinite(rec))),
+            "recovery_p50_s": rounded(ep.percentile(rec, 50), 3), "recovery_p90_s": rounded(ep.percentile(rec, 90), 3),
+            "recovery_max_s": rounded(float(np.max(rec)), 3), "recovery_never": int(np.sum(~np.isfinite(rec))),
             "recovery_by_condition_max_s": rec_by_cond,
         }
     mean_trace = {name: tr.velocity[:, np.flatnonzero(labels == name), 0].mean(axis=1).round(4).tolist() for name, _, _ in conds}
@@ -196,13 +198,13 @@ def _select(tr: ep.Traces, idx: np.ndarray) -> ep.Traces:
 def evaluate_commands(bundle: policy_bundle.PolicyBundle, episodes: int, seed: int, progress: bool = True,
                       variant: str = HEADLINE_VARIANT) -> dict:
     """Normal walking at every command of COMMANDS, and every fault at SLOW_COMMAND; RMSE per component."""
-    onset = _steps(ONSET_S)
+    onset = control_steps(ONSET_S)
     sets = [ep.episodes(name, episodes, command=cmd) for name, cmd in COMMANDS.items()]
     sets += [ep.episodes(f"{name} @ {SLOW_COMMAND[0]}", episodes, mask, mode, onset, command=SLOW_COMMAND)
              for name, mask, mode in conditions()[1:]]
     spec_all = ep.EpisodeSet.concat(sets)
     tr = ep.run_episodes(bundle, spec_all, variant, seed, EPISODE_S, progress, f"{bundle.name} commands ({variant})")
-    window = slice(onset, _steps(EPISODE_S))
+    window = slice(onset, control_steps(EPISODE_S))
     labels = np.array(spec_all.label)
     rows = []
     for s in sets:
@@ -211,13 +213,13 @@ def evaluate_commands(bundle: policy_bundle.PolicyBundle, episodes: int, seed: i
         v = tr.velocity[window][:, idx]
         rows.append({
             "condition": s.label[0], "command": cmd.tolist(), "episodes": len(idx),
-            "rmse_vx": _r(_rmse(v[..., 0], cmd[0])), "rmse_vy": _r(_rmse(v[..., 1], cmd[1])),
-            "rmse_yaw": _r(_rmse(v[..., 2], cmd[2])), "mean": [_r(x, 3) for x in v.reshape(-1, 3).mean(axis=0)],
+            "rmse_vx": rounded(velocity_rmse(v[..., 0], cmd[0])), "rmse_vy": rounded(velocity_rmse(v[..., 1], cmd[1])),
+            "rmse_yaw": rounded(velocity_rmse(v[..., 2], cmd[2])), "mean": [rounded(x, 3) for x in v.reshape(-1, 3).mean(axis=0)],
             "falls": int(tr.fallen[idx].sum()),
         })
     slow = [r for r in rows if r["condition"].endswith(f"@ {SLOW_COMMAND[0]}")]
     out = {"bundle": bundle.name, "variant": variant, "episodes_per_condition": episodes, "seed": seed,
-           "rows": rows, "slow_min_mean_speed": _r(min(r["mean"][0] for r in slow), 3),
+           "rows": rows, "slow_min_mean_speed": rounded(min(r["mean"][0] for r in slow), 3),
            "slow_slowest": min(slow, key=lambda r: r["mean"][0])["condition"],
            "slow_below_target": [r["condition"] for r in slow if r["mean"][0] < SLOW_MIN_SPEED],
            "falls": int(sum(r["falls"] for r in rows))}
@@ -236,8 +238,8 @@ def evaluate_grid(bundle: policy_bundle.PolicyBundle, seed: int, progress: bool 
                   variant: str = HEADLINE_VARIANT) -> dict:
     """The robustness grid: every cell once per seed (one batch per seed)."""
     cells = _grid_cells()
-    onset = _steps(ONSET_S)
-    window = slice(onset, _steps(EPISODE_S))
+    onset = control_steps(ONSET_S)
+    window = slice(onset, control_steps(EPISODE_S))
     per_seed = []
     for k in range(GRID_SEEDS):
         sets = []
@@ -248,13 +250,13 @@ def evaluate_grid(bundle: policy_bundle.PolicyBundle, seed: int, progress: bool 
         tr = ep.run_episodes(bundle, ep.EpisodeSet.concat(sets), variant, seed + k, EPISODE_S, progress,
                              f"{bundle.name} grid seed {seed + k} ({variant})")
         vx = tr.velocity[window, :, 0]
-        per_seed.append((np.sqrt(np.mean((vx - COMMAND[0]) ** 2, axis=0)), tr.fallen.copy(), vx.mean(axis=0)))
+        per_seed.append((velocity_rmse(vx, COMMAND[0], axis=0), tr.fallen.copy(), vx.mean(axis=0)))
     rows = []
     for c, (axis, value, cond) in enumerate(cells):
         rmse = [float(s[0][c]) for s in per_seed]
         falls = [bool(s[1][c]) for s in per_seed]
-        rows.append({"axis": axis, "value": value, "condition": cond, "rmse": [_r(x) for x in rmse],
-                     "falls": int(sum(falls)), "mean_velocity": _r(float(np.mean([s[2][c] for s in per_seed])), 3),
+        rows.append({"axis": axis, "value": value, "condition": cond, "rmse": [rounded(x) for x in rmse],
+                     "falls": int(sum(falls)), "mean_velocity": rounded(float(np.mean([s[2][c] for s in per_seed])), 3),
                      "passed": (not any(falls)) and max(rmse) <= GRID_RMSE_LIMIT})
     damping_1 = next((r for r in rows if r["axis"] == "joint_damping" and r["value"] == 1.0
                       and r["condition"] == "normal"), None)

@@ -17,8 +17,6 @@ import argparse
 import json
 from pathlib import Path
 
-import numpy as np
-
 from impaired_loco import policy_bundle
 from impaired_loco.train import episodes as ep
 from impaired_loco.train import evaluate as ev
@@ -33,18 +31,18 @@ def screen_seed(bundle: policy_bundle.PolicyBundle, seed: int, command: tuple[fl
                 conditions: list[str], variant: str = ev.HEADLINE_VARIANT, progress: bool = True,
                 episode_s: float = ev.EPISODE_S) -> dict:
     """One batch: `episodes` of each fault in `conditions` at `command`, on `seed`."""
-    onset = ev._steps(ev.ONSET_S)
+    onset = ev.control_steps(ev.ONSET_S)
     sets = [ep.episodes(name, episodes, *ev.condition(name), onset, command=command) for name in conditions]
     tr = ep.run_episodes(bundle, ep.EpisodeSet.concat(sets), variant, seed, episode_s, progress,
                          f"{bundle.name} seed {seed} @ {command[0]}")
-    vx = tr.velocity[onset:ev._steps(episode_s), :, 0]
+    vx = tr.velocity[onset:ev.control_steps(episode_s), :, 0]
     rows = []
     for k, name in enumerate(conditions):
         v = vx[:, k * episodes:(k + 1) * episodes]
-        per_episode = np.sqrt(((v - command[0]) ** 2).mean(axis=0))
+        per_episode = ev.velocity_rmse(v, command[0], axis=0)
         rows.append({"condition": name, "falls": int(tr.fallen[k * episodes:(k + 1) * episodes].sum()),
-                     "rmse": ev._r(ev._rmse(v, command[0])), "mean_velocity": ev._r(float(v.mean()), 3),
-                     "over_limit": ev._r(float((per_episode > ev.GRID_RMSE_LIMIT).mean()), 3)})
+                     "rmse": ev.rounded(ev.velocity_rmse(v, command[0])), "mean_velocity": ev.rounded(float(v.mean()), 3),
+                     "over_limit": ev.rounded(float((per_episode > ev.GRID_RMSE_LIMIT).mean()), 3)})
     return {"seed": seed, "command": list(command), "episodes": episodes * len(conditions),
             "falls": sum(r["falls"] for r in rows), "rows": rows}
 
