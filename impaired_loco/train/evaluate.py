@@ -164,7 +164,8 @@ def evaluate_bundle(bundle: policy_bundle.PolicyBundle, episodes: int, seed: int
                        for name, _, _ in conds[1:]}
         fa, normal_steps = ep.false_alarm_steps(_select(tr, np.arange(len(table))))
         estimator = {
-            "accuracy": rounded(np.mean([r["estimator_accuracy"] for r in faults if not is_locked_hip(r["condition"])])),
+            "accuracy": rounded(np.mean([r["estimator_accuracy"] for r in faults
+                                         if not is_locked_hip(r["condition"])])),
             "accuracy_normal": rows[0]["estimator_accuracy"],
             "accuracy_locked_hips": {r["condition"]: r["estimator_accuracy"] for r in faults
                                      if is_locked_hip(r["condition"])},
@@ -214,7 +215,8 @@ def evaluate_commands(bundle: policy_bundle.PolicyBundle, episodes: int, seed: i
         rows.append({
             "condition": s.label[0], "command": cmd.tolist(), "episodes": len(idx),
             "rmse_vx": rounded(velocity_rmse(v[..., 0], cmd[0])), "rmse_vy": rounded(velocity_rmse(v[..., 1], cmd[1])),
-            "rmse_yaw": rounded(velocity_rmse(v[..., 2], cmd[2])), "mean": [rounded(x, 3) for x in v.reshape(-1, 3).mean(axis=0)],
+            "rmse_yaw": rounded(velocity_rmse(v[..., 2], cmd[2])),
+            "mean": [rounded(x, 3) for x in v.reshape(-1, 3).mean(axis=0)],
             "falls": int(tr.fallen[idx].sum()),
         })
     slow = [r for r in rows if r["condition"].endswith(f"@ {SLOW_COMMAND[0]}")]

@@ -41,7 +41,8 @@ def screen_seed(bundle: policy_bundle.PolicyBundle, seed: int, command: tuple[fl
         v = vx[:, k * episodes:(k + 1) * episodes]
         per_episode = ev.velocity_rmse(v, command[0], axis=0)
         rows.append({"condition": name, "falls": int(tr.fallen[k * episodes:(k + 1) * episodes].sum()),
-                     "rmse": ev.rounded(ev.velocity_rmse(v, command[0])), "mean_velocity": ev.rounded(float(v.mean()), 3),
+                     "rmse": ev.rounded(ev.velocity_rmse(v, command[0])),
+                     "mean_velocity": ev.rounded(float(v.mean()), 3),
                      "over_limit": ev.rounded(float((per_episode > ev.GRID_RMSE_LIMIT).mean()), 3)})
     return {"seed": seed, "command": list(command), "episodes": episodes * len(conditions),
             "falls": sum(r["falls"] for r in rows), "rows": rows}
