@@ -12,7 +12,8 @@ A bundle is a directory with
     "onnx" the SHA-256 of both model files as they were when the ONNX file was checked.
 
 TorchScript is the serialization training writes; the ONNX file is derived from it. The loader refuses a
-bundle whose model files do not have the recorded hashes (one replaced without re-exporting the other), and a
+bundle whose model files do not have the recorded hashes (one replaced without re-exporting the other) or an
+actor.onnx with no recorded hash, a bundle whose command ranges are not finite, ordered ranges around zero, and a
 bundle whose contract differs from this code's robot spec and observation builder, so a joint-order or
 observation mismatch is an error at start-up, not a robot that kicks.
 
@@ -147,17 +148,49 @@ class OnnxRuntimeActor:
 
 
 def check_model_files(path: Path, metadata: dict) -> None:
-    """Refuse model files other than those the bundle's ONNX export was checked against (metadata "onnx")."""
+    """Refuse model files other than those the bundle's ONNX export was checked against (metadata "onnx"), and
+    an actor.onnx with no recorded hash: any file of that name, another bundle's included, would otherwise run."""
     record = metadata.get("onnx")
     if record is None:
+        if (path / ONNX_FILE).is_file():
+            raise BundleError(
+                f"{path / ONNX_FILE} has no recorded SHA-256 (metadata.json has no 'onnx' entry), so nothing shows "
+                f"it is this bundle's actor; re-export: python -m impaired_loco.train.export --add-onnx {path}"
+            )
         return  # a bundle written before ONNX exports: actor.pt only (the onnxruntime backend refuses it)
     for key, name in (("sha256", ONNX_FILE), ("actor_pt_sha256", ACTOR_FILE)):
         file = path / name
-        if file.is_file() and file_sha256(file) != record[key]:
+        recorded = record.get(key) if isinstance(record, dict) else None
+        if file.is_file() and not isinstance(recorded, str):
+            raise BundleError(
+                f"{file} has no recorded SHA-256 (metadata.json's 'onnx' entry has no '{key}'); "
+                f"re-export: python -m impaired_loco.train.export --add-onnx {path}"
+            )
+        if file.is_file() and file_sha256(file) != recorded:
             raise BundleError(
                 f"{file} is not the file the bundle's ONNX export was checked against (its SHA-256 differs from "
                 f"metadata.json's 'onnx' entry); re-export: python -m impaired_loco.train.export --add-onnx {path}"
             )
+
+
+def command_ranges_problem(ranges: object) -> str | None:
+    """Why `ranges` is not a usable (3, 2) table of [min, max] for vx, vy, yaw rate, or None when it is.
+
+    Each range must be finite, ordered and contain zero: zero is the stop command every timeout falls back to,
+    and a NaN or inverted bound would turn a clamped command into NaN or into a push.
+    """
+    try:
+        table = np.array(ranges, dtype=np.float64)
+    except (TypeError, ValueError):
+        return f"command_ranges {ranges!r} is not a table of numbers"
+    if table.shape != (3, 2):
+        return f"command_ranges has shape {table.shape}, expected (3, 2): [min, max] of vx, vy, yaw rate"
+    for name, (low, high) in zip(("vx", "vy", "yaw rate"), table):
+        if not (np.isfinite(low) and np.isfinite(high)):
+            return f"command_ranges {name} [{low}, {high}] is not finite"
+        if not low <= 0.0 <= high:
+            return f"command_ranges {name} [{low}, {high}] is not an ordered [min, max] containing zero"
+    return None
 
 
 class PolicyBundle:
@@ -193,6 +226,8 @@ class PolicyBundle:
             metadata = json.loads((path / METADATA_FILE).read_text())
         except (OSError, ValueError) as exc:
             raise BundleError(f"cannot read bundle {path}: {exc}") from exc
+        if not isinstance(metadata, dict):
+            raise BundleError(f"bundle {path}: {METADATA_FILE} is not a JSON object")
         expected = contract()
         mismatched = [k for k, v in expected.items() if metadata.get(k) != v]
         if mismatched:
@@ -200,6 +235,9 @@ class PolicyBundle:
                 f"bundle {path} was exported for a different robot spec or observation "
                 f"(mismatched: {', '.join(mismatched)}); re-export it with this code"
             )
+        problem = command_ranges_problem(metadata.get("command_ranges"))
+        if problem is not None:
+            raise BundleError(f"bundle {path}: {problem}")
         check_model_files(path, metadata)
         if backend == "onnxruntime":
             actor: TorchScriptActor | OnnxRuntimeActor = OnnxRuntimeActor(path / ONNX_FILE, threads)
