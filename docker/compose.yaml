@@ -15,8 +15,8 @@ x-onboard: &onboard
   # UDP to the robot (192.168.123.0/24), DDS discovery and SocketCAN interfaces all live in the host's network
   # namespace.
   network_mode: host
-  # FastDDS moves data between participants on one host through shared memory (/dev/shm): share the host's IPC
-  # namespace, and run as the host user so that its segments can be opened by `ros2 topic echo` run outside.
+  # The stack's nodes talk over UDP alone (below); the host's IPC namespace and user still let a shared-memory
+  # client outside (a `ros2 topic echo` with Fast DDS's defaults) and the bags' owner be the host user.
   ipc: host
   user: "${HOST_UID:-1000}:${HOST_GID:-1000}"
   # Real time: SCHED_FIFO for the nodes' threads. CAP_SYS_NICE for a root user; the rtprio limit is what lets the
@@ -28,9 +28,14 @@ x-onboard: &onboard
   working_dir: /opt/impaired_loco
   environment:
     ROS_DOMAIN_ID: ${ROS_DOMAIN_ID:-42}
-    # LOCALHOST: the graph stays on this computer. SUBNET (with ROS_STATIC_PEERS for an operator laptop) to
-    # reach it from the LAN; host networking would otherwise expose the domain to every machine on it.
-    ROS_AUTOMATIC_DISCOVERY_RANGE: ${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}
+    # The graph stays on this computer, discovered over UDP alone: the project's Fast DDS profile, as the
+    # launcher and the tests give the nodes (processes.localhost_discovery). Not LOCALHOST, which adds Fast DDS's
+    # shared-memory transport: its discovery of a joining node (each `docker compose run ... ros2 service call`)
+    # stops a node's sends for ~0.33 s, and the walking robot damps (docs/real_go1.md, "Who can command the
+    # robot"). Deliberately not read from the shell's ROS_* variables, where LOCALHOST is common. An operator
+    # laptop: DISCOVERY_RANGE=SUBNET FASTDDS_PROFILE= ROS_STATIC_PEERS=<laptop IP> (docs/real_go1.md).
+    ROS_AUTOMATIC_DISCOVERY_RANGE: ${DISCOVERY_RANGE:-SYSTEM_DEFAULT}
+    FASTRTPS_DEFAULT_PROFILES_FILE: ${FASTDDS_PROFILE-/opt/impaired_loco/ros2_ws/install/impaired_loco_ros/share/impaired_loco_ros/config/fastdds_localhost_udp.xml}
     ROS_STATIC_PEERS: ${ROS_STATIC_PEERS:-}
     ROS_PYTHON_CHECK_FIELDS: "1"
     # Writable places for a user that may have no home in the image.
@@ -76,17 +81,19 @@ services:
       - ../bags:/opt/impaired_loco/bags
 
   # The real Go1 over low-level UDP (or MIT CAN motors with TRANSPORT=can and can0 up on the host). Starts in
-  # damping; TORQUE_LIMIT_SCALE 0.3 for the first sessions (docs/real_go1.md, "Safety first").
+  # damping, with the commissioning parameters loaded over the defaults (hw_bridge_real_go1.yaml: PowerProtect 1,
+  # the loop pinned to CPU 3; docs/real_go1.md, "Safety first"); TORQUE_LIMIT_SCALE 0.3 for the first sessions.
   hw_bridge:
     <<: *onboard
     pull_policy: never  # the image `policy` builds; not in any registry
     profiles: [robot]
     command: [ros2_ws/install/go1_hw_bridge/lib/go1_hw_bridge/hw_bridge_node, --ros-args,
               --params-file, ros2_ws/install/go1_hw_bridge/share/go1_hw_bridge/config/hw_bridge.yaml,
+              --params-file, ros2_ws/install/go1_hw_bridge/share/go1_hw_bridge/config/hw_bridge_real_go1.yaml,
               -p, "transport:=${TRANSPORT:-udp}", -p, "udp.robot_ip:=${GO1_IP:-192.168.123.10}",
               -p, "udp.robot_port:=${GO1_PORT:-8007}", -p, "udp.local_port:=${LOCAL_PORT:-8080}",
               -p, "safety.torque_limit_scale:=${TORQUE_LIMIT_SCALE:-0.3}",
-              -p, "loop.realtime_priority:=${BRIDGE_RT_PRIORITY:-80}"]
+              -p, "loop.realtime_priority:=${BRIDGE_RT_PRIORITY:-80}", -p, "loop.cpu:=${BRIDGE_CPU:-3}"]
 
   sim:
     <<: *onboard

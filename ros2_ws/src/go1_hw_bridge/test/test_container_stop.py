@@ -5,7 +5,7 @@ The commands are docker/compose.yaml's own (`hw_bridge`, `recorder`), run by doc
 entrypoint runs them after tini, which forwards SIGTERM to its child. The entrypoint execs the command, so the
 process the test signals is the node itself, as tini's child is in the container. Only the environment differs:
 the pip world's setup files instead of /opt/ros/jazzy, compose's variables pointing the bridge at a fake Go1 on
-loopback with normal scheduling, and a working directory laid out as the image's (/opt/impaired_loco).
+loopback with normal scheduling on any CPU, and a working directory laid out as the image's (/opt/impaired_loco).
 """
 
 from __future__ import annotations
@@ -50,7 +50,7 @@ def test_sigterm_closes_the_bag_and_the_bridge_damps(udp_ports, tmp_path):
     workdir.mkdir()
     (workdir / "ros2_ws").symlink_to(REPO_ROOT / "ros2_ws")
     variables = {"GO1_IP": "127.0.0.1", "GO1_PORT": str(robot_port), "LOCAL_PORT": str(local_port),
-                 "BRIDGE_RT_PRIORITY": "0"}
+                 "BRIDGE_RT_PRIORITY": "0", "BRIDGE_CPU": "-1"}
     fake = FakeGo1(robot_port)
     fake.start()
     probe = Probe(domain)
