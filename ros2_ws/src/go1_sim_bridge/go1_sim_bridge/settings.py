@@ -8,7 +8,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import ClassVar
 
 from impaired_loco import model as go1
 
@@ -32,9 +31,6 @@ class SimBridgeConfig:
     initial_pose: str = "lying"  # "lying" = on the floor, LYING_JOINT_POS, as a Go1 powers up; "standing" = home key
     realtime_factor: float = 1.0  # sim seconds per wall second (ignored in lock-step)
     state_topics_rate: float = 50.0  # Hz of the standard state topics for tools; 0 = every step
-
-    # The one parameter a running bridge takes a new value of; the others need a restart.
-    RUNTIME: ClassVar[tuple[str, ...]] = ("command_timeout",)
 
     def problems(self) -> list[str]:
         """What is wrong with these values; empty when they are valid."""

@@ -17,7 +17,6 @@ import os
 if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
     os.environ.setdefault("MUJOCO_GL", "osmesa")
 
-import dataclasses  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 
@@ -28,13 +27,12 @@ from builtin_interfaces.msg import Time  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402
 from impaired_loco_interfaces.msg import FaultState, JointCommand  # noqa: E402
 from impaired_loco_ros.node_main import StartupError, run_node  # noqa: E402
+from impaired_loco_ros.parameters import declare_read_only  # noqa: E402
 from impaired_loco_ros.qos import CLOCK_QOS, FAULTS_QOS, RELIABLE_QOS, SENSOR_QOS  # noqa: E402
 from impaired_loco_ros.state_topics import StateTopics  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
-from rcl_interfaces.msg import SetParametersResult  # noqa: E402
 from rclpy.clock import Clock, ClockType  # noqa: E402
 from rclpy.node import Node  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
 from rosgraph_msgs.msg import Clock as ClockMsg  # noqa: E402
 
@@ -65,17 +63,16 @@ def _stamp(seconds: float) -> Time:
 
 
 class SimBridgeNode(Node):
-    def __init__(self) -> None:
-        super().__init__("sim_bridge")
-        # The one place parameters are declared: names, types and defaults come from SimBridgeConfig.
-        for name, default in SimBridgeConfig.defaults().items():
-            self.declare_parameter(name, default)
-        self.config = SimBridgeConfig(**{n: self.get_parameter(n).value for n in SimBridgeConfig.defaults()})
+    def __init__(self, **node_kwargs) -> None:
+        """`node_kwargs` go to rclpy's Node (context, parameter_overrides: tests run the node in-process)."""
+        super().__init__("sim_bridge", **node_kwargs)
+        # The one place parameters are declared: names, types and defaults come from SimBridgeConfig. All are
+        # read-only, use_sim_time included: a command_timeout another node raises would keep a dead policy's
+        # last command on the motors.
+        self.config = SimBridgeConfig(**declare_read_only(self, SimBridgeConfig.defaults()))
         problems = self.config.problems()
         if problems:
             raise StartupError("invalid parameters: " + "; ".join(problems))
-        self.add_on_set_parameters_callback(self._validate_parameters)
-        self.add_post_set_parameters_callback(self._apply_parameters)
         self.sim_time = bool(self.get_parameter("use_sim_time").value)
 
         self.sim = Go1Simulator(
@@ -123,23 +120,6 @@ class SimBridgeNode(Node):
             f"(kd {spec.DAMPING_KD}) until /joint_commands arrive"
         )
 
-    # --- parameters ---------------------------------------------------------------------------------------
-    def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        names = SimBridgeConfig.defaults()
-        frozen = [p.name for p in params if p.name in names and p.name not in SimBridgeConfig.RUNTIME]
-        if frozen:
-            return SetParametersResult(successful=False, reason=f"read at start-up only: {', '.join(frozen)}")
-        known = {p.name: p.value for p in params if p.name in SimBridgeConfig.defaults()}
-        problems = dataclasses.replace(self.config, **known).problems()
-        return SetParametersResult(successful=not problems, reason="; ".join(problems))
-
-    def _apply_parameters(self, params: list[Parameter]) -> None:
-        known = {p.name: p.value for p in params if p.name in SimBridgeConfig.defaults()}
-        if known:
-            self.config = dataclasses.replace(self.config, **known)
-            self.sim.command_timeout = self.config.command_timeout
-            self.get_logger().info("parameters changed: " + ", ".join(f"{k}={v}" for k, v in known.items()))
-
     # --- inputs -------------------------------------------------------------------------------------------
     def _on_command(self, msg: JointCommand) -> None:
         targets = JointTargets.from_arrays(msg.q, msg.dq, msg.kp, msg.kd, msg.tau)
@@ -155,7 +135,10 @@ class SimBridgeNode(Node):
         if line is not None:
             self.get_logger().warning(line)
         if problem is None and self._command_problem is not None:
-            self.get_logger().info("valid /joint_commands again")
+            # Rate-limited as the refusals are: bad and valid commands alternating would log every recovery.
+            line = self._refusals.recovered("invalid_commands", "valid /joint_commands again")
+            if line is not None:
+                self.get_logger().info(line)
         self._command_problem = problem
 
     def _on_faults(self, raw: bytes) -> None:

@@ -1,13 +1,14 @@
 # Parameters of policy_node (impaired_loco_controller). The node declares the same names and defaults
 # (impaired_loco_controller/controller.py, ControllerConfig); a test keeps the two equal.
 # Use: --ros-args --params-file config/policy_node.yaml (ros2 run / launch / the project CLI pass it).
+# Every parameter is read at start-up only: the running node refuses a change (ros2 param set), use_sim_time too.
 policy_node:
   ros__parameters:
-    # Policy bundle: a name under policies/ or a directory path. Read at start-up only.
+    # Policy bundle: a name under policies/ or a directory path.
     policy: go1_fault_aware
     # onnxruntime runs the bundle's actor.onnx (exported and checked against TorchScript at export; no torch
     # needed; about half torchscript's inference time in the running node, benchmarks/runtime.json);
-    # torchscript runs actor.pt. Read at start-up only.
+    # torchscript runs actor.pt.
     inference_backend: onnxruntime
     # true: stand up once the state is steady (autostart_settle), then walk once the stand-up ramp is done.
     # A short state gap only pauses it (a hold); after a forced damping (long gap, fall) it stays damped and

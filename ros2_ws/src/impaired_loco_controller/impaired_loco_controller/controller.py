@@ -51,7 +51,10 @@ REQUESTS: dict[str, Mode] = {"passive": Mode.PASSIVE, "stand": Mode.STAND_UP, "w
 
 @dataclass
 class ControllerConfig:
-    """Every parameter of the policy node, with its default; config/policy_node.yaml carries the same values."""
+    """Every parameter of the policy node, with its default; config/policy_node.yaml carries the same values.
+
+    All are read at start-up only: the node declares them read-only and refuses a change at run time.
+    """
 
     policy: str = "go1_fault_aware"  # bundle name under policies/ or a directory path; read at start-up only
     # onnxruntime: the bundle's actor.onnx (exported and parity-checked with actor.pt at export), no torch; in the
@@ -68,12 +71,6 @@ class ControllerConfig:
     realtime_priority: int = 0  # SCHED_FIFO priority of all the node's threads; 0 = normal scheduling
     diagnostics_period: float = 1.0  # s between /diagnostics messages
     timing_log: str = ""  # CSV of every step's timing, written at exit ("" = off; benchmarks set it)
-
-    # Parameters read at start-up only; the node refuses a later change.
-    STARTUP_ONLY = (
-        "policy", "inference_backend", "autostart", "autostart_settle", "torch_threads", "realtime_priority",
-        "diagnostics_period", "timing_log",
-    )
 
     def problems(self) -> list[str]:
         """What is wrong with these values, empty when they are valid."""
@@ -320,16 +317,6 @@ class Controller:
         self._held_command: JointTargets | None = None  # what a hold repeats in walk: the last walk command
         self.holds = 0  # holds since start-up, for diagnostics
         self.hold_reason = ""  # why the command is held now; "" when it is not
-
-    def set_timeouts(self, cmd_vel_timeout: float, state_timeout: float, stand_duration: float,
-                     state_damp_timeout: float | None = None) -> None:
-        """Runtime parameter change (validated by the node's on-set callback)."""
-        self.config.cmd_vel_timeout = cmd_vel_timeout
-        self.config.state_timeout = state_timeout
-        if state_damp_timeout is not None:
-            self.config.state_damp_timeout = state_damp_timeout
-        self.config.stand_duration = stand_duration
-        self.commands.timeout = cmd_vel_timeout
 
     def standing(self, now: float) -> bool:
         """True once the stand-up ramp has reached the default pose."""

@@ -13,7 +13,6 @@ and a table kept on disk could re-inject a stale fault into a new trial (docs/ru
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import sys
 from dataclasses import dataclass, fields
@@ -23,10 +22,9 @@ from builtin_interfaces.msg import Time
 from impaired_loco_interfaces.msg import FaultState
 from impaired_loco_interfaces.srv import InjectFault
 from impaired_loco_ros.node_main import StartupError, run_node
+from impaired_loco_ros.parameters import declare_read_only
 from impaired_loco_ros.qos import FAULTS_QOS, SENSOR_QOS
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from impaired_loco import robot_spec as spec
@@ -74,16 +72,15 @@ def fault_state_msg(snapshot: FaultSnapshot, stamp: Time) -> FaultState:
 
 
 class FaultManagerNode(Node):
-    def __init__(self) -> None:
-        super().__init__("fault_manager")
-        # The one place parameters are declared: names, types and defaults come from FaultManagerConfig.
-        for name, default in FaultManagerConfig.defaults().items():
-            self.declare_parameter(name, default)
-        self.config = FaultManagerConfig(**{n: self.get_parameter(n).value for n in FaultManagerConfig.defaults()})
+    def __init__(self, **node_kwargs) -> None:
+        """`node_kwargs` go to rclpy's Node (context, parameter_overrides: tests run the node in-process)."""
+        super().__init__("fault_manager", **node_kwargs)
+        # The one place parameters are declared: names, types and defaults come from FaultManagerConfig; all
+        # read-only, use_sim_time included (fault onsets are on this node's clock).
+        self.config = FaultManagerConfig(**declare_read_only(self, FaultManagerConfig.defaults()))
         problems = self.config.problems()
         if problems:
             raise StartupError("invalid parameters: " + "; ".join(problems))
-        self.add_on_set_parameters_callback(self._validate_parameters)
 
         self.table = FaultTable()
         self._q_meas: np.ndarray | None = None
@@ -99,18 +96,6 @@ class FaultManagerNode(Node):
             "serving /inject_fault; no faults in force (a fault an earlier fault_manager set is cleared on the "
             "bridges: they log it)"
         )
-
-    def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        known = {p.name: p.value for p in params if p.name in FaultManagerConfig.defaults()}
-        if not known:
-            return SetParametersResult(successful=True)
-        if "publish_period" in known:
-            return SetParametersResult(successful=False, reason="publish_period is read at start-up only")
-        candidate = dataclasses.replace(self.config, **known)
-        problems = candidate.problems()
-        if not problems:
-            self.config = candidate
-        return SetParametersResult(successful=not problems, reason="; ".join(problems))
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9

@@ -17,6 +17,7 @@ from pathlib import Path
 import evdev
 from evdev import ecodes
 from impaired_loco_ros.node_main import StartupError, run_node
+from impaired_loco_ros.parameters import declare_read_only
 from impaired_loco_ros.qos import RELIABLE_QOS
 from rclpy.node import Node
 from sensor_msgs.msg import Joy
@@ -86,11 +87,10 @@ def find_gamepad(path: str):
 
 
 class GamepadNode(Node):
-    def __init__(self) -> None:
-        super().__init__("gamepad_node")
-        for name, default in GamepadConfig.defaults().items():
-            self.declare_parameter(name, default)
-        self.config = GamepadConfig(**{n: self.get_parameter(n).value for n in GamepadConfig.defaults()})
+    def __init__(self, **node_kwargs) -> None:
+        """`node_kwargs` go to rclpy's Node (context, parameter_overrides: tests run the node in-process)."""
+        super().__init__("gamepad_node", **node_kwargs)
+        self.config = GamepadConfig(**declare_read_only(self, GamepadConfig.defaults()))
         problems = self.config.problems()
         if problems:
             raise StartupError("invalid parameters: " + "; ".join(problems))

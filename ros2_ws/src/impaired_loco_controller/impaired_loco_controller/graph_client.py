@@ -15,9 +15,11 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import rclpy
+from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.context import Context
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.qos import QoSProfile
 from std_srvs.srv import Trigger
 
@@ -173,6 +175,24 @@ class GraphClient:
     def policy_state(self, request: str, timeout: float = 10.0) -> tuple[bool, str]:
         """~/passive, ~/stand, ~/walk or ~/damp of the policy node."""
         return self.trigger(f"{POLICY_NODE}/{request}", timeout)
+
+    def set_parameters(self, node: str, values: dict[str, Any], timeout: float = 10.0) -> list[Any]:
+        """Set parameters of `node` (e.g. "/policy_node"): one request, which rclpy applies one parameter at a
+        time as `ros2 param set` would; one rcl_interfaces/SetParametersResult per value, in order.
+
+        Raises:
+            GraphError: when the node's parameter service does not appear or answer within `timeout` s.
+        """
+        messages = [Parameter(name, value=value).to_parameter_msg() for name, value in values.items()]
+        request = SetParameters.Request(parameters=messages)
+        # May be sent again (see call()): setting the same values twice has the effect of once.
+        return list(self.call(SetParameters, f"{node}/set_parameters", request, timeout, attempts=3).results)
+
+    def get_parameters(self, node: str, names: list[str], timeout: float = 10.0) -> dict[str, Any]:
+        """The current values of `names` on `node`, as Python values."""
+        response = self.call(GetParameters, f"{node}/get_parameters", GetParameters.Request(names=names), timeout,
+                             attempts=3)
+        return {name: parameter_value_to_python(v) for name, v in zip(names, response.values)}
 
 
 def wait_until(predicate: Callable[[], bool], timeout: float, period: float = 0.05) -> bool:

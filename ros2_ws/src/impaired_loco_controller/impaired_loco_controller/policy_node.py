@@ -13,7 +13,6 @@ It never subscribes to /faults: the joint status comes from the estimator.
 from __future__ import annotations
 
 import csv
-import dataclasses
 import gc
 import math
 import os
@@ -26,9 +25,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist
 from impaired_loco_interfaces.msg import JointCommand, JointStatusEstimate, LowState
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
@@ -49,6 +46,7 @@ from impaired_loco_controller.controller import (
 )
 from impaired_loco_controller.loop_timing import DeadlineLoop, PhaseAligner, RateMeter, RollingStats
 from impaired_loco_ros.node_main import StartupError, run_node
+from impaired_loco_ros.parameters import declare_read_only
 from impaired_loco_ros.polled_topic import PolledTopic
 from impaired_loco_ros.qos import RELIABLE_QOS, SENSOR_QOS
 
@@ -66,17 +64,16 @@ CMD_VEL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=R
 
 
 class PolicyNode(Node):
-    def __init__(self) -> None:
-        super().__init__("policy_node")
-        # The one place parameters are declared: names, defaults and types come from ControllerConfig.
-        for name, default in ControllerConfig.defaults().items():
-            self.declare_parameter(name, default)
-        self.config = ControllerConfig(**{n: self.get_parameter(n).value for n in ControllerConfig.defaults()})
+    def __init__(self, **node_kwargs) -> None:
+        """`node_kwargs` go to rclpy's Node (context, parameter_overrides: tests run the node in-process)."""
+        super().__init__("policy_node", **node_kwargs)
+        # The one place parameters are declared: names, defaults and types come from ControllerConfig. All are
+        # read-only, use_sim_time included: a timeout or a clock another node could change at run time would
+        # undo the safety ladder (a cmd_vel_timeout of 1e6 s keeps a dead teleop's command in force).
+        self.config = ControllerConfig(**declare_read_only(self, ControllerConfig.defaults()))
         problems = self.config.problems()
         if problems:
             raise StartupError("invalid parameters: " + "; ".join(problems))
-        self.add_on_set_parameters_callback(self._validate_parameters)
-        self.add_post_set_parameters_callback(self._apply_parameters)
 
         try:
             # No torch import here: with onnxruntime (the default) the node runs where torch is not installed.
@@ -129,27 +126,6 @@ class PolicyNode(Node):
 
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._control_loop, name="policy_control", daemon=True)
-
-    # --- parameters -----------------------------------------------------------------------------------
-    def _candidate(self, params: list[Parameter]) -> ControllerConfig:
-        known = {p.name: p.value for p in params if p.name in ControllerConfig.defaults()}
-        return dataclasses.replace(self.config, **known)
-
-    def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        frozen = [p.name for p in params if p.name in ControllerConfig.STARTUP_ONLY]
-        if frozen:
-            reason = f"{', '.join(frozen)}: read at start-up only; restart the node"
-            return SetParametersResult(successful=False, reason=reason)
-        problems = self._candidate(params).problems()
-        return SetParametersResult(successful=not problems, reason="; ".join(problems))
-
-    def _apply_parameters(self, params: list[Parameter]) -> None:
-        new = self._candidate(params)
-        with self._lock:
-            # self.config is the controller's config object: one copy of the values.
-            self.controller.set_timeouts(new.cmd_vel_timeout, new.state_timeout, new.stand_duration,
-                                         new.state_damp_timeout)
-        self.get_logger().info("parameters changed: " + ", ".join(f"{p.name}={p.value}" for p in params))
 
     # --- inputs -----------------------------------------------------------------------------------------
     def _on_low_state(self, msg: LowState) -> None:

@@ -21,6 +21,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from impaired_loco_controller.processes import interrupt_on_signals
 from impaired_loco_controller.teleop import TeleopConfig, TeleopState
+from impaired_loco_ros.parameters import declare_read_only
 from impaired_loco_ros.qos import RELIABLE_QOS
 
 STOP_ACK_TIMEOUT = 1.0  # s the zero command on the way out may take to be acknowledged
@@ -54,11 +55,10 @@ class RawTerminal:
 
 
 class TeleopNode(Node):
-    def __init__(self) -> None:
-        super().__init__("teleop_keyboard")
-        for name, default in dataclasses.asdict(TeleopConfig()).items():
-            self.declare_parameter(name, default)
-        self.config = TeleopConfig(**{n: self.get_parameter(n).value for n in dataclasses.asdict(TeleopConfig())})
+    def __init__(self, **node_kwargs) -> None:
+        """`node_kwargs` go to rclpy's Node (context, parameter_overrides: tests run the node in-process)."""
+        super().__init__("teleop_keyboard", **node_kwargs)
+        self.config = TeleopConfig(**declare_read_only(self, dataclasses.asdict(TeleopConfig())))
         problems = self.config.problems()
         if problems:
             raise ValueError("invalid parameters: " + "; ".join(problems))

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from geometry_msgs.msg import TransformStamped
 from impaired_loco_ros.node_main import StartupError, run_node
+from impaired_loco_ros.parameters import declare_read_only
 from impaired_loco_ros.qos import LATCHED_QOS, SENSOR_QOS, TF_QOS
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
@@ -51,11 +52,10 @@ def _transform(stamp, parent: str, child: str, xyz, quat_wxyz) -> TransformStamp
 
 
 class TfPublisherNode(Node):
-    def __init__(self) -> None:
-        super().__init__("tf_publisher")
-        for name, default in TfPublisherConfig.defaults().items():
-            self.declare_parameter(name, default)
-        self.config = TfPublisherConfig(**{n: self.get_parameter(n).value for n in TfPublisherConfig.defaults()})
+    def __init__(self, **node_kwargs) -> None:
+        """`node_kwargs` go to rclpy's Node (context, parameter_overrides: tests run the node in-process)."""
+        super().__init__("tf_publisher", **node_kwargs)
+        self.config = TfPublisherConfig(**declare_read_only(self, TfPublisherConfig.defaults()))
         if not self.config.rate > 0.0:
             raise StartupError(f"invalid parameters: rate must be > 0, got {self.config.rate}")
         path = Path(self.config.robot_description or URDF_PATH)

@@ -261,27 +261,14 @@ def test_invalid_state_transitions_are_refused(stack, random_bundle):
     assert c.policy_state("passive")[0]
 
 
-def test_parameter_changes_are_validated(stack, random_bundle):
-    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-    from rcl_interfaces.srv import SetParameters
-
+def test_parameters_are_read_only_in_the_running_process(stack, random_bundle):
+    """The process as launched (test_read_only_parameters.py covers every parameter of every node in-process)."""
     stack.policy(random_bundle)
-
-    def set_param(name: str, value: float | str):
-        if isinstance(value, str):
-            v = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value)
-        else:
-            v = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
-        request = SetParameters.Request(parameters=[Parameter(name=name, value=v)])
-        # Each request may be repeated (one is refused, the other sets the same value again).
-        return stack.client.call(SetParameters, "/policy_node/set_parameters", request, timeout=10.0,
-                                 attempts=3).results[0]
-
-    refused = set_param("state_timeout", 0.5)
-    assert not refused.successful and "state_timeout must be <= 0.1" in refused.reason
-    refused = set_param("policy", "other")
-    assert not refused.successful and "start-up only" in refused.reason
-    assert set_param("stand_duration", 1.5).successful
+    values = {"cmd_vel_timeout": 1e6, "stand_duration": 1e-6, "policy": "other", "use_sim_time": True}
+    results = stack.client.set_parameters("/policy_node", values)
+    assert not any(r.successful for r in results), [r.reason for r in results]
+    assert stack.client.get_parameters("/policy_node", list(values)) == {
+        "cmd_vel_timeout": 0.5, "stand_duration": STAND_S, "policy": str(random_bundle), "use_sim_time": False}
 
 
 def test_missing_bundle_exits_with_a_clear_message(tmp_path):
