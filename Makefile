@@ -26,8 +26,8 @@ demo: setup ## Run the demo: python -m impaired_loco_controller.demo
 train: setup ## Train a policy: python -m impaired_loco.train.cli train $(ARGS)
 	@$(ENV) python -m impaired_loco.train.cli train $(ARGS)
 
-eval: setup ## Evaluate a policy: python -m impaired_loco.train.evaluate $(ARGS)
-	@$(ENV) python -m impaired_loco.train.evaluate $(ARGS)
+eval: setup ## Evaluate every bundle on its report seeds, write eval.json and EVAL.md (ARGS=... evaluates, writes only if asked)
+	@$(ENV) python -m impaired_loco.train.evaluate $(if $(ARGS),$(ARGS),all --write-bundles)
 
 bench: setup ## Benchmarks (not tests): training throughput, runtime timing, hardware-bridge timing -> benchmarks/*.json
 	@$(ENV) python benchmarks/train_bench.py

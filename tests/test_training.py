@@ -438,9 +438,8 @@ def test_evaluation_covers_all_conditions_and_writes_table(tmp_path, monkeypatch
     monkeypatch.setattr(evaluate, "COMMANDS", {"lateral 0.3": (0.0, 0.3, 0.0)})
     monkeypatch.setattr(evaluate, "GRID_AXES", {"joint_damping": [2.0], "latency_ms": [20.0]})
     monkeypatch.setattr(evaluate, "GRID_CONDITIONS", ["normal", "FL_calf zero_torque"])
-    monkeypatch.setattr(evaluate, "GRID_SEEDS", 2)
     bundle = policy_bundle.PolicyBundle.load(export_random_bundle(tmp_path / "rand"))
-    result = evaluate.evaluate_all(bundle, evaluate.SUITES, episodes=1, seed=0, progress=False)
+    result = evaluate.evaluate_all(bundle, evaluate.SUITES, episodes=1, seed=0, progress=False, grid_seeds=(7, 8))
     table = result["table"]["full"]
     assert len(table["rows"]) == 25 and result["table"]["training"]["variant"] == "training"
     assert {r["condition"] for r in table["rows"]} >= {"normal", "FL_calf zero_torque", "RR_hip locked"}
@@ -456,6 +455,7 @@ def test_evaluation_covers_all_conditions_and_writes_table(tmp_path, monkeypatch
     assert all(r["condition"].endswith("@ 0.4") for r in commands["rows"][1:])
     grid = result["grid"]
     assert grid["cells"] == 4 and len(grid["rows"][0]["rmse"]) == 2 and grid["passed"] == 0
+    assert grid["seeds"] == [7, 8]  # the grid's own seeds, not seed + k
     plots = evaluate.plot_traces([table], tmp_path)
     evaluate.write_markdown([result], tmp_path / "EVAL.md", plots)
     assert all(p.stat().st_size > 0 for p in plots)

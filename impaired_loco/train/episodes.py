@@ -4,6 +4,10 @@
 pinned) with the bundle's estimator and policy (`policy_bundle`, never the teacher), and the diagnosis filter the
 policy node runs (`impaired_loco.diagnosis`). It returns the traces the metrics read: trunk velocity
 (vx, vy, yaw rate), falls, the true and the reported joint status at every control step.
+
+After a fall the env restarts that episode, so its later steps show a robot standing up again with the fault
+not yet re-injected: the metrics below count every step after a fall as a wrong diagnosis (never as correct,
+never as normal walking the estimator got right), and the velocity as 0.
 """
 
 from __future__ import annotations
@@ -66,11 +70,30 @@ def episodes(label: str, count: int, mask: int = 0, mode: int = FaultMode.NORMAL
 class Traces:
     dt: float
     velocity: np.ndarray  # (T, N, 3): vx, vy (trunk frame), yaw rate; 0 after a fall
-    fallen: np.ndarray  # (N,) bool
+    fall_step: np.ndarray  # (N,) the control step whose physics the robot fell in, -1 = never
     truth: np.ndarray  # (T, N) true status class at each step (0 normal, k = motor k-1)
     reported: np.ndarray  # (T, N) the filtered diagnosis the robot publishes
     raw: np.ndarray  # (T, N) the status head's per-step argmax, before the filter
     has_estimator: bool
+
+    @property
+    def fallen(self) -> np.ndarray:
+        """(N,) bool: the episode had a fall."""
+        return self.fall_step >= 0
+
+    def upright(self) -> np.ndarray:
+        """(T, N) bool: the step's diagnosis was made before the episode's fall (a fall's own step still counts)."""
+        t = np.arange(len(self.truth))[:, None]
+        return (self.fall_step[None, :] < 0) | (t <= self.fall_step[None, :])
+
+    def correct(self) -> np.ndarray:
+        """(T, N) bool: the published diagnosis names the true status and the robot has not fallen."""
+        return (self.reported == self.truth) & self.upright()
+
+    def select(self, idx: np.ndarray) -> "Traces":
+        """The traces of the episodes `idx` only."""
+        return Traces(self.dt, self.velocity[:, idx], self.fall_step[idx], self.truth[:, idx], self.reported[:, idx],
+                      self.raw[:, idx], self.has_estimator)
 
 
 def run_episodes(bundle: policy_bundle.PolicyBundle, spec: EpisodeSet, variant: str, seed: int, episode_s: float,
@@ -92,6 +115,7 @@ def run_episodes(bundle: policy_bundle.PolicyBundle, spec: EpisodeSet, variant: 
         reported = np.zeros((steps, n), dtype=np.int64)
         raw = np.zeros((steps, n), dtype=np.int64)
         fallen = np.zeros(n, dtype=bool)
+        fall_step = np.full(n, -1, dtype=np.int64)
         obs = env.get_observations()
         for t in tqdm(range(steps), disable=not progress, desc=desc or bundle.name, unit="step"):
             out = bundle.act(obs["obs"].numpy(), obs["history"].numpy())
@@ -99,13 +123,14 @@ def run_episodes(bundle: policy_bundle.PolicyBundle, spec: EpisodeSet, variant: 
             reported[t] = diagnosis.update(out.status_prob)
             raw[t] = np.argmax(out.status_prob, axis=1)
             obs, _, _, extras = env.step(torch.as_tensor(out.action, dtype=torch.float32))
+            fall_step[extras["fell"] & ~fallen] = t
             fallen |= extras["fell"]
             v = np.concatenate([env.buf.sensordata[:, env.ids.sensor["trunk_linvel"]][:, :2],
                                 env.buf.sensordata[:, env.ids.sensor["imu_gyro"]][:, 2:3]], axis=1)
             velocity[t] = np.where(fallen[:, None], 0.0, v)  # a fallen robot stands still for the rest
     finally:
         env.close()
-    return Traces(env.dt, velocity, fallen, truth, reported, raw, bundle.has_estimator)
+    return Traces(env.dt, velocity, fall_step, truth, reported, raw, bundle.has_estimator)
 
 
 def first_held(hit: np.ndarray, start: int, hold: int) -> int | None:
@@ -119,24 +144,34 @@ def first_held(hit: np.ndarray, start: int, hold: int) -> int | None:
 
 
 def detection_latency(tr: Traces, i: int, onset: int) -> float:
-    """s from onset to the first CORRECT_FOR_S of correct diagnosis of episode i (inf: never)."""
+    """s from onset to the first CORRECT_FOR_S of correct diagnosis of episode i (inf: never, or only after a
+    fall)."""
+    if onset >= len(tr.truth):
+        return np.inf
     hold = int(round(CORRECT_FOR_S / tr.dt))
-    t = first_held(tr.reported[:, i] == tr.truth[onset, i], onset, hold) if onset < len(tr.truth) else None
+    t = first_held((tr.reported[:, i] == tr.truth[onset, i]) & tr.upright()[:, i], onset, hold)
     return np.inf if t is None else (t - onset) * tr.dt
 
 
-def recovery_time(tr: Traces, i: int, end: int) -> float:
-    """s from a fault's end to the first CORRECT_FOR_S of `normal` diagnosis (inf: never)."""
+def recovery_time(tr: Traces, i: int, onset: int, end: int) -> float:
+    """s from a fault's end to the first CORRECT_FOR_S of `normal` diagnosis (inf: never).
+
+    A fault not diagnosed (CORRECT_FOR_S of correct diagnosis) between its onset and its end was never recovered
+    from either: the `normal` the estimator kept reporting is no recovery, and would otherwise read as 0 s."""
     hold = int(round(CORRECT_FOR_S / tr.dt))
-    t = first_held(tr.reported[:, i] == 0, end, hold)
+    if not detection_latency(tr, i, onset) <= (end - hold - onset) * tr.dt:
+        return np.inf
+    t = first_held((tr.reported[:, i] == 0) & tr.upright()[:, i], end, hold)
     return np.inf if t is None else (t - end) * tr.dt
 
 
 def false_alarm_steps(tr: Traces) -> tuple[int, int]:
-    """(steps naming a joint while none is impaired, steps with none impaired), after the start-up."""
+    """(wrong steps, steps) while no joint is impaired, after the start-up. Wrong: naming a joint, or any step
+    after the episode's fall (a fallen robot is not normal walking the estimator got right)."""
     settle = int(round(SETTLE_S / tr.dt))
     normal = tr.truth[settle:] == 0
-    return int((normal & (tr.reported[settle:] != 0)).sum()), int(normal.sum())
+    wrong = (tr.reported[settle:] != 0) | ~tr.upright()[settle:]
+    return int((normal & wrong).sum()), int(normal.sum())
 
 
 def percentile(values: list[float], q: float) -> float:

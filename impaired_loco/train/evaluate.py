@@ -18,16 +18,19 @@ Metrics:
   correct from onset + 0.5 s to the end; `false alarms` = fraction of steps naming a joint while none is
   impaired (every normal episode of every command, and the steps before an onset), after 1 s of start-up;
   detection latency = onset -> first 0.25 s of correct diagnosis (p50/p90; never = inf); recovery = a fault
-  that ends at t = 5 s -> first 0.25 s of `normal`. The headline accuracy averages the 20 conditions other than
-  the four locked hip-roll joints, which are reported on their own.
+  that ends at t = 5 s -> first 0.25 s of `normal` (never, when the fault was not diagnosed before it ended).
+  Every step after a fall is a wrong diagnosis (in the accuracy and as a false alarm). The headline accuracy
+  averages the 20 conditions other than the four locked hip-roll joints, which are reported on their own.
 * Robustness grid: one axis at a time (joint damping, payload, foot friction, action latency, kp error) x
-  {normal, 4 representative faults} x 3 seeds; a cell passes when every seed has no fall and RMSE <= 0.25.
+  {normal, 4 representative faults} x the grid's seeds (3 reported); a cell passes when every seed has no fall
+  and RMSE <= 0.25.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -38,6 +41,7 @@ from impaired_loco import policy_bundle
 from impaired_loco import robot_spec as spec
 from impaired_loco.faults import FaultMode
 from impaired_loco.train import episodes as ep
+from impaired_loco.train import seed_sets
 
 COMMAND = np.array([1.0, 0.0, 0.0])
 EPISODE_S = 10.0
@@ -63,7 +67,6 @@ GRID_AXES: dict[str, list[float]] = {
 }
 GRID_UNITS = {"joint_damping": "N m s/rad", "payload": "kg", "friction": "", "latency_ms": "ms", "kp_scale": "x kp"}
 GRID_CONDITIONS = ["normal", "FL_calf zero_torque", "RR_thigh zero_torque", "FR_thigh locked", "RL_hip zero_torque"]
-GRID_SEEDS = 3
 GRID_RMSE_LIMIT = 0.25
 # The paper's Table I ("Ours" and "Baseline"), Isaac Gym, FL and RR legs only; HR hip, HP thigh, KP calf.
 PAPER_TABLE_I: dict[str, dict[str, float]] = {
@@ -81,7 +84,16 @@ PAPER_TABLE_I: dict[str, dict[str, float]] = {
     "RR_thigh locked": {"ours": 0.1542, "baseline": 0.7086},
     "RR_calf locked": {"ours": 0.2298, "baseline": 0.7139},
 }
+# The paper's "Total Avg" row as printed. It is not the mean of the rows above (ours 0.2014, baseline 0.6867 over
+# the 12 faults); EVAL.md quotes the paper's figure.
 PAPER_AVERAGES = {"ours": 0.1951, "baseline": 0.5787}
+
+
+def paper_figures() -> dict[str, dict[str, float]]:
+    """The paper's summary figures, per method, from PAPER_TABLE_I and PAPER_AVERAGES (EVAL.md's paper column)."""
+    faults = [row for name, row in PAPER_TABLE_I.items() if name != "normal"]
+    return {method: {"normal_rmse": PAPER_TABLE_I["normal"][method], "fault_avg_rmse": PAPER_AVERAGES[method],
+                     "fault_max_rmse": max(row[method] for row in faults)} for method in PAPER_AVERAGES}
 
 
 def conditions() -> list[tuple[str, int, int]]:
@@ -140,7 +152,7 @@ def evaluate_bundle(bundle: policy_bundle.PolicyBundle, episodes: int, seed: int
                "paper": PAPER_TABLE_I.get(name), "estimator_accuracy": None, "detection_latency_s": None}
         if tr.has_estimator:
             start = acc_from if mask else control_steps(ep.SETTLE_S)
-            row["estimator_accuracy"] = rounded((tr.reported[start:, idx] == tr.truth[start:, idx]).mean())
+            row["estimator_accuracy"] = rounded(tr.correct()[start:, idx].mean())
             if mask:
                 lat = [ep.detection_latency(tr, i, onset) for i in idx]
                 (locked_hip_latencies if is_locked_hip(name) else latencies).extend(lat)
@@ -159,10 +171,10 @@ def evaluate_bundle(bundle: policy_bundle.PolicyBundle, episodes: int, seed: int
     if tr.has_estimator:
         rec_labels = np.array(recovery.label)
         rec_idx = np.arange(len(table), len(table) + len(recovery))
-        rec = [ep.recovery_time(tr, i, end) for i in rec_idx]
+        rec = [ep.recovery_time(tr, i, onset, end) for i in rec_idx]
         rec_by_cond = {name: rounded(float(np.max([rec[k] for k in np.flatnonzero(rec_labels == name)])), 3)
                        for name, _, _ in conds[1:]}
-        fa, normal_steps = ep.false_alarm_steps(_select(tr, np.arange(len(table))))
+        fa, normal_steps = ep.false_alarm_steps(tr.select(np.arange(len(table))))
         estimator = {
             "accuracy": rounded(np.mean([r["estimator_accuracy"] for r in faults
                                          if not is_locked_hip(r["condition"])])),
@@ -188,11 +200,6 @@ def evaluate_bundle(bundle: policy_bundle.PolicyBundle, episodes: int, seed: int
         **summary, "estimator_accuracy": None if estimator is None else estimator["accuracy"],
         "estimator": estimator, "rows": rows, "velocity_trace": {"dt": tr.dt, "mean_by_condition": mean_trace},
     }
-
-
-def _select(tr: ep.Traces, idx: np.ndarray) -> ep.Traces:
-    return ep.Traces(tr.dt, tr.velocity[:, idx], tr.fallen[idx], tr.truth[:, idx], tr.reported[:, idx],
-                     tr.raw[:, idx], tr.has_estimator)
 
 
 # ---------------------------------------------------------------------------------------------- commands
@@ -236,21 +243,22 @@ def _grid_cells() -> list[tuple[str, float, str]]:
     return [(axis, value, cond) for axis, values in GRID_AXES.items() for value in values for cond in GRID_CONDITIONS]
 
 
-def evaluate_grid(bundle: policy_bundle.PolicyBundle, seed: int, progress: bool = True,
+def evaluate_grid(bundle: policy_bundle.PolicyBundle, seeds: tuple[int, ...], progress: bool = True,
                   variant: str = HEADLINE_VARIANT) -> dict:
-    """The robustness grid: every cell once per seed (one batch per seed)."""
+    """The robustness grid: every cell once per seed of `seeds` (one batch per seed; its own seed set, see
+    `seed_sets`)."""
     cells = _grid_cells()
     onset = control_steps(ONSET_S)
     window = slice(onset, control_steps(EPISODE_S))
     per_seed = []
-    for k in range(GRID_SEEDS):
+    for grid_seed in seeds:
         sets = []
         for axis, value, cond in cells:
             mask, mode = condition(cond)
             dyn = {"latency_substeps": value / (1000.0 * spec.PHYSICS_DT)} if axis == "latency_ms" else {axis: value}
             sets.append(ep.episodes(f"{axis}={value} {cond}", 1, mask, mode, onset, **dyn))
-        tr = ep.run_episodes(bundle, ep.EpisodeSet.concat(sets), variant, seed + k, EPISODE_S, progress,
-                             f"{bundle.name} grid seed {seed + k} ({variant})")
+        tr = ep.run_episodes(bundle, ep.EpisodeSet.concat(sets), variant, grid_seed, EPISODE_S, progress,
+                             f"{bundle.name} grid seed {grid_seed} ({variant})")
         vx = tr.velocity[window, :, 0]
         per_seed.append((velocity_rmse(vx, COMMAND[0], axis=0), tr.fallen.copy(), vx.mean(axis=0)))
     rows = []
@@ -263,7 +271,7 @@ def evaluate_grid(bundle: policy_bundle.PolicyBundle, seed: int, progress: bool 
     damping_1 = next((r for r in rows if r["axis"] == "joint_damping" and r["value"] == 1.0
                       and r["condition"] == "normal"), None)
     worst = sorted(rows, key=lambda r: (r["passed"], -max(r["rmse"])))[:5]
-    return {"bundle": bundle.name, "variant": variant, "seeds": [seed + k for k in range(GRID_SEEDS)],
+    return {"bundle": bundle.name, "variant": variant, "seeds": list(seeds),
             "rmse_limit": GRID_RMSE_LIMIT, "cells": len(rows), "passed": int(sum(r["passed"] for r in rows)),
             "mean_speed_at_damping_1": None if damping_1 is None else damping_1["mean_velocity"],
             "worst": [f"{r['axis']}={r['value']} {r['condition']}" for r in worst], "rows": rows}
@@ -327,15 +335,17 @@ def write_markdown(results: list[dict], path: Path, plots: list[Path]) -> None:
     head = "| metric | " + " | ".join(names) + " | paper (ours / baseline) |"
     sep = "|---|" + "---|" * len(names) + "---|"
     lines = ["# Evaluation: the paper's Table I in MuJoCo on the model as written, and beyond", "",
-             "Generated by `make eval` (`python -m impaired_loco.train.evaluate all`); do not edit by hand.", "",
+             "Generated by `make eval` (`python -m impaired_loco.train.evaluate all --write-bundles`, on each "
+             "bundle's report seeds); do not edit by hand.", "",
              __doc__.split("\n\n", 1)[1].strip(), "", f"## Summary (`{HEADLINE_VARIANT}` model; `{REFERENCE_VARIANT}` "
              "variant for reference)", "", head, sep]
 
     def table(res: dict, variant: str) -> dict | None:
         return res.get("table", {}).get(variant)
 
-    for key, paper in (("normal_rmse", "0.1699 / 0.1469"), ("fault_avg_rmse", "0.1951 / 0.5787 (FL, RR)"),
-                       ("fault_max_rmse", "0.2668 / 1.0320")):
+    figures = paper_figures()
+    for key in ("normal_rmse", "fault_avg_rmse", "fault_max_rmse"):
+        paper = f"{figures['ours'][key]:.4f} / {figures['baseline'][key]:.4f}" + (" (FL, RR)" if key != "normal_rmse" else "")
         for variant in (HEADLINE_VARIANT, REFERENCE_VARIANT):
             cells = [_fmt((table(r, variant) or {}).get(key), 4) for r in results]
             lines.append(f"| {key} ({variant}) | " + " | ".join(cells) + f" | {paper if variant == HEADLINE_VARIANT else ''} |")
@@ -401,7 +411,8 @@ def write_markdown(results: list[dict], path: Path, plots: list[Path]) -> None:
                   "| conditions below 0.25 m/s | " + " | ".join(
                       str(len(r["commands"]["slow_below_target"])) for r in results) + " |"]
     if all("grid" in r for r in results):
-        lines += ["", f"## Robustness grid (`{HEADLINE_VARIANT}` model, {GRID_SEEDS} seeds, pass = no fall and RMSE <= "
+        grid_seeds = "; ".join(f"{r['bundle']} {', '.join(map(str, r['grid']['seeds']))}" for r in results)
+        lines += ["", f"## Robustness grid (`{HEADLINE_VARIANT}` model, seeds {grid_seeds}, pass = no fall and RMSE <= "
                   f"{GRID_RMSE_LIMIT} in every seed; target >= 90 % of cells)", "",
                   "| | " + " | ".join(names) + " |", "|---|" + "---|" * len(names),
                   "| cells passed | " + " | ".join(f"{r['grid']['passed']} of {r['grid']['cells']} "
@@ -434,8 +445,11 @@ SUITES = ("table", "commands", "grid")
 
 
 def evaluate_all(bundle: policy_bundle.PolicyBundle, suites: tuple[str, ...], episodes: int, seed: int,
-                 previous: dict | None = None, progress: bool = True) -> dict:
-    """Run `suites` for one bundle; suites not run keep their `previous` results."""
+                 previous: dict | None = None, progress: bool = True, grid_seeds: tuple[int, ...] = ()) -> dict:
+    """Run `suites` for one bundle (the per-condition suites on `seed`, the grid on `grid_seeds`); suites not run
+    keep their `previous` results."""
+    if "grid" in suites and not grid_seeds:
+        raise ValueError("the grid needs its own seeds (grid_seeds)")
     res = {k: v for k, v in (previous or {}).items() if k in SUITES}
     res["bundle"] = bundle.name
     t0 = time.perf_counter()
@@ -444,9 +458,32 @@ def evaluate_all(bundle: policy_bundle.PolicyBundle, suites: tuple[str, ...], ep
     if "commands" in suites:
         res["commands"] = evaluate_commands(bundle, episodes, seed, progress)
     if "grid" in suites:
-        res["grid"] = evaluate_grid(bundle, seed, progress)
+        res["grid"] = evaluate_grid(bundle, grid_seeds, progress)
     res["eval_wall_time_s"] = round(time.perf_counter() - t0, 1)
     return res
+
+
+def _seeds(bundle: policy_bundle.PolicyBundle, seed: int | None, grid: list[int] | None) -> tuple[int, tuple[int, ...]]:
+    """The evaluation and grid seeds for `bundle`: as given, else its report seeds; SeedError if selection saw one."""
+    report = seed_sets.report_seeds(bundle.metadata) or seed_sets.DEFAULT_REPORT
+    out = (report.evaluation[0] if seed is None else seed, tuple(report.grid if grid is None else grid))
+    seed_sets.check_unseen(bundle.metadata, [out[0]], "evaluation")
+    seed_sets.check_unseen(bundle.metadata, out[1], "grid")
+    return out
+
+
+def _summary(res: dict, suites: tuple[str, ...]) -> str:
+    t = res["table"][HEADLINE_VARIANT]
+    stored = [s for s in SUITES if s in res and s not in suites]
+    line = (f"{res['bundle']} ({HEADLINE_VARIANT}, seed {t['seed']}"
+            + (", stored" if "table" in stored else "") + f"): normal {t['normal_rmse']:.3f}, fault avg "
+            f"{t['fault_avg_rmse']:.3f}, max {t['fault_max_rmse']:.3f} ({t['worst_condition']}), falls "
+            f"{t['falls']}/{t['episodes']}, estimator {t['estimator_accuracy']}, false alarms {_false_alarm_rate(res)}")
+    if "grid" in res:
+        g = res["grid"]
+        line += (f", grid {g['passed']}/{g['cells']} (seeds {', '.join(map(str, g['seeds']))}"
+                 + (", stored from an earlier run, not run now)" if "grid" in stored else ")"))
+    return line
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -456,10 +493,16 @@ def main(argv: list[str] | None = None) -> int:
                         help="what to run (default all); the others keep their results from each bundle's eval.json")
     parser.add_argument("bundles", nargs="*", help="bundle names or paths (default: every bundle in policies/)")
     parser.add_argument("--episodes", type=int, default=10, help="episodes per condition (table and commands)")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", type=Path, default=policy_bundle.POLICIES_DIR,
-                        help="where EVAL.md and the plots go; each bundle's eval.json goes into its own directory")
-    parser.add_argument("--no-write-bundles", action="store_true", help="do not write eval.json into the bundles")
+    parser.add_argument("--seed", type=int,
+                        help="seed of the table and commands suites (default: the bundle's report_seeds); a seed the "
+                             "bundle's selection saw is refused")
+    parser.add_argument("--grid-seeds", type=int, nargs="+", metavar="SEED",
+                        help="the grid's seeds, one batch each (default: the bundle's report_seeds)")
+    parser.add_argument("--write-bundles", action="store_true",
+                        help="write each bundle's eval.json, and EVAL.md and the plots into policies/ (the shipped "
+                             "record: only on the bundle's report seeds)")
+    parser.add_argument("--out", type=Path,
+                        help="write each bundle's eval.json as OUT/<bundle>/eval.json, EVAL.md and the plots into OUT")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars (for log files)")
     args = parser.parse_args(argv)
     import torch
@@ -476,32 +519,43 @@ def main(argv: list[str] | None = None) -> int:
             bundle = policy_bundle.PolicyBundle.load(name, backend="onnxruntime")
         except policy_bundle.BundleError as err:
             parser.error(str(err))
-        eval_file = bundle.path / "eval.json"
+        try:
+            seed, grid_seeds = _seeds(bundle, args.seed, args.grid_seeds)
+            report = seed_sets.report_seeds(bundle.metadata)
+            if args.write_bundles and (report is None or (seed,) != report.evaluation
+                                       or ("grid" in suites and grid_seeds != report.grid)):
+                raise seed_sets.SeedError(f"{bundle.name}: --write-bundles stores the bundle's record, which is on "
+                                          f"its report_seeds only ({report.to_dict() if report else 'none recorded'})")
+        except seed_sets.SeedError as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 2
+        eval_file = (args.out / bundle.name if args.out else bundle.path) / "eval.json"
         previous = json.loads(eval_file.read_text()) if eval_file.is_file() else None
-        res = evaluate_all(bundle, suites, args.episodes, args.seed, previous, progress=not args.no_progress)
-        missing = [s for s in SUITES if s not in res]
-        if "table" in missing:
+        res = evaluate_all(bundle, suites, args.episodes, seed, previous, progress=not args.no_progress,
+                           grid_seeds=grid_seeds)
+        if "table" not in res:
             parser.error(f"{name}: no Table I results yet; run the 'table' suite (or 'all') first")
         results.append(res)
-        if not args.no_write_bundles:
+        if args.write_bundles or args.out:
+            eval_file.parent.mkdir(parents=True, exist_ok=True)
             eval_file.write_text(json.dumps(res, indent=1) + "\n")
-        t = res["table"][HEADLINE_VARIANT]
-        print(f"{bundle.name} ({HEADLINE_VARIANT}): normal {t['normal_rmse']:.3f}, fault avg {t['fault_avg_rmse']:.3f}, "
-              f"max {t['fault_max_rmse']:.3f} ({t['worst_condition']}), falls {t['falls']}/{t['episodes']}, "
-              f"estimator {t['estimator_accuracy']}, false alarms {_false_alarm_rate(res)}"
-              + (f", grid {res['grid']['passed']}/{res['grid']['cells']}" if "grid" in res else ""))
+        print(_summary(res, suites))
+    out_dir = args.out or (policy_bundle.POLICIES_DIR if args.write_bundles else None)
+    if out_dir is None:
+        print("wrote nothing (--write-bundles stores the record in policies/, --out DIR writes elsewhere)")
+        return 0
     # EVAL.md compares every shipped bundle: those not evaluated now come in with their eval.json.
-    if args.out == policy_bundle.POLICIES_DIR and args.bundles:
+    if out_dir == policy_bundle.POLICIES_DIR and args.bundles:
         done = {r["bundle"] for r in results}
         for path in sorted(policy_bundle.POLICIES_DIR.glob("*/eval.json")):
             other = json.loads(path.read_text())
             if other.get("bundle") not in done and "table" in other:
                 results.append(other)
         results.sort(key=lambda r: r["bundle"])
-    args.out.mkdir(parents=True, exist_ok=True)
-    plots = plot_traces([r["table"][HEADLINE_VARIANT] for r in results], args.out)
-    write_markdown(results, args.out / "EVAL.md", plots)
-    print(f"wrote {args.out / 'EVAL.md'} and {len(plots)} plots")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    plots = plot_traces([r["table"][HEADLINE_VARIANT] for r in results], out_dir)
+    write_markdown(results, out_dir / "EVAL.md", plots)
+    print(f"wrote {out_dir / 'EVAL.md'} and {len(plots)} plots")
     return 0
 
 

@@ -1,0 +1,118 @@
+"""Seed sets (impaired_loco/train/seed_sets.py): selection and report kept apart, and the evaluation refusing to
+report on a seed the bundle's selection saw."""
+
+import json
+
+import pytest
+
+from impaired_loco import policy_bundle
+from impaired_loco.train import evaluate, fall_screen, seed_sets
+from impaired_loco.train.export import export_random_bundle
+
+SHIPPED = ("go1_fault_aware", "go1_baseline", "go1_normal_only")
+
+
+def seeds(**overrides) -> dict:
+    d = {"selection": {"evaluation": [10, 11], "grid": [12, 13, 14], "fall_screen": [15, 16]},
+         "report": {"evaluation": [20], "grid": [21, 22, 23], "fall_screen": [24, 25]}}
+    for key, value in overrides.items():
+        part, suite = key.split("__")
+        d[part][suite] = value
+    return d
+
+
+def test_disjoint_sets_load():
+    rs = seed_sets.RecipeSeeds.from_dict(seeds())
+    assert rs.report.evaluation == (20,) and rs.selection.grid == (12, 13, 14)
+    assert rs.selection.seeds().isdisjoint(rs.report.seeds())
+
+
+@pytest.mark.parametrize("overrides, message", [
+    ({"report__evaluation": [11]}, "seed 11 is in selection.evaluation and in report.evaluation"),
+    ({"report__grid": [21, 22, 15]}, "seed 15 is in selection.fall_screen and in report.grid"),
+    ({"selection__grid": [10, 13]}, "seed 10 is in selection.evaluation and in selection.grid"),
+    ({"report__fall_screen": [24, 20]}, "seed 20 is in report.evaluation and in report.fall_screen"),
+    ({"selection__fall_screen": [15, 15]}, "listed twice"),
+    ({"report__grid": [21, "22"]}, "expected a list of seeds"),
+    ({"report__grid": [21, -1]}, "expected a list of seeds"),
+    ({"report__evaluation": [20, 26]}, "the report is one batch, one seed"),
+    ({"selection__grid": []}, "each need at least one seed"),
+])
+def test_overlapping_or_malformed_sets_are_refused_at_load(overrides, message):
+    with pytest.raises(seed_sets.SeedError, match=message):
+        seed_sets.RecipeSeeds.from_dict(seeds(**overrides))
+
+
+def test_an_unknown_suite_is_refused():
+    d = seeds()
+    d["report"]["terrain"] = [30]
+    with pytest.raises(seed_sets.SeedError, match="unknown key"):
+        seed_sets.RecipeSeeds.from_dict(d)
+
+
+def test_the_shipped_bundles_record_their_selection_and_report_on_fresh_seeds():
+    meta = policy_bundle.PolicyBundle.load("go1_fault_aware", backend="onnxruntime").metadata
+    seen = seed_sets.selection_seeds(meta)
+    # docs/training.md: evaluation seeds 0-2 (their grids 0-4), grid seeds 3 and 6 (3-8), screens 21, 33, 44, 55.
+    assert set(seen.evaluation) == {0, 1, 2} and set(seen.grid) == set(range(9))
+    assert set(seen.fall_screen) == {21, 33, 44, 55}
+    for name in SHIPPED:
+        meta = json.loads((policy_bundle.POLICIES_DIR / name / policy_bundle.METADATA_FILE).read_text())
+        report, seen = seed_sets.report_seeds(meta), seed_sets.selection_seeds(meta)
+        assert report == seed_sets.DEFAULT_REPORT
+        assert seen is not None and report.seeds().isdisjoint(seen.seeds())
+
+
+@pytest.mark.parametrize("main, argv, what", [
+    (evaluate.main, ["table", "go1_fault_aware", "--seed", "0"], "evaluation seed(s) 0"),
+    (evaluate.main, ["grid", "go1_fault_aware", "--grid-seeds", "2001", "4"], "grid seed(s) 4"),
+    (evaluate.main, ["all", "go1_fault_aware", "--seed", "2000", "--grid-seeds", "3", "6", "8"], "grid seed(s) 3, 6, 8"),
+    (fall_screen.main, ["go1_fault_aware", "--seeds", "2004", "21"], "fall screen seed(s) 21"),
+], ids=["table", "grid", "grid-of-all", "fall-screen"])
+def test_a_seed_the_selection_saw_is_refused_with_one_line(main, argv, what, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and what in err[0] and "took part in the bundle's selection" in err[0]
+
+
+@pytest.mark.parametrize("main, argv", [
+    (evaluate.main, ["table", "go1_baseline", "--seed", "2001", "--write-bundles"]),
+    (fall_screen.main, ["go1_baseline", "--seeds", "2005", "--write-bundles"]),
+], ids=["evaluate", "fall_screen"])
+def test_the_stored_record_is_written_on_the_report_seeds_only(main, argv, capsys):
+    assert main(argv) == 2
+    assert "on its report_seeds only" in capsys.readouterr().err
+
+
+def test_a_bundle_without_a_record_is_evaluated_on_the_default_report_seeds():
+    meta = {"name": "candidate"}
+    seed_sets.check_unseen(meta, [0, 1, 2], "evaluation")  # nothing recorded: nothing to refuse
+    assert seed_sets.report_seeds(meta) is None and seed_sets.DEFAULT_REPORT.evaluation == (2000,)
+
+
+def test_the_summary_says_which_results_are_stored_not_run_now():
+    table = {"seed": 2000, "normal_rmse": 0.05, "fault_avg_rmse": 0.09, "fault_max_rmse": 0.2,
+             "worst_condition": "FR_thigh locked", "falls": 0, "episodes": 250, "estimator_accuracy": 0.999,
+             "estimator": None}
+    res = {"bundle": "b", "table": {"full": table}, "grid": {"passed": 68, "cells": 75, "seeds": [0, 1, 2]}}
+    line = evaluate._summary(res, ("table",))
+    assert "grid 68/75 (seeds 0, 1, 2, stored from an earlier run, not run now)" in line
+    assert "stored" not in evaluate._summary(res, ("table", "grid"))
+    assert "seed 2000, stored" in evaluate._summary(res, ("grid",))
+
+
+@pytest.mark.slow
+def test_the_evaluation_writes_into_the_bundle_only_when_asked(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(evaluate, "EPISODE_S", 3.0)
+    monkeypatch.setattr(evaluate, "RECOVERY_END_S", 2.5)
+    monkeypatch.setattr(evaluate, "RECOVERY_EPISODES", 1)
+    bundle = export_random_bundle(tmp_path / "rand")
+    before = sorted(p.name for p in bundle.iterdir())
+    assert evaluate.main(["table", str(bundle), "--episodes", "1", "--no-progress"]) == 0
+    assert sorted(p.name for p in bundle.iterdir()) == before
+    out = capsys.readouterr().out
+    assert "seed 2000" in out and "wrote nothing" in out
+    assert evaluate.main(["table", str(bundle), "--episodes", "1", "--no-progress", "--out", str(tmp_path / "o")]) == 0
+    assert sorted(p.name for p in bundle.iterdir()) == before
+    written = json.loads((tmp_path / "o" / bundle.name / "eval.json").read_text())
+    assert written["table"]["full"]["seed"] == 2000 and (tmp_path / "o" / "EVAL.md").is_file()
