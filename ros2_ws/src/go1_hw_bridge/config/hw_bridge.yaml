@@ -65,6 +65,12 @@ hw_bridge:
       power_protect_factor: 9
       # Trunk tilt from vertical (deg) that trips to damping (robot_spec.FALL_TILT); 0 = off.
       tilt_limit_deg: 60.0
+      # The torque limit holds for every true joint state within this error of the reported one: |q - q_r| <=
+      # position_error + v state_age, any velocity |dq| <= v = |dq_r| + velocity_error (a robot reporting speed it
+      # does not have gets its gains scaled down, never a push). rad, rad/s, s.
+      position_error: 0.01
+      velocity_error: 1.0
+      state_age: 0.004
 
     supervisor:
       # s without /joint_commands (while following them) before damping. The command is never held.
@@ -125,3 +131,18 @@ hw_bridge:
       temperature_warn: 70.0
       # consecutive states with a bad IMU or foot force before damping.
       soft_limit: 5
+
+    inputs:
+      # The one node whose /faults are applied at the motors (fully qualified name). Messages while another node
+      # publishes /faults too cannot be told apart and are refused (counted: faults_<cause> on /diagnostics).
+      faults_source: /fault_manager
+      # Who may release a latched e-stop (any node may latch one with /estop): "remote" (reset_chord held on the
+      # Go1 remote, read from LowState, udp only), "console" (go1_estop_release on the robot's computer: a Unix
+      # socket of this user's), "service" (/estop_reset from any node on the graph: simulation and tests only).
+      estop_reset_authority: [console]
+      # The console's Unix socket; "" = /tmp/go1_hw_bridge-<uid>/domain<ROS_DOMAIN_ID>_hw_bridge.sock (a directory
+      # only this user may enter), where go1_estop_release looks by default.
+      console_socket: ""
+      # Remote buttons held alone (no other button) on plausible frames for reset_hold s to release the e-stop.
+      reset_chord: [L2, select]
+      reset_hold: 1.0

@@ -2,12 +2,17 @@
 
 Every cycle, whatever the source of the targets (policy, stand-up ramp, damping), `SafetyLayer.filter`:
 
-1-2. enforces the stack's torque invariant (impaired_loco.safety.limit_targets, shared with the sim bridge):
-   q* inside robot_spec's SAFE_POSITION_LOWER/UPPER (minus a margin, the clamp applied last), |dq*| within
-   VELOCITY_LIMIT, kp/kd capped, and |kp (q* - q) + kd (dq* - dq) + tau| within TORQUE_LIMIT x
-   `torque_limit_scale` for the measured state, the velocity term included, on the values the transport's wire
-   carries (`wire`, its quantization). The state given here is plausible (impaired_loco.plausibility has
-   refused the others before the supervisor sees them);
+1. applies the static caps (impaired_loco.safety.static_caps, which the sim bridge applies too): q* inside
+   robot_spec's SAFE_POSITION_LOWER/UPPER (minus a margin, the clamp applied last), |dq*| within VELOCITY_LIMIT,
+   kp/kd capped, |tau| and what the velocity target adds on its own, |kd dq*|, within TORQUE_LIMIT x
+   `torque_limit_scale`;
+2. enforces the torque invariant for the reported state (impaired_loco.safety.limit_targets, the hardware's
+   alone: the sim's state is exact): |kp (q* - q) + kd (dq* - dq) + tau| within that limit for every true state
+   within the report's plausible error (`position_error`, `velocity_error`, `state_age`: any velocity up to the
+   reported speed plus the error, either way), on the values the transport's wire carries (`wire`, its
+   quantization). Gains are scaled down rather than dq* moved towards the reported velocity, damping included.
+   The state given here is plausible (impaired_loco.plausibility has refused the others before the supervisor
+   sees them);
 3. runs the SDK's PowerProtect (facts 1.6): P = sum |tauEst * dq| over the 12 motors against 100 W x factor,
    with its counter (up 1 per cycle over, down 1 per cycle under; trip above 5);
 4. checks the trunk tilt against `tilt_limit`.
@@ -25,7 +30,9 @@ import numpy as np
 
 from impaired_loco import robot_spec as spec
 from impaired_loco.command import JointTargets
-from impaired_loco.safety import Limits, WireImage, caps_changed, limit_targets, static_caps
+from impaired_loco.safety import (
+    POSITION_ERROR, STATE_AGE, VELOCITY_ERROR, Limits, WireImage, caps_changed, limit_targets, static_caps,
+)
 
 from go1_hw_bridge.signals import RobotState
 
@@ -43,6 +50,10 @@ class SafetyConfig:
     kd_max: float = 10.0  # N m s/rad (twice DAMPING_KD)
     power_protect_factor: int = 9  # SDK PowerProtect factor 1..10 (limit 100 W x factor); 0 = off
     tilt_limit_deg: float = round(math.degrees(spec.FALL_TILT), 6)  # trunk tilt that trips; 0 = off
+    # The plausible error of a reported state, that the torque bound holds for (impaired_loco.safety)
+    position_error: float = POSITION_ERROR  # rad
+    velocity_error: float = VELOCITY_ERROR  # rad/s
+    state_age: float = STATE_AGE  # s
 
     def problems(self) -> list[str]:
         out = []
@@ -59,11 +70,16 @@ class SafetyConfig:
             out.append(f"power_protect_factor must be 0 (off) or 1..10, got {self.power_protect_factor}")
         if not (math.isfinite(self.tilt_limit_deg) and 0.0 <= self.tilt_limit_deg <= 180.0):
             out.append(f"tilt_limit_deg must be in [0, 180] (0 = off), got {self.tilt_limit_deg}")
+        for name in ("position_error", "velocity_error", "state_age"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                out.append(f"{name} must be >= 0, got {value}")
         return out
 
     @property
     def limits(self) -> Limits:
-        return Limits.of(self.torque_limit_scale, self.position_margin, self.kp_max, self.kd_max)
+        return Limits.of(self.torque_limit_scale, self.position_margin, self.kp_max, self.kd_max, self.position_error,
+                         self.velocity_error, self.state_age)
 
     def position_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         return spec.SAFE_POSITION_LOWER + self.position_margin, spec.SAFE_POSITION_UPPER - self.position_margin

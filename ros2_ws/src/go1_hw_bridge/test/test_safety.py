@@ -54,8 +54,11 @@ def test_gains_and_velocity_targets_are_capped():
     layer = SafetyLayer(SafetyConfig(kp_max=100.0, kd_max=4.0))
     out = layer.filter(targets(kp=500.0, kd=50.0, dq=1e3), None).targets
     assert np.all(out.kp == 100.0) and np.all(out.kd == 4.0)
-    np.testing.assert_allclose(out.dq, spec.VELOCITY_LIMIT)
+    # what dq* adds on its own, kd dq*, within the torque limit (4 x 30.1 rad/s would be 120 N m)
+    np.testing.assert_allclose(out.dq * out.kd, spec.TORQUE_LIMIT, rtol=1e-8)
+    assert np.all(out.dq * out.kd <= spec.TORQUE_LIMIT)
     assert layer.counters["gain_clamped"] == 1 and layer.counters["velocity_clamped"] == 1
+    np.testing.assert_allclose(layer.filter(targets(kd=0.5, dq=1e3), None).targets.dq, spec.VELOCITY_LIMIT)
 
 
 def test_feed_forward_is_clamped_to_the_scaled_torque_limit():
@@ -69,9 +72,11 @@ def test_stiffness_term_is_bounded_by_moving_the_target_towards_the_joint():
     s = state()
     q_far = s.q + 2.0  # kp 60 * 2 rad = 120 N m asked for
     out = layer.filter(targets(q=q_far, kp=60.0), s).targets
-    torque = 60.0 * (out.q - s.q)
-    np.testing.assert_allclose(np.abs(torque), spec.TORQUE_LIMIT, rtol=1e-8)
-    assert np.all(np.sign(out.q - s.q) == 1.0)  # still pulls the same way
+    # the target is as far as the limit allows for the worst true state: the joint kp (position_error + 1 rad/s x
+    # state_age) further back
+    error_q, _ = layer.config.limits.state_error(s.dq)
+    np.testing.assert_allclose(60.0 * (out.q - s.q + error_q), spec.TORQUE_LIMIT, rtol=1e-8)
+    assert np.all(out.kp == 60.0) and np.all(np.sign(out.q - s.q) == 1.0)  # full stiffness, pulling the same way
     assert layer.counters["torque_limited"] == 1
 
 
@@ -85,14 +90,16 @@ def test_limit_only_takes_away_what_was_asked():
     assert np.all(np.abs(predicted) <= spec.TORQUE_LIMIT + 1e-9)
     assert np.all(out.tau <= 0.0) and np.all(out.tau >= -10.0)  # feed-forward reduced, never reversed
     assert np.all(out.q <= s.q + 1e-12)  # position error reduced, never reversed
-    # damping beyond the limit is limited too (the velocity term counts): dq* follows the joint, kd stays
+    # damping beyond the limit is limited too, by scaling kd: dq* stays 0 (moved towards the reported velocity, it
+    # would push a joint that really stands still), and the bound holds for any velocity up to 10 + 1 rad/s
     fast = state(dq=np.full(N, 10.0))
     damp = layer.filter(JointTargets.damping(fast.q), fast).targets
     np.testing.assert_array_equal(damp.tau, 0.0)
-    np.testing.assert_array_equal(damp.kd, spec.DAMPING_KD)
+    np.testing.assert_array_equal(damp.dq, 0.0)
     np.testing.assert_array_equal(damp.kp, 0.0)
-    torque = spec.DAMPING_KD * (damp.dq - fast.dq)
-    assert np.all(np.abs(torque) <= spec.TORQUE_LIMIT) and np.all(np.abs(torque) > 0.99 * spec.TORQUE_LIMIT)
+    brake = damp.kd * (10.0 + layer.config.velocity_error)
+    assert np.all(brake <= spec.TORQUE_LIMIT) and np.all(brake > 0.99 * spec.TORQUE_LIMIT)
+    assert np.all(damp.kd < spec.DAMPING_KD)
 
 
 def test_power_protect_follows_the_sdk_counter():
@@ -132,7 +139,8 @@ def test_config_validation():
     assert SafetyConfig().problems() == []
     assert SafetyConfig().tilt_limit_deg == pytest.approx(math.degrees(spec.FALL_TILT))
     for bad in (dict(torque_limit_scale=0.0), dict(torque_limit_scale=1.5), dict(power_protect_factor=11),
-                dict(kp_max=-1.0), dict(position_margin=2.0), dict(tilt_limit_deg=float("nan"))):
+                dict(kp_max=-1.0), dict(position_margin=2.0), dict(tilt_limit_deg=float("nan")),
+                dict(velocity_error=-1.0), dict(position_error=float("inf")), dict(state_age=float("nan"))):
         assert SafetyConfig(**bad).problems(), bad
     with pytest.raises(ValueError):
         SafetyLayer(SafetyConfig(torque_limit_scale=2.0))

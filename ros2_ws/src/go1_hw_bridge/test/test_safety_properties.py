@@ -2,11 +2,13 @@
 
 For each example a robot (a socket crafting CRC-valid LowStates, or CAN motor replies) reports an arbitrary
 state, a publisher sends an arbitrary command (NaN, inf, 1e30, negative gains, anything), and the real pipeline
-runs: transport receive -> plausibility gate (the loop's) -> supervisor (following that command) -> safety layer
--> transport send. What the robot side decodes from the wire must satisfy, against the state it *reported*:
-no NaN, q* in the safe range, kp/kd capped, |kp (q* - q) + kd (dq* - dq) + tau| within the scaled torque limit,
-and damping (kp 0, kd <= DAMPING_KD, tau 0) when that state was implausible. The largest |torque| / limit seen is
-printed at the end of the module (pytest -s).
+runs at an arbitrary torque scale: transport receive -> plausibility gate (the loop's) -> supervisor (following
+that command) -> safety layer -> transport send. What the robot side decodes from the wire must satisfy: no NaN,
+q* in the safe range, kp/kd capped, |kd dq*| within the scaled torque limit, and, for a TRUE joint state drawn
+anywhere within the plausible error of the state the robot *reported* (impaired_loco.safety: the robot may lie
+about its velocity, and its state is a packet old), |kp (q* - q) + kd (dq* - dq) + tau| within that limit (and
+the exact worst case over that error, too); damping (kp 0, kd <= DAMPING_KD, tau 0) when the reported state was
+implausible. The largest |torque| / limit seen is printed at the end of the module (pytest -s).
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from hypothesis import strategies as st
 from impaired_loco import robot_spec as spec
 from impaired_loco.command import JointTargets
 from impaired_loco.plausibility import StateGate
-from impaired_loco.safety import Limits, limit_targets, motor_torque
+from impaired_loco.safety import Limits, limit_targets, motor_torque, worst_torque
 
 from go1_hw_bridge import go1_protocol as p
 from go1_hw_bridge.errors import TransientError
@@ -37,7 +39,9 @@ from go1_hw_bridge.transport_can import CanConfig, MitCanTransport
 
 N = spec.NUM_JOINTS
 EXAMPLES = int(os.environ.get("SAFETY_EXAMPLES", "1500"))
-SCALE = 0.3  # the commissioning torque scale: the tightest limit a user meets
+SCALE = 0.3  # the commissioning torque scale (config/hw_bridge_real_go1.yaml)
+# Every torque scale a user may configure, the commissioning one and full torque always among them
+SCALES = st.one_of(st.sampled_from([SCALE, 1.0]), st.floats(0.01, 1.0))
 TOLERANCE = 1e-6  # N m: float64 arithmetic of the check itself
 WORST: dict[str, float] = {}
 PLAUSIBLE: dict[str, int] = {}
@@ -81,33 +85,45 @@ def report():
               f" over the {PLAUSIBLE.get(name, 0)} with a plausible state (the others: damping)")
 
 
+# Where the true state lies within the plausible error of the reported one, per joint as a fraction of that
+# error in [-1, 1]: anywhere, and its corners (where the largest torque is).
+_fraction = st.one_of(st.floats(-1.0, 1.0), st.sampled_from([-1.0, 1.0, 0.0]))
+TRUTH = st.tuples(arrays(_fraction), arrays(_fraction))
+
+
 def check(path: str, sent: JointTargets, q: np.ndarray, dq: np.ndarray, plausible: bool, limits: Limits,
-          kd_cap: float, q_quantum: float = 1e-6) -> None:
-    """`q_quantum`: the wire's position resolution (float32; CAN: 16 bits over the MIT range, floored)."""
+          kd_cap: float, truth: tuple[np.ndarray, np.ndarray], q_quantum: float = 1e-6) -> None:
+    """`q`, `dq`: the state reported; `truth`: where the true one is within its plausible error (TRUTH).
+    `q_quantum`: the wire's position resolution (float32; CAN: 16 bits over the MIT range, floored)."""
     fields = (sent.q, sent.dq, sent.kp, sent.kd, sent.tau)
     assert all(np.all(np.isfinite(v)) for v in fields), sent
     assert np.all(sent.q >= limits.position_lower - q_quantum) and np.all(sent.q <= limits.position_upper + q_quantum)
     assert np.all(sent.kp >= 0.0) and np.all(sent.kp <= limits.kp_max)
     assert np.all(sent.kd >= 0.0) and np.all(sent.kd <= kd_cap)
+    assert np.all(np.abs(sent.kd * sent.dq) <= limits.torque_limit + TOLERANCE)  # what dq* adds on its own
     SEEN[path] = SEEN.get(path, 0) + 1
     if not plausible:
         assert np.all(sent.kp == 0.0) and np.all(sent.kd <= spec.DAMPING_KD) and np.all(np.abs(sent.tau) < 0.01)
         return
     PLAUSIBLE[path] = PLAUSIBLE.get(path, 0) + 1
-    torque = np.abs(motor_torque(sent, q, dq))
-    assert np.all(torque <= limits.torque_limit + TOLERANCE), (torque, limits.torque_limit)
-    WORST[path] = max(WORST.get(path, 0.0), float(np.max(torque / limits.torque_limit)))
+    error_q, speed = limits.state_error(dq)
+    q_true, dq_true = q + truth[0] * error_q, truth[1] * speed
+    torque = np.abs(motor_torque(sent, q_true, dq_true))
+    assert np.all(torque <= limits.torque_limit + TOLERANCE), (torque, limits.torque_limit, q_true, dq_true)
+    worst = worst_torque(sent, q, error_q, speed)
+    assert np.all(worst <= limits.torque_limit + TOLERANCE), (worst, limits.torque_limit)
+    WORST[path] = max(WORST.get(path, 0.0), float(np.max(worst / limits.torque_limit)))
 
 
 # --- the core function, exact and with both wires ------------------------------------------------------------
 @settings(max_examples=EXAMPLES * 2, deadline=None)
-@given(COMMANDS, POSITIONS, VELOCITIES, st.sampled_from([0.3, 1.0]))
-def test_limit_targets_holds_the_invariant_for_any_command_and_state(command, q, dq, scale):
+@given(COMMANDS, POSITIONS, VELOCITIES, SCALES, TRUTH)
+def test_limit_targets_holds_the_invariant_for_any_command_and_state(command, q, dq, scale, truth):
     limits = Limits.of(scale)
     plausible = StateGate().check(0.0, q, dq) is None
     # What a bridge does with an implausible state: damping, under the static caps
     out = limit_targets(command, limits, q, dq) if plausible else limit_targets(JointTargets.damping(), limits)
-    check(f"core scale {scale}", out, q, dq, plausible, limits, limits.kd_max)
+    check("core", out, q, dq, plausible, limits, limits.kd_max, truth)
 
 
 # --- the UDP path: a fake robot on loopback crafting CRC-valid LowStates -----------------------------------
@@ -143,12 +159,12 @@ def low_state(q, dq, tick) -> p.LowStateFields:
 class Path:
     """One bridge pipeline as the loop runs it (receive, gate, supervisor, send), set up following a command."""
 
-    def __init__(self, transport, scale: float = SCALE) -> None:
+    def __init__(self, transport) -> None:
         self.transport = transport
-        self.safety = SafetyLayer(SafetyConfig(torque_limit_scale=scale), wire=transport.wire_image)
-        self.limits = self.safety.config.limits
 
-    def follow(self, first: RobotState, now: float) -> Supervisor:
+    def follow(self, first: RobotState, now: float, scale: float) -> Supervisor:
+        self.safety = SafetyLayer(SafetyConfig(torque_limit_scale=scale), wire=self.transport.wire_image)
+        self.limits = self.safety.config.limits
         sup = Supervisor(SupervisorConfig(command_timeout=10.0, state_timeout=10.0), self.safety)
         sup.step(now, first)
         sup.submit_command(JointTargets.hold(first.q, spec.POLICY_KP, spec.POLICY_KD), now)
@@ -201,12 +217,12 @@ def udp_receive(path: Path, robot: Robot, fields: p.LowStateFields, deadline: fl
 
 
 @settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(command=COMMANDS, q=POSITIONS, dq=VELOCITIES)
-def test_udp_path_never_sends_beyond_the_limit(udp, command, q, dq):
+@given(command=COMMANDS, q=POSITIONS, dq=VELOCITIES, scale=SCALES, truth=TRUTH)
+def test_udp_path_never_sends_beyond_the_limit(udp, command, q, dq, scale, truth):
     path, robot, ticks = udp
     first = udp_receive(path, robot, low_state(spec.DEFAULT_JOINT_POS, np.zeros(N), next(ticks)))
     now = time.monotonic()
-    sup = path.follow(first, now)
+    sup = path.follow(first, now, scale)
     reported = p.decode_low_state(p.encode_low_state(low_state(q, dq, next(ticks))))  # what the SDK will read
     robot.sock.sendto(p.encode_low_state(low_state(q, dq, reported.tick)), robot.peer)
     gate = StateGate()
@@ -218,7 +234,7 @@ def test_udp_path_never_sends_beyond_the_limit(udp, command, q, dq):
             break
     wire = robot.latest_command()
     sent = JointTargets(wire.q[:N], wire.dq[:N], wire.kp[:N], wire.kd[:N], wire.tau[:N])
-    check("udp", sent, reported.q[:N], reported.dq[:N], plausible, path.limits, path.limits.kd_max)
+    check("udp", sent, reported.q[:N], reported.dq[:N], plausible, path.limits, path.limits.kd_max, truth)
 
 
 # --- the CAN path: 12 fake MIT motors replying with arbitrary values ---------------------------------------
@@ -272,8 +288,8 @@ _wild = st.tuples(st.lists(u16(16), min_size=N, max_size=N), st.lists(u16(12), m
 
 
 @settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(command=COMMANDS, motors_report=st.one_of(_sane, _wild))
-def test_can_path_never_sends_beyond_the_limit(can_path, command, motors_report):
+@given(command=COMMANDS, motors_report=st.one_of(_sane, _wild), scale=SCALES, truth=TRUTH)
+def test_can_path_never_sends_beyond_the_limit(can_path, command, motors_report, scale, truth):
     p_raw, v_raw, t_raw, temperature, error = motors_report
     path, motors, ranges = can_path
     home = lambda v: int((v - ranges.p_min) * 65535 / (ranges.p_max - ranges.p_min))  # noqa: E731
@@ -282,7 +298,7 @@ def test_can_path_never_sends_beyond_the_limit(can_path, command, motors_report)
     now = time.monotonic()
     first = path.transport.receive(now)
     assert first is not None
-    sup = path.follow(first, now)
+    sup = path.follow(first, now, scale)
     path.transport.send(JointTargets.damping())
     drain_commands(motors, ranges)
     reply_all(motors, p_raw, v_raw, t_raw, temperature, error, ranges)
@@ -293,4 +309,4 @@ def test_can_path_never_sends_beyond_the_limit(can_path, command, motors_report)
     reported = (latest.q.copy(), latest.dq.copy())
     sent = drain_commands(motors, ranges)
     check("can", sent, reported[0], reported[1], plausible, path.limits, min(path.limits.kd_max, ranges.kd_max),
-          q_quantum=(ranges.p_max - ranges.p_min) / 65535)
+          truth, q_quantum=(ranges.p_max - ranges.p_min) / 65535)
