@@ -41,6 +41,7 @@ from rosbags.rosbag2 import Reader  # noqa: E402
 from sensor_msgs.msg import Imu, JointState  # noqa: E402
 
 from impaired_loco import robot_spec as spec  # noqa: E402
+from impaired_loco_controller.processes import REALTIME_PRIORITY, realtime_available  # noqa: E402
 
 pytestmark = pytest.mark.integration
 
@@ -61,8 +62,11 @@ class Graph:
         self.executor.add_node(self.node)
         self.procs: list[subprocess.Popen] = []
 
-    def start(self, package: str, exe: str, *ros_args: str, log: Path) -> subprocess.Popen:
+    def start(self, package: str, exe: str, *ros_args: str, log: Path, realtime: bool = False) -> subprocess.Popen:
+        """realtime: under `chrt --fifo` where this user may, as the CLI's bringup and the demo start the sim bridge."""
         cmd = [executable(package, exe)] + (["--ros-args", *ros_args] if ros_args else [])
+        if realtime and realtime_available():
+            cmd = ["chrt", "--fifo", str(REALTIME_PRIORITY), *cmd]
         out = log.open("w")
         proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
         self.procs.append(proc)
@@ -130,7 +134,8 @@ def test_sim_bridge_publishes_low_state_at_250_hz_and_the_standard_topics_at_the
         node.create_subscription(kind, topic, lambda m, t=topic: got.__setitem__(t, got[t] + 1), SENSOR_QOS)
     diags = []
     node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, RELIABLE_QOS)
-    bridge = graph.start("go1_sim_bridge", "sim_bridge_node", log=tmp_path / "sim.log")
+    # Scheduled as the stack runs it: its pace is what is measured, not how much CPU a busy machine leaves it.
+    bridge = graph.start("go1_sim_bridge", "sim_bridge_node", log=tmp_path / "sim.log", realtime=True)
     assert graph.spin_until(lambda: len(low) > 10 and joints, 20.0), (tmp_path / "sim.log").read_text()
     low.clear()
     joints.clear()
@@ -159,10 +164,22 @@ def test_sim_bridge_publishes_low_state_at_250_hz_and_the_standard_topics_at_the
     np.testing.assert_array_equal(j.position, s.position)
     np.testing.assert_array_equal(j.effort, s.effort)
     assert s.imu_valid and s.feet_valid and abs(np.linalg.norm(s.orientation) - 1.0) < 1e-6
-    assert graph.spin_until(lambda: diags, 3.0)
+    def physics_clock() -> list[tuple[float, float]]:
+        """(the bridge's wall-clock stamp, its simulated time) of each /diagnostics, the first left out (start-up)."""
+        return [(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9,
+                 float(next(kv.value for kv in st.values if kv.key == "sim_time")))
+                for m in diags for st in m.status if st.name == "sim_bridge: physics"][1:]
+
+    assert graph.spin_until(lambda: len(physics_clock()) >= 3, 6.0)
     status = _diagnostics(diags)["sim_bridge: physics"]
     print(f"sim bridge diagnostics: {status}")
-    assert float(status["rtf"]) > 0.5 and status["damping"] == "true"  # running (the figure: runtime_bench)
+    assert status["damping"] == "true"
+    # Real time over two seconds or more of the bridge's own clocks, not its last 1 s sample: one 100 ms stall of
+    # a loaded machine costs that sample 0.1 and this figure under 0.05 (runtime_bench measures 0.999 or more).
+    (t0, sim0), (t1, sim1) = physics_clock()[0], physics_clock()[-1]
+    rtf = (sim1 - sim0) / (t1 - t0)
+    print(f"real-time factor {rtf:.3f} over {t1 - t0:.1f} s (the bridge's last sample {status['rtf']})")
+    assert t1 - t0 >= 1.9 and rtf > 0.9
     assert graph.stop(bridge) == 0
 
 
@@ -276,7 +293,9 @@ def test_faults_hold_their_meaning_without_the_fault_manager(graph, tmp_path):
     graph.start("impaired_loco_controller", "fault_manager", log=tmp_path / "fm3.log")
     assert graph.spin_until(lambda: sim_faults() == "none", 20.0), (tmp_path / "sim.log").read_text()
     assert "faults in force: none (were: RR_hip zero_torque; set by /faults)" in (tmp_path / "sim.log").read_text()
-    assert "earlier fault_manager" in (tmp_path / "fm3.log").read_text()
+    # The bridge can take the clear before the new manager's log line reaches its file: wait for the line.
+    assert graph.spin_until(lambda: "earlier fault_manager" in (tmp_path / "fm3.log").read_text(), 10.0), \
+        (tmp_path / "fm3.log").read_text()
 
 
 # --- recorder and report ---------------------------------------------------------------------------------------
