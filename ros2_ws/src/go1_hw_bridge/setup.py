@@ -28,6 +28,7 @@ setup(
             "hw_bridge_node = go1_hw_bridge.hw_bridge_node:main",
             "go1_emulator = go1_hw_bridge.go1_emulator:main",
             "can_motor_emulator = go1_hw_bridge.can_motor_emulator:main",
+            "go1_estop_release = go1_hw_bridge.console:main",
         ]
     },
 )

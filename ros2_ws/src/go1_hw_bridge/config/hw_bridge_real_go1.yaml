@@ -14,6 +14,10 @@ hw_bridge:
       torque_limit_scale: 0.3
       # As the SDK examples: PowerProtect(cmd, state, 1), 100 W.
       power_protect_factor: 1
+    inputs:
+      # The operator's own devices release an e-stop, never the network: L2+select held 1 s on the remote, or
+      # go1_estop_release on the robot's computer (docs/real_go1.md "E-stop").
+      estop_reset_authority: [remote, console]
     loop:
       # On the robot's computer (root or CAP_SYS_NICE): SCHED_FIFO for every bridge thread.
       realtime_priority: 80

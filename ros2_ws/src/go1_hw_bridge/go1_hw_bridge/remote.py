@@ -10,6 +10,11 @@ ROS joystick convention of the `joy` package, so that one mapping style serves e
                         negated here), with a dead zone (`apply_dead_zone`).
   buttons (JOY_BUTTONS) 0..15 in the bit order of the field: R1, L1, start, select, R2, L2, F1, F2, A, B, X, Y,
                         up, right, down, left; 1 pressed, 0 released.
+
+A frame no operator's hand can make is refused whole (`read`): a non-finite stick or one beyond full travel (a
+corrupt lx of -3e38 must not read as full stick), more than MAX_BUTTONS buttons at once (a frame of all 16 fired
+every chord at once), or both ends of the d-pad. It reads as the remote released: sticks centred, no button.
+`ChordHold` is the e-stop release on the remote: a chord held alone, on plausible frames, for a while.
 """
 
 from __future__ import annotations
@@ -25,6 +30,10 @@ BUTTON_NAMES: tuple[str, ...] = (
 JOY_AXES: tuple[str, ...] = ("left_x", "left_y", "right_x", "right_y", "L2")
 JOY_BUTTONS: tuple[str, ...] = BUTTON_NAMES
 DEFAULT_DEAD_ZONE: float = 0.05  # of full stick travel: Go1 remote sticks rest within a few percent of centre
+AXIS_TOLERANCE: float = 0.05  # beyond full travel a stick may read (calibration) before the frame is refused
+MAX_BUTTONS: int = 4  # pressed at once: a deadman and a chord of three at most
+CONTRADICTORY: tuple[tuple[str, str], ...] = (("up", "down"), ("left", "right"))  # one rocker each: not both
+CHORD_GAP: float = 0.1  # s between two frames beyond which a held chord counts again from the start
 _LAYOUT = struct.Struct("<2sH5f16s")  # head, btn, lx, rx, ry, L2, ly, idle
 
 
@@ -62,6 +71,68 @@ def decode(raw: bytes | bytearray | list[int]) -> RemoteState:
 
     return RemoteState(clean(lx, -1.0), clean(ly, -1.0), clean(rx, -1.0), clean(ry, -1.0), clean(l2, 0.0),
                        pressed, head)
+
+
+def frame_problem(raw: bytes | bytearray | list[int]) -> str | None:
+    """Why the 40 wirelessRemote bytes are not a reading of a remote in an operator's hand; None when they are.
+
+    Raises:
+        RemoteError: when `raw` is not 40 bytes.
+    """
+    data = bytes(raw)
+    if len(data) != REMOTE_LENGTH:
+        raise RemoteError(f"wirelessRemote has {len(data)} bytes, expected {REMOTE_LENGTH}")
+    _head, btn, lx, rx, ry, l2, ly, _idle = _LAYOUT.unpack(data)
+    for name, value, low in (("lx", lx, -1.0), ("ly", ly, -1.0), ("rx", rx, -1.0), ("ry", ry, -1.0), ("L2", l2, 0.0)):
+        if not (math.isfinite(value) and low - AXIS_TOLERANCE <= value <= 1.0 + AXIS_TOLERANCE):
+            return f"{name} {value:.3g} outside {low:g}..1"
+    pressed = [name for bit, name in enumerate(BUTTON_NAMES) if btn >> bit & 1]
+    if len(pressed) > MAX_BUTTONS:
+        return f"{len(pressed)} buttons at once ({'+'.join(pressed)}; at most {MAX_BUTTONS})"
+    for a, b in CONTRADICTORY:
+        if a in pressed and b in pressed:
+            return f"{a} and {b} at once"
+    return None
+
+
+def read(raw: bytes | bytearray | list[int]) -> tuple[RemoteState, str | None]:
+    """(reading, problem): the decoded frame, or the remote released and why the frame was refused.
+
+    Raises:
+        RemoteError: when `raw` is not 40 bytes.
+    """
+    problem = frame_problem(raw)
+    return (RemoteState(), problem) if problem is not None else (decode(raw), None)
+
+
+class ChordHold:
+    """Fires once when exactly `chord` (no other button) has been held for `hold` s of consecutive plausible
+    frames; a refused frame, another button or a gap of CHORD_GAP between frames starts the count again, and it
+    fires again only after the chord was let go."""
+
+    def __init__(self, chord: frozenset[str], hold: float) -> None:
+        self.chord, self.hold = frozenset(chord), hold
+        self._since: float | None = None
+        self._last = -math.inf
+        self._armed = True
+
+    def update(self, state: RemoteState | None, now: float) -> bool:
+        """One frame at `now` (s); `state` None for a refused frame. True when the chord fires on it."""
+        gap, self._last = now - self._last, now
+        if state is None:
+            self._since = None
+            return False
+        if state.buttons != self.chord:
+            self._since = None
+            if not self.chord <= state.buttons:
+                self._armed = True
+            return False
+        if self._since is None or gap > CHORD_GAP:
+            self._since = now
+        if self._armed and now - self._since >= self.hold:
+            self._armed = False
+            return True
+        return False
 
 
 def encode(state: RemoteState) -> bytes:

@@ -104,6 +104,7 @@ class _FakeRobot:
         self.state = {"q": spec.DEFAULT_JOINT_POS.copy(), "dq": np.zeros(N), "tau_est": np.zeros(N),
                       "quaternion": np.array([1.0, 0.0, 0.0, 0.0])}
         self.replying = True
+        self.remote = bytes(40)  # LowState.wirelessRemote (go1_hw_bridge.remote)
         self.inject: deque[Injection] = deque()
         self.tick = 0
         self._hold = 0
@@ -118,7 +119,7 @@ class _FakeRobot:
             dq=np.concatenate([s["dq"], pad]), ddq=np.zeros(20), tau_est=np.concatenate([s["tau_est"], pad]),
             temperature=np.full(20, 35, dtype=np.int8), quaternion=s["quaternion"], gyroscope=np.zeros(3),
             accelerometer=np.array([0.0, 0.0, 9.81]), rpy=np.zeros(3), foot_force=np.full(4, 31.0),
-            foot_force_est=np.full(4, 31.0), tick=self.tick,
+            foot_force_est=np.full(4, 31.0), tick=self.tick, wireless_remote=self.remote,
         ))
 
     def _log(self, kind: bytes, arrival: float, payload: bytes = b"") -> None:
@@ -154,6 +155,8 @@ class _FakeRobot:
                 self.inject.append(value)
             elif name == "replying":
                 self.replying = bool(value)
+            elif name == "remote":
+                self.remote = bytes(value)
             elif name == "stop":
                 self._running = False
             else:
@@ -220,9 +223,10 @@ def _serve(argv: list[str]) -> None:
 class FakeGo1:
     """The test's handle on a fake Go1 process on `port`.
 
-    `set(q=..., dq=..., tau_est=..., quaternion=...)` changes the state it reports; `replying = False` drops its
-    replies; `inject(packet)` sends a packet (bytes, or a FlipBit/Resize/Reseal of the state of then) instead of
-    the next reply, each alone (nothing else reaches the bridge before it has read it).
+    `set(q=..., dq=..., tau_est=..., quaternion=...)` changes the state it reports, `set_remote(raw)` the remote it
+    carries; `replying = False` drops its replies; `inject(packet)` sends a packet (bytes, or a
+    FlipBit/Resize/Reseal of the state of then) instead of the next reply, each alone (nothing else reaches the
+    bridge before it has read it).
 
     `commands` holds (arrival time, command) of every LowCmd that decoded: the time the kernel queued the
     datagram at the fake, on time.monotonic()'s clock, not the time this process got round to reading the log.
@@ -261,6 +265,10 @@ class FakeGo1:
             if name not in STATE_FIELDS:
                 raise KeyError(f"{name}: the fake Go1 reports {STATE_FIELDS}")
             self._send(name, np.asarray(value, dtype=float))
+
+    def set_remote(self, raw: bytes) -> None:
+        """The 40 wirelessRemote bytes every LowState carries from now on (go1_hw_bridge.remote.encode)."""
+        self._send("remote", bytes(raw))
 
     @property
     def replying(self) -> bool:
