@@ -11,3 +11,8 @@ joy_teleop:
     rate: 20.0
     # s without /joy before the command is zero: a joystick that dies or goes out of range stops the robot.
     joy_timeout: 0.5
+    # Node whose /joy is followed (fully qualified: /hw_bridge for the Go1 remote, /gamepad_node); "" = the first
+    # node seen publishing /joy alone. While any other node publishes /joy too, the command is zero (refused, counted).
+    joy_source: ""
+    # /joy messages in a row that a chord other than damp must be held alone before it fires (damp acts at once).
+    chord_frames: 3

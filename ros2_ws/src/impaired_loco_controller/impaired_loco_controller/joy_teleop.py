@@ -5,11 +5,18 @@ stick axes for vx, vy and yaw rate, the deadman buttons and the chords. Per Joy 
   * velocity: only while a deadman button is held, the mapped axes (dead zone applied) scaled to the bundle's
     command ranges: +1 is the range's upper end, -1 its lower end, so full stick is exactly the largest
     command the policy was trained for. No deadman, or no Joy for `joy_timeout` s: zero.
-  * chords: a chord fires once when its last button goes down while the others are held (a rising edge of
-    "all pressed"); holding it does not repeat. When several chords complete at once the one with the most
-    buttons wins (L2+B is not also B alone).
+  * chords: `damp` fires once when its last button goes down while the others are held (a rising edge of "all
+    pressed"), whatever else is held: stopping is never delayed. Every other chord needs its buttons pressed
+    alone (no other button or trigger) in `chord_frames` messages in a row, and fires once; holding it does not
+    repeat. No chord may contain the damp chord.
+  * a message no controller in a hand can send is refused whole (`frame_problem`): a non-finite axis or one
+    beyond full travel (|x| > 1 + AXIS_TOLERANCE), a button value other than 0/1, more than MAX_BUTTONS pressed
+    at once, both ends of the d-pad. The command goes to zero and no chord fires (a corrupt frame of all 16 remote
+    buttons fired damp, stand, walk and estop_reset at once).
 Actions (ACTIONS): stand, walk, damp (the policy node's ~/stand, ~/walk, ~/damp); `damp` also latches the
-hardware bridge's /estop, as L2+B puts a Go1 in damping on its own firmware; estop_reset releases that latch.
+hardware bridge's /estop, as L2+B puts a Go1 in damping on its own firmware. estop_reset calls /estop_reset,
+which the hardware bridge takes only where its `inputs.estop_reset_authority` names `service` (simulation, tests):
+on the robot the bridge reads the release chord from the Go1 remote itself (go1_remote.yaml binds none).
 """
 
 from __future__ import annotations
@@ -30,6 +37,9 @@ ACTION_SERVICES: dict[str, tuple[str, ...]] = {
     "estop_reset": ("/estop_reset",),
 }
 COMMAND_AXES: tuple[str, ...] = ("vx", "vy", "yaw")
+AXIS_TOLERANCE: float = 0.05  # beyond full travel an axis may read (calibration) before the message is refused
+MAX_BUTTONS: int = 4  # pressed at once (buttons and triggers): a deadman and a chord of three at most
+CONTRADICTORY: tuple[tuple[str, str], ...] = (("up", "down"), ("left", "right"))  # one d-pad rocker each
 PACKAGE: str = "impaired_loco_controller"
 SOURCE_MAPPING_DIR: Path = Path(__file__).resolve().parent.parent / "config" / "joy"
 
@@ -110,6 +120,10 @@ class JoyMapping:
         chords = list(self.chords.values())
         if len({frozenset(c) for c in chords}) != len(chords):
             return "two actions share the same chord"
+        damp = set(self.chords["damp"])
+        for action, chord in self.chords.items():
+            if action != "damp" and damp <= set(chord):
+                return f"chord {action} contains the damp chord: pressing it would damp first"
         if not 0.0 <= self.dead_zone < 1.0:
             return f"dead_zone must be in [0, 1), got {self.dead_zone}"
         if any(t.rest == t.pressed for t in self.triggers.values()):
@@ -159,6 +173,7 @@ class JoyOutput:
     command: np.ndarray  # (3,) vx m/s, vy m/s, yaw rad/s
     actions: list[str]  # actions whose chord fired on this message
     deadman: bool
+    refused: str | None = None  # why the message was refused (frame_problem), if it was
 
 
 @dataclass
@@ -168,7 +183,10 @@ class JoyTeleop:
     mapping: JoyMapping
     command_ranges: np.ndarray  # (3, 2): [low, high] of vx, vy, yaw (the bundle's)
     joy_timeout: float = 0.5
+    chord_frames: int = 3
     _held: frozenset[str] = field(default_factory=frozenset)
+    _streak: int = 0  # messages in a row, plausible, with the same buttons pressed
+    _fired: set[str] = field(default_factory=set)  # actions fired whose chord has not been let go since
     _command: np.ndarray = field(default_factory=lambda: np.zeros(3))
     _deadman: bool = False
     _last_joy: float = -math.inf
@@ -184,12 +202,50 @@ class JoyTeleop:
         low, high = self.command_ranges[:, 0], self.command_ranges[:, 1]
         return np.where(stick >= 0.0, stick * np.maximum(high, 0.0), -stick * np.minimum(low, 0.0))
 
-    def update(self, axes: list[float], buttons: list[int], now: float) -> JoyOutput:
+    def frame_problem(self, axes: list[float], buttons: list[int]) -> str | None:
+        """Why one Joy message is not from a controller in an operator's hand; None when it could be."""
+        for i, value in enumerate(axes):
+            if not (math.isfinite(value) and abs(value) <= 1.0 + AXIS_TOLERANCE):
+                return f"axis {i} is {value:.3g} (outside -1..1)"
+        odd = [i for i, b in enumerate(buttons) if b not in (0, 1)]
+        if odd:
+            return f"button {odd[0]} is {buttons[odd[0]]} (0 or 1)"
+        pressed = sum(buttons) + sum(1 for t in self.mapping.triggers.values() if t.is_pressed(axes))
+        if pressed > MAX_BUTTONS:
+            return f"{pressed} buttons and triggers pressed at once (at most {MAX_BUTTONS})"
         held = self.pressed(axes, buttons)
-        completed = [(a, c) for a, c in self.mapping.chords.items() if set(c) <= held and not set(c) <= self._held]
-        biggest = max((len(c) for _, c in completed), default=0)
-        actions = [a for a, c in completed if len(c) == biggest]
+        for a, b in CONTRADICTORY:
+            if a in held and b in held:
+                return f"{a} and {b} pressed at once"
+        return None
+
+    def refuse(self, now: float) -> None:
+        """A message that is not taken (implausible, or not from the source followed): zero, no chord."""
+        self._command, self._deadman, self._streak = np.zeros(3), False, 0
+        self._last_joy = now
+
+    def _actions(self, held: frozenset[str]) -> list[str]:
+        self._streak = self._streak + 1 if held == self._held and self._streak > 0 else 1
         self._held = held
+        actions = []
+        for action, chord in self.mapping.chords.items():
+            chord = frozenset(chord)
+            if not chord <= held:
+                self._fired.discard(action)
+                continue
+            ready = action == "damp" or (held == chord and self._streak >= self.chord_frames)
+            if ready and action not in self._fired:
+                self._fired.add(action)
+                actions.append(action)
+        return actions
+
+    def update(self, axes: list[float], buttons: list[int], now: float) -> JoyOutput:
+        problem = self.frame_problem(axes, buttons)
+        if problem is not None:
+            self.refuse(now)
+            return JoyOutput(np.zeros(3), [], False, problem)
+        held = self.pressed(axes, buttons)
+        actions = self._actions(held)
         self._deadman = any(b in held for b in self.mapping.deadman)
         stick = np.array([
             m.sign * dead_zone(axes[m.axis], self.mapping.dead_zone) if m.axis < len(axes) else 0.0
@@ -214,12 +270,18 @@ class JoyTeleopConfig:
     policy: str = "go1_fault_aware"  # bundle whose command ranges full stick reaches (metadata.json only)
     rate: float = 20.0  # Hz at which /cmd_vel is published (the policy node zeroes it after 0.5 s without)
     joy_timeout: float = 0.5  # s without /joy before the command is zero (a joystick that died stops the robot)
+    joy_source: str = ""  # node whose /joy is followed (/hw_bridge, /gamepad_node); "" = the first seen alone
+    chord_frames: int = 3  # /joy messages in a row a chord other than damp must be held alone before it fires
 
     def problems(self) -> list[str]:
         names = ("rate", "joy_timeout")
         out = [f"{n} must be > 0, got {getattr(self, n)}" for n in names if not getattr(self, n) > 0.0]
         if not self.mapping.strip():
             out.append("mapping must name a controller (go1_remote, xbox, playstation) or a YAML file")
+        if self.joy_source and not self.joy_source.startswith("/"):
+            out.append(f"joy_source must be a fully qualified node name (/hw_bridge) or empty, got '{self.joy_source}'")
+        if not 1 <= self.chord_frames <= 50:
+            out.append(f"chord_frames must be 1 to 50, got {self.chord_frames}")
         return out
 
     @classmethod

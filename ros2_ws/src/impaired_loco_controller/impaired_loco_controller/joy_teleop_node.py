@@ -5,6 +5,9 @@ ROS). /joy comes from hw_bridge_node (the Go1 remote), gamepad_node (evdev, pip 
 package's game_controller_node (full install). /cmd_vel is published at `rate`: the stick command while the
 deadman is held, zero otherwise and once /joy goes quiet. A chord calls its services (joy_teleop.ACTION_SERVICES)
 without blocking the node; a service that is not on the graph is skipped and said once.
+/joy is taken from one node only (`joy_source`, or the first seen publishing alone: impaired_loco_ros.sources);
+while another publishes too, or a message is implausible, the command is zero and no chord fires, counted and
+logged at most once a second per cause.
 """
 
 from __future__ import annotations
@@ -14,10 +17,14 @@ import time
 
 from geometry_msgs.msg import Twist
 from impaired_loco_ros.node_main import StartupError, run_node
+from impaired_loco_ros.parameters import declare_read_only
 from impaired_loco_ros.qos import RELIABLE_QOS, SENSOR_QOS
+from impaired_loco_ros.sources import GraphSource
 from rclpy.node import Node
 from sensor_msgs.msg import Joy
 from std_srvs.srv import Trigger
+
+from impaired_loco.refusals import RefusalLog
 
 from impaired_loco_controller.joy_teleop import (
     ACTION_SERVICES,
@@ -30,11 +37,10 @@ from impaired_loco_controller.joy_teleop import (
 
 
 class JoyTeleopNode(Node):
-    def __init__(self) -> None:
-        super().__init__("joy_teleop")
-        for name, default in JoyTeleopConfig.defaults().items():
-            self.declare_parameter(name, default)
-        self.config = JoyTeleopConfig(**{n: self.get_parameter(n).value for n in JoyTeleopConfig.defaults()})
+    def __init__(self, **node_kwargs) -> None:
+        """`node_kwargs` go to rclpy's Node (context, parameter_overrides: tests run the node in-process)."""
+        super().__init__("joy_teleop", **node_kwargs)
+        self.config = JoyTeleopConfig(**declare_read_only(self, JoyTeleopConfig.defaults()))
         problems = self.config.problems()
         if problems:
             raise StartupError("invalid parameters: " + "; ".join(problems))
@@ -43,7 +49,9 @@ class JoyTeleopNode(Node):
             ranges = bundle_command_ranges(self.config.policy)
         except MappingError as exc:
             raise StartupError(str(exc)) from None
-        self.teleop = JoyTeleop(mapping, ranges, self.config.joy_timeout)
+        self.teleop = JoyTeleop(mapping, ranges, self.config.joy_timeout, self.config.chord_frames)
+        self.source = GraphSource(self, "/joy", self.config.joy_source)
+        self.refusals = RefusalLog("/joy")
         self._pub = self.create_publisher(Twist, "/cmd_vel", RELIABLE_QOS)
         # Best effort receives from reliable publishers too (the `joy` package's, the bridge's, gamepad_node's).
         self.create_subscription(Joy, "/joy", self._on_joy, SENSOR_QOS)
@@ -58,8 +66,19 @@ class JoyTeleopNode(Node):
             f"= vx {ranges[0].tolist()} m/s, vy {ranges[1].tolist()} m/s, yaw {ranges[2].tolist()} rad/s"
         )
 
-    def _on_joy(self, msg: Joy) -> None:
-        out = self.teleop.update(list(msg.axes), list(msg.buttons), time.monotonic())
+    def _on_joy(self, msg: Joy, info: dict) -> None:
+        now = time.monotonic()
+        learning = not self.source.gate.expected
+        refused = self.source.admit(info)
+        if refused is not None:
+            self.teleop.refuse(now)
+            self._refused(*refused)
+            return
+        if learning:
+            self.get_logger().info(f"following /joy from {self.source.gate.expected} (the first publisher seen)")
+        out = self.teleop.update(list(msg.axes), list(msg.buttons), now)
+        if out.refused is not None:
+            self._refused("implausible", out.refused)
         if out.deadman != self._deadman:
             self._deadman = out.deadman
             self.get_logger().info("deadman held: driving" if out.deadman else "deadman released: zero command")
@@ -93,8 +112,19 @@ class JoyTeleopNode(Node):
         msg.linear.x, msg.linear.y, msg.angular.z = vx, vy, yaw
         self._pub.publish(msg)
 
+    def _refused(self, cause: str, message: str) -> None:
+        if self._deadman:
+            self._deadman = False
+            self.get_logger().info("deadman released: zero command")
+        line = self.refusals.note(cause, message)
+        if line is not None:
+            self.get_logger().warning(line)
+
     def close(self) -> None:
         self._pub.publish(Twist())  # zero on the way out: the robot stops now, not after the policy's timeout
+        if self.refusals.totals:
+            counts = ", ".join(f"{cause} {n}" for cause, n in sorted(self.refusals.totals.items()))
+            self.get_logger().info(f"refused /joy messages: {counts}")
 
 
 def main(args: list[str] | None = None) -> int:

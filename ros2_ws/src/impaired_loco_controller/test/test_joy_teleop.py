@@ -41,7 +41,9 @@ def joy(mapping: JoyMapping, pressed=(), vx=0.0, vy=0.0, yaw=0.0, n_axes=8, n_bu
 @pytest.mark.parametrize("controller", CONTROLLERS)
 def test_every_shipped_mapping_loads_and_binds_every_action(controller):
     mapping = load_mapping(controller)
-    assert mapping.controller == controller and set(mapping.chords) == set(ACTIONS)
+    # The Go1 remote's e-stop release is the hardware bridge's own chord, read from LowState, not a service call.
+    expected = set(ACTIONS) - ({"estop_reset"} if controller == "go1_remote" else set())
+    assert mapping.controller == controller and set(mapping.chords) == expected
 
 
 @pytest.mark.parametrize("controller", CONTROLLERS)
@@ -68,13 +70,22 @@ def test_silence_zeroes_the_command():
 
 def test_chords_fire_once_on_the_rising_edge():
     mapping = load_mapping("go1_remote")
-    teleop = JoyTeleop(mapping, RANGES)
-    assert teleop.update(*joy(mapping, pressed=("B",)), now=0.0).actions == []  # B alone: nothing
-    assert teleop.update(*joy(mapping, pressed=("B", "L2")), now=0.1).actions == ["damp"]
-    assert teleop.update(*joy(mapping, pressed=("B", "L2")), now=0.2).actions == []  # held: no repeat
-    assert teleop.update(*joy(mapping, pressed=("L2",)), now=0.3).actions == []
-    assert teleop.update(*joy(mapping, pressed=("L2", "A")), now=0.4).actions == ["stand"]
-    assert teleop.update(*joy(mapping, pressed=("L2", "start", "L1")), now=0.5).actions == ["walk"]
+    teleop = JoyTeleop(mapping, RANGES, chord_frames=3)
+
+    def actions(*pressed, now):
+        return teleop.update(*joy(mapping, pressed=pressed), now=now).actions
+
+    assert actions("B", now=0.0) == []  # B alone: nothing
+    assert actions("B", "L2", now=0.1) == ["damp"]  # damp at once
+    assert actions("B", "L2", now=0.2) == []  # held: no repeat
+    assert actions("L2", now=0.3) == []
+    # Other chords: alone, for chord_frames messages in a row, then once.
+    assert [actions("L2", "A", now=0.4 + 0.02 * k) for k in range(5)] == [[], [], ["stand"], [], []]
+    assert actions("L2", now=0.6) == []
+    assert [actions("L2", "start", "L1", now=0.7 + 0.02 * k) for k in range(5)] == [[]] * 5  # not alone
+    assert [actions("L2", "start", now=0.9 + 0.02 * k) for k in range(3)] == [[], [], ["walk"]]
+    # Damp is never delayed by what else is held.
+    assert actions("L2", "B", "L1", now=1.0) == ["damp"]
 
 
 def test_analog_trigger_counts_past_halfway():

@@ -17,4 +17,5 @@ chords:
   damp: [L2, B]  # as on the Go1's own firmware; also latches the hardware bridge's /estop
   stand: [L2, A]
   walk: [L2, start]
-  estop_reset: [L2, select]
+# No estop_reset: releasing the hardware bridge's e-stop takes the operator's own device, not a service call
+# from the network. The bridge reads L2+select held alone for 1 s from the remote itself (its inputs.reset_chord).
