@@ -41,6 +41,7 @@ from rosbags.rosbag2 import Reader  # noqa: E402
 from sensor_msgs.msg import Imu, JointState  # noqa: E402
 
 from impaired_loco import robot_spec as spec  # noqa: E402
+from impaired_loco.stop_ladder import LadderConfig  # noqa: E402
 from impaired_loco_controller.processes import REALTIME_PRIORITY, realtime_available  # noqa: E402
 
 pytestmark = pytest.mark.integration
@@ -206,11 +207,13 @@ def test_stale_commands_fall_to_damping_within_100_ms(graph, tmp_path):
     latency = damped_at - last_sent
     print(f"last command -> damping seen on /low_state: {1000 * latency:.1f} ms (command_timeout 100 ms)")
     assert latency < 0.1 + 0.1  # damping within 100 ms of the command going stale
+    # Then down the stop ladder (hold, crouch, lie down) into damping, bounded in time.
     diags.clear()
-    assert graph.spin_until(lambda: diags, 3.0)
-    assert _diagnostics(diags)["sim_bridge: physics"]["damping"] == "true"
+    ladder = LadderConfig()
+    assert graph.spin_until(lambda: diags and _diagnostics(diags)["sim_bridge: physics"]["damping"] == "true",
+                            0.1 + ladder.to_damping() + 2.0)  # + a 1 Hz diagnostics period, + slack
     assert graph.stop(bridge) == 0
-    assert "damping" in (tmp_path / "sim.log").read_text()
+    assert "lying down done: damping" in (tmp_path / "sim.log").read_text()
 
 
 # --- fault manager ---------------------------------------------------------------------------------------------

@@ -3,8 +3,9 @@
 No ROS here: `sim_bridge_node` wires this to topics, and the tests drive it directly.
 
 What one physics step does (every 4 ms, spec.PHYSICS_DT), as the Go1 motor boards do at their own rate:
-  1. pick the targets: the last command while it is younger than `command_timeout` (sim time), else damping
-     (kp 0, kd DAMPING_KD, tau 0); a command is never held forever;
+  1. pick the targets: the last command while it is younger than `command_timeout` (sim time), else the rungs of
+     impaired_loco.stop_ladder, as on the hardware bridge: hold its pose, crouch to a stop, lie down, damping (kp 0,
+     kd DAMPING_KD, tau 0); a command is never held forever, and a fresh one is followed again at any rung;
   2. pass them through `impaired_loco.faults.apply_faults` (what a faulty motor actually runs);
   (a command is taken only through `impaired_loco.safety.static_caps`, the caps the hardware bridge applies too:
   q* in the safe range, |dq*| within VELOCITY_LIMIT, kp <= kp_max, kd <= kd_max, |tau| within TORQUE_LIMIT; the
@@ -34,6 +35,7 @@ from impaired_loco import robot_spec as spec
 from impaired_loco.command import JointTargets
 from impaired_loco.faults import FaultMode, apply_faults, describe_faults, faults_in_force, validate_fault_arrays
 from impaired_loco.safety import Limits, caps_changed, static_caps
+from impaired_loco.stop_ladder import LadderConfig, Rung, StopLadder
 
 INITIAL_POSES: tuple[str, ...] = ("standing", "lying")
 # Ground-truth sensors of the model used for odometry; the rest (gyro, accelerometer, touch) are what the robot has.
@@ -64,7 +66,7 @@ class SimState:
     base_pos: np.ndarray  # (3,) m, trunk origin in the world frame (ground truth)
     base_lin_vel: np.ndarray  # (3,) m/s, in the trunk frame (ground truth)
     base_ang_vel: np.ndarray  # (3,) rad/s, in the trunk frame (ground truth)
-    damping: bool  # True when the targets were damping (no fresh command)
+    damping: bool  # True when the targets were damping (no fresh command for the whole stop ladder)
     command_age: float  # s since the last command (sim time); inf before any
 
 
@@ -111,8 +113,12 @@ class Go1Simulator:
         self.capped_commands = 0  # commands the caps changed (gains, targets beyond the limits)
         self._fault_expiry = np.full(spec.NUM_JOINTS, math.inf)  # sim time each fault ends; inf = until cleared
         self.damping = True
+        self.following = False  # the targets are the last command, younger than command_timeout
+        self.ladder = StopLadder(LadderConfig())  # the hardware bridge's defaults (its supervisor.* parameters)
+        self._active = JointTargets.damping()  # the targets in force, before the faults
+        self._pending_event: str | None = None  # a transition made by a setter, told by the next step
         self._passive_damping = self.model.dof_damping[self.ids.qvel_joints].copy()
-        self._set_effective(JointTargets.damping())
+        self._set_effective(self._active)
         self._tau = np.zeros(spec.NUM_JOINTS)
         self.divergences = 0
 
@@ -132,6 +138,7 @@ class Go1Simulator:
         return float(self.data.time)
 
     def _set_effective(self, targets: JointTargets) -> None:
+        self._active = targets
         # Faults change rarely and commands at 50 Hz: combine them once, not at every 250 Hz step.
         self._effective = apply_faults(
             targets.q, targets.dq, targets.kp, targets.kd, targets.tau, self._fault_mode, self._fault_lock
@@ -153,12 +160,15 @@ class Go1Simulator:
         with self._lock:
             if problem is not None:
                 self._command, self._command_time = None, -math.inf
+                if not self.damping:
+                    self._pending_event = "no valid command: damping"
+                self._to_damping()
                 return problem
             capped = static_caps(targets, self.limits)
             if any(caps_changed(targets, capped).values()):
                 self.capped_commands += 1
             self._command, self._command_time = capped, self.time
-            if not self.damping:
+            if self.following:
                 self._set_effective(capped)
         return None
 
@@ -199,24 +209,44 @@ class Go1Simulator:
         return self.time - self._command_time
 
     def _targets(self) -> JointTargets:
-        return JointTargets.damping() if self.damping or self._command is None else self._command
+        return self._active
+
+    def _to_damping(self) -> None:
+        self.following, self.damping, self.ladder.rung = False, True, Rung.DAMPING
+        self._set_effective(JointTargets.damping())
+
+    def _pick_targets(self) -> str | None:
+        """Step 1 of the module docstring (the lock is held); the message of a transition, if any."""
+        told, self._pending_event = self._pending_event, None
+        fresh = self._command is not None and self.command_age() <= self.command_timeout
+        if fresh:
+            if self.following:
+                return told
+            self.following, self.damping = True, False
+            self._set_effective(self._command)
+            return "fresh command: following commands"
+        event = told
+        if self.following:
+            self.following = False
+            event = (f"last command is {self.command_age():.3f} s old (timeout {self.command_timeout} s): "
+                     + self.ladder.begin(self._command, self.time))
+        if self.ladder.rung is Rung.DAMPING and self.damping:
+            return event
+        q = np.clip(self.data.qpos[self.ids.qpos_joints], spec.SAFE_POSITION_LOWER, spec.SAFE_POSITION_UPPER)
+        targets, change = self.ladder.targets(self.time, q)
+        if targets is None:
+            self.damping = True
+            targets = JointTargets.damping()
+        if targets is not self._active:
+            self._set_effective(targets)
+        return event or change
 
     def step(self) -> tuple[SimState, str | None]:
         """Advance one physics step; returns the state after it and, on a damping transition, a message."""
         event = None
         with self._lock:
             expired = self._expire_faults()
-            stale = self._command is None or self.command_age() > self.command_timeout
-            if stale != self.damping:
-                self.damping = stale
-                self._set_effective(self._targets())
-                if stale:
-                    event = (
-                        "no valid command: damping" if self._command is None else
-                        f"last command is {self.command_age():.3f} s old (timeout {self.command_timeout} s): damping"
-                    )
-                else:
-                    event = "fresh command: following commands"
+            event = self._pick_targets()
             q_t, dq_t, kp, kd, tau_ff, limit = self._effective
             q = self.data.qpos[self.ids.qpos_joints]
             dq = self.data.qvel[self.ids.qvel_joints]
@@ -232,8 +262,7 @@ class Go1Simulator:
                 self._reset_pose()  # also zeroes MuJoCo's warning counters
                 self.data.time = time_before + self.model.opt.timestep  # sim time stays monotonic
                 self._command, self._command_time = None, -math.inf
-                self.damping = True
-                self._set_effective(JointTargets.damping())
+                self._to_damping()
                 event = (
                     f"physics diverged at t = {self.time:.3f} s ('{self.model_variant}' model): robot reset to "
                     "its initial pose, damping until the next command"

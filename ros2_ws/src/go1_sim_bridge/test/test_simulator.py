@@ -78,25 +78,43 @@ def test_damping_before_any_command(sim):
     np.testing.assert_allclose(state.tau, np.clip(-spec.DAMPING_KD * dq, -spec.TORQUE_LIMIT, spec.TORQUE_LIMIT))
 
 
-def test_stale_command_falls_to_damping_once(sim):
-    sim.set_command(stand_command())
-    events, first_damped = [], None
-    for k in range(60):
+def test_a_stale_command_is_held_then_the_robot_stops_lies_down_and_damps_once(sim):
+    cmd = JointTargets(spec.DEFAULT_JOINT_POS.copy(), np.full(N, 1.0), np.full(N, spec.POLICY_KP),
+                       np.full(N, spec.POLICY_KD), np.full(N, 0.5))
+    sim.set_command(cmd)
+    ladder = sim.ladder.config
+    events, first_damped, held = [], None, None
+    steps = int(round((0.1 + ladder.to_damping()) / spec.PHYSICS_DT)) + 3
+    for k in range(steps):
         _, dq = _measured(sim)
         state, event = sim.step()
         if event:
             events.append((k, event))
+            if "holding" in event:
+                held = sim._effective  # the last command's pose and gains, no velocity target, no feed-forward
         if state.damping and first_damped is None:
             first_damped = k
             np.testing.assert_allclose(state.tau, np.clip(-spec.DAMPING_KD * dq, -spec.TORQUE_LIMIT, spec.TORQUE_LIMIT))
-    # The command is taken at t0; step k starts at t0 + k dt and sees age k dt: damping at the first age > 0.1 s.
-    assert first_damped in (25, 26)
-    assert first_damped * spec.PHYSICS_DT <= 0.1 + spec.PHYSICS_DT + 1e-9
-    assert events[0][0] == 0 and "following commands" in events[0][1]
-    assert len(events) == 2 and "damping" in events[1][1] and "timeout 0.1 s" in events[1][1]
+    # The command is taken at t0; step k starts at t0 + k dt and sees age k dt: the hold at the first age > 0.1 s.
+    assert [k for k, _ in events][:2] == [0, 25] or [k for k, _ in events][:2] == [0, 26]
+    assert "following commands" in events[0][1] and "timeout 0.1 s): holding" in events[1][1]
+    np.testing.assert_allclose(held[0], cmd.q)
+    assert np.all(held[1] == 0.0) and np.all(held[2] == spec.POLICY_KP) and np.all(held[4] == 0.0)
+    assert [e.split(":")[0] for _, e in events[2:]] == ["commands still late", "no commands", "lying down done"]
+    assert first_damped is not None and first_damped * spec.PHYSICS_DT <= 0.1 + ladder.to_damping() + 2 * spec.PHYSICS_DT
     sim.set_command(stand_command())
     state, event = sim.step()
     assert not state.damping and "following commands" in event
+
+
+def test_a_fresh_command_during_the_hold_is_followed_again(sim):
+    sim.set_command(stand_command())
+    for _ in range(33):  # 132 ms: past the command timeout, inside the hold (50 ms)
+        sim.step()
+    assert sim.ladder.rung.value == "hold_last_command" and not sim.following
+    sim.set_command(stand_command(kp=30.0))
+    state, event = sim.step()
+    assert sim.following and "following commands" in event and np.all(sim._effective[2] == 30.0)
 
 
 @pytest.mark.parametrize(
@@ -132,8 +150,10 @@ def test_zero_torque_fault_gives_no_torque_even_in_damping(sim):
         state, _ = sim.step()
         assert state.tau[FL_CALF] == 0.0
         assert np.all(state.tau[np.arange(N) != FL_CALF] != 0.0)
-    for _ in range(40):  # into damping: the limp joint gets no damping either
+    # Down the stop ladder into damping: the limp joint gets no torque at any rung, no damping either.
+    for _ in range(int((0.1 + sim.ladder.config.to_damping()) / spec.PHYSICS_DT) + 5):
         state, _ = sim.step()
+        assert state.tau[FL_CALF] == 0.0
     assert state.damping and state.tau[FL_CALF] == 0.0
 
 
