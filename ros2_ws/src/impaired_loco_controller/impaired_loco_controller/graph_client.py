@@ -71,11 +71,14 @@ class GraphClient:
 
     def close(self) -> None:
         # Stop and join the spin thread before destroying what it spins: destroying the node first let the
-        # thread trip over a dead handle and print a traceback at exit.
-        self._executor.shutdown(timeout_sec=1.0)
-        self._thread.join(timeout=2.0)
-        self.node.destroy_node()
+        # thread trip over a dead handle and print a traceback at exit. The context's shutdown ends spin()
+        # (ExternalShutdownException); the executor's own shutdown destroys its guard conditions after waiting
+        # at most its timeout for the thread, which a loaded machine exceeded ("InvalidHandle: ... destruction
+        # was requested" from the spin thread at the end of the demo timeline).
         rclpy.try_shutdown(context=self.context)
+        self._thread.join(timeout=5.0)
+        self._executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
 
     def __enter__(self) -> "GraphClient":
         return self
