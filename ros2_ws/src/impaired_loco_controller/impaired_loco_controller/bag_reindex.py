@@ -6,7 +6,9 @@ Its data section is intact up to the last chunk the recorder wrote (the trial re
 `flush_period`, so that is at most about a second short of the end). This reads that data section linearly,
 stops at the first incomplete record, and writes a new, closed bag in place: metadata.yaml, and an MCAP file
 with its summary, message counts and chunk indexes. The damaged file is kept beside it as
-`<name>.mcap.unindexed` (not listed in metadata.yaml, so readers ignore it).
+`<name>.mcap.unindexed` (not listed in metadata.yaml, so readers ignore it); the space the recorder reserved
+against a full disk is given back first. A disk or file error (no space for the rebuilt copy, a read-only mount)
+is one line and exit code 1, and the bag is left as it was.
 
     trial_reindex BAG_DIR        (or: python -m impaired_loco_controller.bag_reindex BAG_DIR)
 """
@@ -14,6 +16,7 @@ with its summary, message counts and chunk indexes. The damaged file is kept bes
 from __future__ import annotations
 
 import argparse
+import contextlib
 import shutil
 import struct
 import sys
@@ -27,7 +30,7 @@ from rosbags.rosbag2 import Reader, ReaderError, StoragePlugin, Writer
 from rosbags.typesys import get_types_from_msg
 from rosbags.typesys.store import Typestore
 
-from impaired_loco_controller.recorder import BAG_VERSION, TRIAL_TOPICS, qos_profile
+from impaired_loco_controller.recorder import BAG_VERSION, RESERVE_NAME, TRIAL_TOPICS, describe_os_error, qos_profile
 
 UNINDEXED_SUFFIX = ".unindexed"
 MSGDEF_SEPARATOR = "=" * 80
@@ -110,14 +113,47 @@ def reindex(bag: Path, typestore: Typestore) -> Rebuilt:
     if len(files) != 1:
         raise ReindexError(f"{bag}: expected one .mcap file, found {len(files)}")
     damaged = files[0]
-    found = salvage(damaged)
+    try:
+        found = salvage(damaged)
+    except OSError as err:
+        raise ReindexError(f"cannot read {damaged}: {describe_os_error(err)}") from None
     if not found.channels:
         raise ReindexError(f"{damaged}: no channel could be read ({found.stopped_at or 'empty file'})")
 
     backup = damaged.with_name(damaged.name + UNINDEXED_SUFFIX)
     tmp = bag.with_name(bag.name + ".reindex-tmp")
-    if tmp.exists():
-        shutil.rmtree(tmp)
+    try:
+        (bag / RESERVE_NAME).unlink(missing_ok=True)
+        if tmp.exists():
+            shutil.rmtree(tmp)
+        _rebuild(found, typestore, tmp)
+    except OSError as err:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise ReindexError(f"cannot write the rebuilt bag beside {bag}: {describe_os_error(err)}; the bag is "
+                           "unchanged (give it space, or copy it to a writable disk, and run this again)") from None
+    counts = {channel.topic: 0 for channel in found.channels.values()}
+    for message in found.messages:
+        if message.channel_id in found.channels:
+            counts[found.channels[message.channel_id].topic] += 1
+
+    # Swap in the rebuilt bag; the damaged file stays, under a name no reader picks up. Renames within one
+    # directory: they need no space, and the metadata is written only once the rebuilt file is in place.
+    try:
+        damaged.rename(backup)
+        (bag / "metadata.yaml").unlink(missing_ok=True)
+        rebuilt = tmp / f"{tmp.name}.mcap"
+        rebuilt.rename(damaged)
+        metadata = (tmp / "metadata.yaml").read_text().replace(f"{tmp.name}.mcap", damaged.name)
+        (bag / "metadata.yaml").write_text(metadata)
+    except OSError as err:
+        raise ReindexError(f"cannot put the rebuilt bag in place in {bag}: {describe_os_error(err)}; the damaged "
+                           f"file is {backup if backup.exists() else damaged}, the rebuilt one in {tmp}") from None
+    shutil.rmtree(tmp, ignore_errors=True)
+    return Rebuilt(counts, found.complete, found.stopped_at)
+
+
+def _rebuild(found: Salvage, typestore: Typestore, tmp: Path) -> None:
+    """A closed bag at `tmp` with the salvaged channels and messages."""
     known_qos = {t.name: t for t in TRIAL_TOPICS}
     writer = Writer(tmp, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
     writer.open()
@@ -130,22 +166,15 @@ def reindex(bag: Path, typestore: Typestore) -> Rebuilt:
             channel.topic, schema.name, typestore=typestore, serialization_format=channel.message_encoding,
             offered_qos_profiles=[qos_profile(topic)] if topic is not None else [],
         )
-    counts = {channel.topic: 0 for channel in found.channels.values()}
-    for message in found.messages:
-        if message.channel_id in connections:
-            writer.write(connections[message.channel_id], message.log_time, message.data)
-            counts[found.channels[message.channel_id].topic] += 1
-    writer.close()
-
-    # Swap in the rebuilt bag; the damaged file stays, under a name no reader picks up.
-    damaged.rename(backup)
-    (bag / "metadata.yaml").unlink(missing_ok=True)
-    rebuilt = tmp / f"{tmp.name}.mcap"
-    rebuilt.rename(damaged)
-    metadata = (tmp / "metadata.yaml").read_text().replace(f"{tmp.name}.mcap", damaged.name)
-    (bag / "metadata.yaml").write_text(metadata)
-    shutil.rmtree(tmp)
-    return Rebuilt(counts, found.complete, found.stopped_at)
+    try:
+        for message in found.messages:
+            if message.channel_id in connections:
+                writer.write(connections[message.channel_id], message.log_time, message.data)
+        writer.close()
+    except BaseException:
+        with contextlib.suppress(OSError):
+            writer.abort()  # closing the file flushes its buffer, which may fail again
+        raise
 
 
 def main(argv: list[str] | None = None) -> int:

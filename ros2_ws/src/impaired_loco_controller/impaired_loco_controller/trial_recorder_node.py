@@ -4,36 +4,48 @@ Subscriptions take the serialized bytes (`raw=True`) with each topic's QoS from 
 local subscription to /faults, so the faults already in force are in the bag). SIGINT and SIGTERM stop the spin
 loop; the bag is then closed (metadata.yaml written) and the message counts logged, before ROS shuts down.
 Every `flush_period` the open chunk goes to disk, so a recorder killed outright (SIGKILL, out of memory) leaves
-a bag that `trial_reindex BAG` makes whole, short of at most that period.
+a bag that `trial_reindex BAG` makes whole, short of at most that period. A disk or file error (disk full, a
+read-only mount) is one FATAL line and exit code 1, and the bag is closed at the last flush (recorder.BagRecorder).
+
+Each callback drains its subscription's queue (one executor wake-up per message keeps up with about 2 kHz here,
+not with a 5 kHz topic), and every message's publication sequence number is checked: what the recorder missed is
+counted per topic, logged (rate-limited) while recording and at close, and written into the bag's metadata.yaml
+(custom_data `dropped`), which trial_report shows.
 """
 
 from __future__ import annotations
 
 import importlib
 import sys
-from collections.abc import Callable
+import time
 from pathlib import Path
 
 from ament_index_python import get_package_share_directory
 from ament_index_python.packages import PackageNotFoundError
 from impaired_loco_ros.node_main import StartupError, run_node
+from impaired_loco_ros.parameters import declare_read_only
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from impaired_loco_controller.recorder import (
     INTERFACES_PACKAGE,
     TRIAL_TOPICS,
+    BagError,
     BagRecorder,
     TopicSpec,
     build_typestore,
     default_bag_dir,
+    describe_os_error,
 )
 
 FLUSH_PERIOD = 0.5  # s, default of flush_period (config/trial_recorder.yaml)
 
-# Subscriber-side queue of best-effort topics: the contract's publishers keep 10, but a recorder sharing two cores
-# with the simulation can stall for tens of ms; a deeper local queue absorbs that without changing compatibility.
-SENSOR_RECORD_DEPTH = 100
+# Subscriber-side queue of every topic: the contract's publishers keep 10, but a recorder sharing two cores with
+# the simulation can stall for tens of ms; a deeper local queue (0.2 s of a 5 kHz topic) absorbs that without
+# changing compatibility. A reliable reader acknowledges what its queue holds, so the writers' 10 are not the limit.
+RECORD_DEPTH = 1000
+DRAIN_MAX = RECORD_DEPTH  # messages one callback takes before the executor turns to the other topics
+DROP_LOG_PERIOD = 2.0  # s between two 'missed messages' lines
 
 
 def _message_class(msgtype: str) -> type:
@@ -44,51 +56,94 @@ def _message_class(msgtype: str) -> type:
 def _qos(topic: TopicSpec) -> QoSProfile:
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
-        depth=topic.depth if topic.reliable else max(topic.depth, SENSOR_RECORD_DEPTH),
+        depth=max(topic.depth, RECORD_DEPTH),
         reliability=ReliabilityPolicy.RELIABLE if topic.reliable else ReliabilityPolicy.BEST_EFFORT,
         durability=DurabilityPolicy.TRANSIENT_LOCAL if topic.transient_local else DurabilityPolicy.VOLATILE,
     )
 
 
-
 class TrialRecorderNode(Node):
-    def __init__(self) -> None:
-        super().__init__("trial_recorder")
+    def __init__(self, **node_kwargs) -> None:
+        """`node_kwargs` go to rclpy's Node (context, parameter_overrides: tests run the node in-process)."""
+        super().__init__("trial_recorder", **node_kwargs)
         # output_dir "" = bags/trial_<UTC timestamp> under the working directory (config/trial_recorder.yaml).
-        self.declare_parameter("output_dir", "")
-        self.declare_parameter("flush_period", FLUSH_PERIOD)
-        out = str(self.get_parameter("output_dir").value)
-        flush_period = float(self.get_parameter("flush_period").value)
+        values = declare_read_only(self, {"output_dir": "", "flush_period": FLUSH_PERIOD})
+        out, flush_period = str(values["output_dir"]), float(values["flush_period"])
         if not 0.0 < flush_period <= 10.0:
             raise StartupError(f"flush_period must be in (0, 10] s, got {flush_period}")
         path = Path(out) if out else default_bag_dir()
         try:
             msg_dir = Path(get_package_share_directory(INTERFACES_PACKAGE)) / "msg"
-            self.bag = BagRecorder(path, TRIAL_TOPICS, build_typestore(msg_dir))
+            self.bag = BagRecorder(path, TRIAL_TOPICS, build_typestore(msg_dir), publishers=self.count_publishers)
         except (FileExistsError, FileNotFoundError, PackageNotFoundError) as err:
             raise StartupError(str(err)) from None
+        except OSError as err:  # a read-only mount, no space, no permission
+            raise StartupError(f"cannot create the bag {path}: {describe_os_error(err)}") from None
         for topic in TRIAL_TOPICS:
-            self.create_subscription(
-                _message_class(topic.msgtype), topic.name, self._writer_for(topic.name), _qos(topic), raw=True
-            )
-        self.create_timer(flush_period, self.bag.flush)
+            self._subscribe(topic)
+        self._dropped_logged: dict[str, int] = {}
+        self._last_drop_line = -float("inf")
+        self.create_timer(flush_period, self._flush)
         self.get_logger().info(f"recording {len(TRIAL_TOPICS)} topics to {path} (to disk every {flush_period} s)")
 
-    def _writer_for(self, topic: str) -> Callable[[bytes], None]:
-        def write(data: bytes) -> None:
-            self.bag.write(topic, self.get_clock().now().nanoseconds, data)
+    def _subscribe(self, topic: TopicSpec) -> None:
+        subscription = None
 
-        return write
+        def record(data: bytes, info: dict) -> None:
+            self.bag.write(topic.name, self.get_clock().now().nanoseconds, data, info["publication_sequence_number"])
+            for _ in range(DRAIN_MAX):
+                with subscription.handle:
+                    taken = subscription.handle.take_message(subscription.msg_type, True)
+                if taken is None:
+                    return
+                data, info = taken
+                self.bag.write(topic.name, self.get_clock().now().nanoseconds, data,
+                               info["publication_sequence_number"])
+
+        subscription = self.create_subscription(_message_class(topic.msgtype), topic.name, record, _qos(topic),
+                                                raw=True)
+
+    def _flush(self) -> None:
+        self.bag.flush()
+        dropped = self.bag.dropped
+        now = time.monotonic()
+        if dropped != self._dropped_logged and now - self._last_drop_line >= DROP_LOG_PERIOD:
+            before = self._dropped_logged
+            new = {t: n - before.get(t, 0) for t, n in dropped.items() if n != before.get(t)}
+            self.get_logger().warn(
+                "missed messages (publisher sequence gaps, not in the bag): "
+                + ", ".join(f"{t} {n}" for t, n in new.items()) + f"; in all {_listing(dropped)}")
+            self._dropped_logged, self._last_drop_line = dropped, now
 
     def close(self) -> None:
-        """Close the bag and log what it holds."""
-        counts = self.bag.close()
-        summary = ", ".join(f"{t} {n}" for t, n in counts.items())
-        self.get_logger().info(f"bag closed: {self.bag.path} ({sum(counts.values())} messages: {summary})")
+        """Close the bag and log what it holds and what it missed."""
+        try:
+            counts = self.bag.close()
+        except BagError as err:
+            self.get_logger().fatal(f"stopped: {err}")
+            return
+        if self.bag.failure:
+            return  # the FATAL line said what the bag holds
+        dropped = self.bag.dropped
+        missed = f"; missed {sum(dropped.values())} ({_listing(dropped)})" if dropped else "; missed none"
+        self.get_logger().info(f"bag closed: {self.bag.path} ({sum(counts.values())} messages: {_listing(counts)})"
+                               f"{missed}")
+
+
+def _listing(counts: dict[str, int]) -> str:
+    return ", ".join(f"{t} {n}" for t, n in counts.items())
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node("trial_recorder", TrialRecorderNode, args)
+    built: list[TrialRecorderNode] = []
+
+    def build() -> TrialRecorderNode:
+        built.append(TrialRecorderNode())
+        return built[-1]
+
+    code = run_node("trial_recorder", build, args, errors=(StartupError, BagError))
+    # A write that failed while closing (after the spin) is an error exit too.
+    return 1 if code == 0 and built and built[0].bag.failure else code
 
 
 if __name__ == "__main__":

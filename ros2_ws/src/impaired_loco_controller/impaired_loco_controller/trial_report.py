@@ -9,6 +9,7 @@ From a bag of trial_recorder it computes, and prints:
   * the estimator's diagnosis of each fault: the most frequent /joint_status impaired_joint while it is in force,
     and the time to the first correct diagnosis;
   * the distance travelled (path length in the ground plane);
+  * what the recorder missed (metadata.yaml custom_data `dropped`: messages per topic the bag lacks);
 and plots commanded vs measured forward velocity with the onsets marked, and the estimator's output below.
 
 Times are seconds from the start of the bag, on the recorder's clock; fault onsets come from the FaultState
@@ -31,6 +32,7 @@ from rosbags.rosbag2 import Reader, ReaderError
 from impaired_loco import robot_spec as spec
 from impaired_loco.faults import FaultMode
 from impaired_loco_controller.bag_reindex import is_indexed
+from impaired_loco_controller.recorder import describe_os_error, read_dropped
 
 NORMAL_LABEL = "normal"  # the estimator's "all joints normal" (status 0, impaired_joint "")
 
@@ -57,6 +59,7 @@ class TrialData:
     faults: list[FaultEvent] = field(default_factory=list)
     status_t: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (K,)
     status: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))  # (K,) 0 = normal, k = joint k-1
+    dropped: dict[str, int] = field(default_factory=dict)  # topic -> messages the recorder missed
 
 
 def tilt(quat_wxyz: np.ndarray) -> np.ndarray:
@@ -129,6 +132,7 @@ def summarize(data: TrialData) -> dict:
         "distance_m": round(float(step.sum()), 3),
         "displacement_m": round(float(np.linalg.norm(data.position[-1, :2] - data.position[0, :2])), 3)
         if t.size else 0.0,
+        "recorder_dropped": dict(data.dropped),
     }
 
 
@@ -208,6 +212,7 @@ def read_bag(bag: Path) -> TrialData:
         faults=_fault_events(series["/faults"], t0),
         status_t=np.array([t for t, _ in series["/joint_status"]]),
         status=np.array([int(m.status) for _, m in series["/joint_status"]], dtype=int),
+        dropped=read_dropped(bag),
     )
 
 
@@ -264,8 +269,18 @@ def format_summary(summary: dict) -> str:
         )
     if not summary["faults"]:
         lines.append("  no faults in this bag")
+    if dropped := summary.get("recorder_dropped"):
+        lines.append(f"  the recorder missed {sum(dropped.values())} messages, not in the bag: "
+                     + ", ".join(f"{t} {n}" for t, n in dropped.items()))
     lines.append(f"  plot: {summary['plot']}")
     return "\n".join(lines)
+
+
+def _hint_reindex(bag: Path) -> None:
+    if bag.is_dir() and any(bag.glob("*.mcap")) and not is_indexed(bag):
+        print(f"trial_report: {bag} has no index: its recorder did not close it (killed?). Rebuild it with\n"
+              f"  trial_reindex {bag}\n(or python -m impaired_loco_controller.bag_reindex {bag}), "
+              "then run trial_report again", file=sys.stderr)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -276,16 +291,26 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         summary = report(args.bag, args.plot)
-    except (FileNotFoundError, ReaderError, ValueError) as err:
+    except OSError as err:
+        if err.filename and Path(err.filename).suffix == ".png":  # the bag was read; its plot cannot be written
+            print(f"trial_report: cannot write the plot {err.filename}: {describe_os_error(err)}; give --plot PATH "
+                  "on a writable disk", file=sys.stderr)
+            return 1
+        reason = f"cannot read {err.filename or args.bag}: {describe_os_error(err)}" if err.errno else str(err)
+        print(f"trial_report: {reason}", file=sys.stderr)
+        _hint_reindex(args.bag)
+        return 1
+    except (ReaderError, ValueError) as err:
         print(f"trial_report: {err}", file=sys.stderr)
-        if any(args.bag.glob("*.mcap")) and not is_indexed(args.bag):
-            print(f"trial_report: {args.bag} has no index: its recorder did not close it (killed?). Rebuild it with\n"
-                  f"  trial_reindex {args.bag}\n(or python -m impaired_loco_controller.bag_reindex {args.bag}), "
-                  "then run trial_report again", file=sys.stderr)
+        _hint_reindex(args.bag)
         return 1
     print(format_summary(summary))
     if args.json:
-        args.json.write_text(json.dumps(summary, indent=2))
+        try:
+            args.json.write_text(json.dumps(summary, indent=2))
+        except OSError as err:
+            print(f"trial_report: cannot write {args.json}: {describe_os_error(err)}", file=sys.stderr)
+            return 1
     return 0
 
 
