@@ -52,7 +52,19 @@ def bringup_specs(args: argparse.Namespace) -> list[NodeSpec]:
     return specs
 
 
+def bag_dir_problem(args: argparse.Namespace) -> str | None:
+    """Why the trial's bag directory cannot be recorded into (it exists), or None. A recorder refuses an existing
+    directory only once the other nodes run: checked first, a trial that would not be recorded never starts."""
+    if args.record and args.out is not None and Path(args.out).exists():
+        return (f"the bag directory {args.out} exists; give a new one (a bag is never appended to or overwritten), "
+                "or remove it")
+    return None
+
+
 def cmd_bringup(args: argparse.Namespace) -> int:
+    if problem := bag_dir_problem(args):
+        print(f"bringup: {problem}", file=sys.stderr)
+        return 1
     interrupt_on_signals()
     group = ProcessGroup()  # output goes to this terminal, as with ros2 launch
     try:
@@ -70,8 +82,8 @@ def cmd_bringup(args: argparse.Namespace) -> int:
         return 0
     finally:
         # The policy node first, so the bridge damps the motors itself; the recorder closes its bag.
-        group.stop(["policy_node"])
-        codes = group.stop()
+        codes = group.stop(["policy_node"])
+        codes.update(group.stop())
         if codes:
             print("bringup: stopped " + ", ".join(f"{n} ({c})" for n, c in codes.items()))
 

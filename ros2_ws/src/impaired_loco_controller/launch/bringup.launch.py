@@ -7,7 +7,8 @@ The nodes, parameter files and overrides come from the project CLI's `bringup` (
 bringup_specs), given these arguments as its options: `python -m impaired_loco_controller.cli bringup` in the
 pip world and this file start the same nodes with the same parameters by construction, defaults included.
 realtime:=true (the CLI's default) runs the sim bridge under `chrt --fifo` and the policy node at SCHED_FIFO
-where this user may (root, CAP_SYS_NICE or an rtprio limit), as the CLI does.
+where this user may (root, CAP_SYS_NICE or an rtprio limit), as the CLI does. An output_dir that exists (with
+record:=true) is refused before any node starts: one error line, exit code 1.
 """
 
 from launch import LaunchDescription
@@ -60,7 +61,11 @@ def node(spec: NodeSpec) -> Node:
 
 def nodes(context) -> list[Node]:
     value = {name: LaunchConfiguration(name).perform(context) for name in ARGUMENTS}
-    return [node(spec) for spec in cli.bringup_specs(cli.parser().parse_args(cli_argv(value)))]
+    args = cli.parser().parse_args(cli_argv(value))
+    if problem := cli.bag_dir_problem(args):
+        # Raised while the description is read, before any process: `ros2 launch` logs it in one line, exits 1.
+        raise RuntimeError(problem)
+    return [node(spec) for spec in cli.bringup_specs(args)]
 
 
 def generate_launch_description() -> LaunchDescription:

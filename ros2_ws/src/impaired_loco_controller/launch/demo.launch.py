@@ -6,7 +6,8 @@
 
 The timeline (wait for walk, 1.0 m/s forward, the fault after 5 s, stop) is impaired_loco_controller.demo
 with --scenario-only; in the pip world `python -m impaired_loco_controller.demo` (make demo) does all of it,
-the report included.
+the report included. An output_dir that exists is refused before anything starts (one error line, exit code 1):
+the trial would run unrecorded, and trial_report would then read the old bag.
 """
 
 from launch import LaunchDescription
@@ -15,6 +16,7 @@ from launch.actions import (
     EmitEvent,
     ExecuteProcess,
     IncludeLaunchDescription,
+    OpaqueFunction,
     RegisterEventHandler,
     SetEnvironmentVariable,
 )
@@ -23,6 +25,15 @@ from launch.events import Shutdown
 from launch.launch_description_sources import PythonLaunchDescriptionSource
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.substitutions import FindPackageShare
+
+from impaired_loco_controller import cli
+
+
+def refuse_an_existing_bag(context) -> list:
+    out = LaunchConfiguration("output_dir").perform(context)
+    if out and (problem := cli.bag_dir_problem(cli.parser().parse_args(["bringup", "--out", out]))):
+        raise RuntimeError(problem)  # before any process: `ros2 launch` logs it in one line and exits 1
+    return []
 
 
 def generate_launch_description() -> LaunchDescription:
@@ -49,6 +60,7 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument("fault", default_value="FL_calf:zero_torque", description="JOINT:MODE, or none"),
         DeclareLaunchArgument("duration", default_value="15.0", description="s of walking in all"),
         DeclareLaunchArgument("output_dir", default_value="bags/demo", description="bag directory (must not exist)"),
+        OpaqueFunction(function=refuse_an_existing_bag),
         bringup,
         scenario,
         # When the timeline is done, stop every node (the recorder closes the bag on the way out).

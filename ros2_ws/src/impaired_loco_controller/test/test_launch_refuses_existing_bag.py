@@ -1,0 +1,119 @@
+"""An existing bag folder is refused before anything starts: by `ros2 launch` of demo and bringup, and by the CLI.
+
+Recording into an existing folder fails in the recorder; before, the trial ran anyway unrecorded, the launch exited
+0 and trial_report then read the old bag. The launch cases run the real `ros2 launch` of ../shared/ros2cli (the
+ROS 2 command line's sources, installed into ros2_ws/build/ros2cli once), and skip where that folder is absent.
+"""
+
+from __future__ import annotations
+
+import argparse
+import fcntl
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from impaired_loco_controller import cli
+from impaired_loco_controller.processes import NodeSpec, ProcessGroup, isolated_env
+
+REPO = Path(__file__).resolve().parents[4]
+ROS2CLI = REPO.parent / "shared" / "ros2cli"
+BUILD = REPO / "ros2_ws" / "build" / "ros2cli"
+
+
+@pytest.fixture(scope="module")
+def ros2_env() -> dict[str, str]:
+    """The environment of a shell that sourced scripts/env.sh and the ros2cli install (installed on first use)."""
+    if not (ROS2CLI / "install.sh").is_file():
+        pytest.skip(f"no ROS 2 command line sources at {ROS2CLI}")
+    BUILD.parent.mkdir(parents=True, exist_ok=True)
+    with open(BUILD.parent / ".ros2cli-install.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # another test process may be installing it now
+        done = subprocess.run(["bash", str(ROS2CLI / "install.sh"), str(REPO / ".venv"), str(BUILD)],
+                              capture_output=True, text=True, timeout=900)
+    assert done.returncode == 0, done.stdout + done.stderr
+    shell = f"source {REPO / 'scripts' / 'env.sh'} >/dev/null && source {BUILD / 'env.sh'} && env -0"
+    out = subprocess.run(["bash", "-c", shell], capture_output=True, cwd=REPO, check=True, timeout=120).stdout
+    env = dict(item.split("=", 1) for item in out.decode().split("\0") if "=" in item)
+    return isolated_env(base=env)
+
+
+@pytest.fixture
+def old_bag(tmp_path: Path) -> Path:
+    bag = tmp_path / "demo"
+    bag.mkdir()
+    (bag / "metadata.yaml").write_text("an earlier trial\n")
+    return bag
+
+
+def _launch(env: dict[str, str], launch_file: str, *arguments: str, timeout: float = 120) -> tuple[int, str]:
+    proc = subprocess.Popen(["ros2", "launch", "impaired_loco_controller", launch_file, *arguments], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    try:
+        out, _ = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGINT)  # it started the trial after all: stop it and its nodes
+        out, _ = proc.communicate(timeout=30)
+        pytest.fail(f"ros2 launch {launch_file} ran on into an existing bag folder:\n{out[-3000:]}")
+    return proc.returncode, out
+
+
+@pytest.mark.parametrize("launch_file", ["demo.launch.py", "bringup.launch.py"])
+def test_ros2_launch_refuses_an_existing_bag_folder_before_any_node(ros2_env, old_bag, launch_file):
+    code, out = _launch(ros2_env, launch_file, f"output_dir:={old_bag}")
+    assert code != 0, out
+    errors = [line for line in out.splitlines() if "[ERROR]" in line]
+    assert len(errors) == 1 and f"the bag directory {old_bag} exists" in errors[0], out
+    assert "process started" not in out and "Traceback" not in out, out  # no node, no timeline
+    assert sorted(p.name for p in old_bag.iterdir()) == ["metadata.yaml"]  # the old bag is untouched
+    assert (old_bag / "metadata.yaml").read_text() == "an earlier trial\n"
+
+
+def test_cli_bringup_refuses_an_existing_bag_folder_before_any_node(old_bag, monkeypatch, capsys):
+    started = []
+    monkeypatch.setattr(ProcessGroup, "start", lambda self, spec, name=None: started.append(spec))
+    assert cli.main(["bringup", "--out", str(old_bag)]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err == (f"bringup: the bag directory {old_bag} exists; give a new one (a bag is never appended to or "
+                   "overwritten), or remove it")
+    assert started == []
+    # Without a recorder there is no bag to refuse.
+    assert cli.bag_dir_problem(cli.parser().parse_args(["bringup", "--no-record", "--out", str(old_bag)])) is None
+
+
+class FakeNode(NodeSpec):
+    """A node of the bringup as a short Python process: `exit_after` s, or until a signal."""
+
+    def command(self) -> list[str]:
+        seconds = dict(self.params).get("exit_after", 60)
+        return [sys.executable, "-c", f"import time\ntry:\n    time.sleep({seconds})\nexcept KeyboardInterrupt:\n"
+                "    pass"]
+
+
+def test_cli_bringup_stop_line_lists_every_node(monkeypatch, capsys):
+    names = ["sim_bridge_node", "fault_manager", "tf_publisher", "policy_node", "trial_recorder"]
+
+    def specs(args: argparse.Namespace) -> list[NodeSpec]:
+        # The tf publisher dies after a second, as a node that fails at start-up would: bringup stops the rest.
+        return [FakeNode("impaired_loco_controller", n, params={"exit_after": 1 if n == "tf_publisher" else 60})
+                for n in names]
+
+    monkeypatch.setattr(cli, "bringup_specs", specs)
+    saved = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        start = time.monotonic()
+        assert cli.main(["bringup", "--no-record"]) == 1
+        assert time.monotonic() - start < 30
+    finally:
+        for sig, handler in saved.items():
+            signal.signal(sig, handler)
+    out = capsys.readouterr().out
+    stopped = next(line for line in out.splitlines() if line.startswith("bringup: stopped "))
+    for name in names:
+        assert f"{name} (" in stopped, stopped
+    assert stopped.index("policy_node") < stopped.index("sim_bridge_node")  # the policy node is stopped first
