@@ -7,8 +7,10 @@ the cause (`Finding.damp`):
   a jump between two states that the velocity limit cannot explain), a motor's error mode or an over-temperature:
   damping at once. The PD law turns a wrong joint reading straight into torque, and a motor in error or too hot
   must not be driven; a real robot does not report such a state once by chance.
-* IMU attitude (quaternion norm far from 1) and foot force beyond a physical bound: the policy reads them, the
-  torque limit does not. One bad IMU or foot sample is dropped; `soft_limit` of them in a row damp.
+* the IMU (quaternion norm far from 1; gyroscope or accelerometer non-finite or beyond the full scale of any
+  MEMS IMU) and foot force beyond a physical bound: the policy reads them (a NaN gyro is a NaN observation), the
+  torque limit does not. One bad IMU or foot sample is dropped (not published, not used); `soft_limit` of them in
+  a row damp.
 
 The jump check compares with the last accepted state; `forget` drops it (after a loss of state).
 """
@@ -25,7 +27,7 @@ from impaired_loco import robot_spec as spec
 HARD_CAUSES: tuple[str, ...] = (
     "non_finite", "position_range", "velocity_limit", "position_jump", "motor_error", "temperature",
 )
-SOFT_CAUSES: tuple[str, ...] = ("quaternion_norm", "foot_force")
+SOFT_CAUSES: tuple[str, ...] = ("quaternion_norm", "gyroscope", "accelerometer", "foot_force")
 CAUSES: tuple[str, ...] = HARD_CAUSES + SOFT_CAUSES
 
 
@@ -39,6 +41,10 @@ class PlausibilityConfig:
     # counted lost anyway (the state timeout)
     jump_time_slack: float = 0.05
     quaternion_tolerance: float = 0.1  # | |quaternion| - 1 | allowed
+    # Per axis, the full scale of a BMI088-class MEMS IMU (2000 deg/s, 24 g): no reading beyond it is a measurement.
+    # A falling trunk turns at a few rad/s; a hard landing peaks near 5 g.
+    gyro_max: float = 35.0  # rad/s
+    acc_max: float = 240.0  # m/s^2
     foot_force_max: float = 1000.0  # N per foot: ~8x the robot's weight (a landing peaks near 3x)
     temperature_max: float = 85.0  # deg C: a motor hotter than this is not driven
     temperature_warn: float = 70.0  # deg C: /diagnostics warns
@@ -49,7 +55,7 @@ class PlausibilityConfig:
         for name in ("position_margin", "jump_slack", "jump_time_slack", "quaternion_tolerance"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0.0):
                 out.append(f"{name} must be >= 0, got {getattr(self, name)}")
-        for name in ("velocity_factor", "foot_force_max"):
+        for name in ("velocity_factor", "foot_force_max", "gyro_max", "acc_max"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0.0):
                 out.append(f"{name} must be > 0, got {getattr(self, name)}")
         if not (math.isfinite(self.temperature_max) and 0.0 < self.temperature_warn <= self.temperature_max):
@@ -93,18 +99,20 @@ class StateGate:
 
     def check(self, stamp: float, q: np.ndarray, dq: np.ndarray, quaternion: np.ndarray | None = None,
               foot_force: np.ndarray | None = None, temperature: np.ndarray | None = None,
-              motor_error: np.ndarray | None = None, tau_est: np.ndarray | None = None) -> Finding | None:
+              motor_error: np.ndarray | None = None, tau_est: np.ndarray | None = None,
+              gyro: np.ndarray | None = None, acc: np.ndarray | None = None) -> Finding | None:
         """None when the state is plausible (it becomes the reference for the next jump check), else why not.
 
         `motor_error`: per motor, 0 = fine, else the code the motor reports. `temperature` in deg C (NaN: unknown).
         """
         finding = self._hard(stamp, q, dq, temperature, motor_error, tau_est)
         if finding is None:
-            soft = self._soft(quaternion, foot_force)
+            soft = self._soft(quaternion, foot_force, gyro, acc)
             if soft is not None:
                 self._soft_in_a_row += 1
                 damp = self._soft_in_a_row >= self.config.soft_limit
-                return Finding(soft[0], soft[1] + (f" ({self._soft_in_a_row} in a row)" if damp else ""), damp)
+                # The threshold, not the running count: the same bad reading gives the same line (logged once)
+                return Finding(soft[0], soft[1] + (f" ({self.config.soft_limit} in a row)" if damp else ""), damp)
             self._soft_in_a_row = 0
             self._last = (stamp, np.array(q, dtype=np.float64))
         return finding
@@ -165,13 +173,20 @@ class StateGate:
         # The rated velocity, not the measurement's overshoot allowance: a joint cannot average more over dt.
         return spec.VELOCITY_LIMIT * (max(dt, 0.0) + self.config.jump_time_slack) + self.config.jump_slack
 
-    def _soft(self, quaternion, foot_force) -> tuple[str, str] | None:
+    def _soft(self, quaternion, foot_force, gyro, acc) -> tuple[str, str] | None:
         c = self.config
         if quaternion is not None:
             quaternion = np.asarray(quaternion, dtype=np.float64)
             norm = math.sqrt(float(quaternion @ quaternion))
             if not abs(norm - 1.0) <= c.quaternion_tolerance:
                 return "quaternion_norm", f"IMU quaternion norm {norm:.3g}, not a rotation"
+        for cause, value, bound, unit in (("gyroscope", gyro, c.gyro_max, "rad/s"), ("accelerometer", acc, c.acc_max,
+                                                                                    "m/s^2")):
+            if value is not None:
+                bad = ~(np.abs(value) <= bound)  # NaN is bad too
+                if bad.any():
+                    i = _first(bad)
+                    return cause, f"IMU {cause} {'xyz'[i]} reads {value[i]:.3g} {unit}, beyond {bound:g}"
         if foot_force is not None:
             foot_force = np.asarray(foot_force, dtype=np.float64)
             bad = ~(np.abs(foot_force) <= c.foot_force_max)

@@ -70,3 +70,18 @@ def test_config_validation():
     assert PlausibilityConfig().problems() == []
     with pytest.raises(ValueError, match="soft_limit"):
         StateGate(PlausibilityConfig(soft_limit=0))
+
+
+@pytest.mark.parametrize("field, value, cause", [
+    ("gyro", np.array([0.0, np.inf, 0.0]), "gyroscope"), ("gyro", np.array([-40.0, 0.0, 0.0]), "gyroscope"),
+    ("acc", np.array([0.0, 0.0, np.nan]), "accelerometer"), ("acc", np.array([300.0, 0.0, 9.8]), "accelerometer"),
+])
+def test_a_non_finite_or_impossible_imu_is_refused_and_damps_after_a_run(field, value, cause):
+    gate = StateGate(PlausibilityConfig(soft_limit=3))
+    assert check(gate, gyro=np.array([0.5, -2.0, 30.0]), acc=np.array([0.0, 50.0, 9.8])) is None  # a landing
+    findings = [check(gate, **{field: value}) for _ in range(4)]
+    assert [f.cause for f in findings] == [cause] * 4 and [f.damp for f in findings] == [False, False, True, True]
+    assert findings[2].message == findings[3].message  # one line for a run however long
+    assert check(gate, gyro=np.zeros(3), acc=np.array([0.0, 0.0, 9.81])) is None
+    assert not check(gate, **{field: value}).damp  # a good state ended the run
+    assert PlausibilityConfig(gyro_max=0.0).problems() and PlausibilityConfig(acc_max=np.nan).problems()

@@ -73,8 +73,20 @@ hw_bridge:
       state_age: 0.004
 
     supervisor:
-      # s without /joint_commands (while following them) before damping. The command is never held.
+      # The stop ladder of a late or dead policy (impaired_loco.stop_ladder; the sim bridge runs the same):
+      # s without /joint_commands (while following them) before the last command's pose is held (mode
+      # command_late; its velocity targets and feed-forward removed). Commands back within hold_timeout are
+      # followed again; after it the robot crouches fast to a low stance (stopping: a walking robot halts on its
+      # feet; standing still tipped it over at 1 m/s), stays settle_duration, lies down over lie_down_duration and
+      # damps: damping at most command_timeout + hold_timeout + stop_duration + settle_duration + lie_down_duration
+      # (3.25 s) after the last command.
       command_timeout: 0.1
+      # s of the hold: covers a stall of the policy's process up to 130 ms (benchmarks/stall.json); every 50 ms
+      # held at 1 m/s costs the stop about 5 degrees of pitch (measured in MuJoCo).
+      hold_timeout: 0.05
+      # s to the crouch (0.2 s pitched the walking robot 33-49 degrees, 0.1 s 17-42), and crouched still.
+      stop_duration: 0.1
+      settle_duration: 1.0
       # s without a valid robot state (LowState / all motor replies) before damping.
       state_timeout: 0.05
       # s of the stand-up ramp (measured pose -> robot_spec.DEFAULT_JOINT_POS, STAND_KP/KD) and the lie-down ramp.
@@ -124,6 +136,10 @@ hw_bridge:
       jump_time_slack: 0.05
       # | |quaternion| - 1 | allowed.
       quaternion_tolerance: 0.1
+      # Per axis, the full scale of a MEMS IMU (2000 deg/s, 24 g): a gyroscope (rad/s) or accelerometer (m/s^2)
+      # reading beyond it, or not finite, is refused like a bad quaternion.
+      gyro_max: 35.0
+      acc_max: 240.0
       # N per foot (after udp.foot_force_scale).
       foot_force_max: 1000.0
       # deg C: a hotter motor is not driven (damping); /diagnostics warns from temperature_warn.
@@ -146,3 +162,7 @@ hw_bridge:
       # Remote buttons held alone (no other button) on plausible frames for reset_hold s to release the e-stop.
       reset_chord: [L2, select]
       reset_hold: 1.0
+      # Remote buttons that latch the e-stop (damping) from the bridge itself, whatever else is held: the remote
+      # stops the robot even while /joy is refused (another node publishing it). L2+B as on the Go1's firmware
+      # (udp only: a CAN bus carries no remote).
+      estop_chord: [L2, B]

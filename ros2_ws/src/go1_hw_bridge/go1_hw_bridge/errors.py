@@ -88,6 +88,18 @@ class TickJumpError(StaleStateError):
     counter = "tick_jump"
 
 
+class ReplayedStateError(StaleStateError):
+    """A state whose tick the current stream has already passed, in a run of them: a replayed recording."""
+
+    counter = "replayed_state"
+
+
+class ReplayedStreamError(ReplayedStateError):
+    """The stream has become a replay (REPLAY_RUN replayed states in a row, nothing live between): damping."""
+
+    damps = True
+
+
 class StateLossError(ProtocolError):
     """The state stream restarted (the robot's counter ran out of order for long): re-synced, but in damping."""
 

@@ -37,7 +37,8 @@ class RobotState:
     def implausible(self, gate: StateGate) -> Finding | None:
         """What `gate` (impaired_loco.plausibility, the one checker of every transport) finds wrong, or None."""
         return gate.check(self.stamp, self.q, self.dq, quaternion=self.quaternion, foot_force=self.foot_force,
-                          temperature=self.temperature, motor_error=self.motor_error, tau_est=self.tau_est)
+                          temperature=self.temperature, motor_error=self.motor_error, tau_est=self.tau_est,
+                          gyro=self.gyro, acc=self.acc)
 
     def tilt(self) -> float | None:
         """Angle between the trunk's z axis and the vertical (rad); None without an IMU."""

@@ -17,9 +17,14 @@ What the SDK lets us see of bad input (measured against the binding, see test_tr
   (`FrozenStateError`; the same tick with new readings is a second reply within the board's millisecond, kept),
   an older one stale, one
   further ahead than the time since the last state allows at the fastest documented tick rate (us) is refused
-  (`TickJumpError`) and not adopted. A robot that restarted its counter (`TICK_RESYNC` refused packets in a row
-  that advance among themselves) is re-synced to, with a `StateLossError`: the bridge damps until an operator
-  re-enables.
+  (`TickJumpError`) and not adopted. A replay is not a restart: ticks the current stream has already passed
+  (over the last `SEEN_WINDOW` s of it, up to the last one) are a recording played back, never re-synced to; `REPLAY_RUN` of them in a row with nothing live between damp once (`ReplayedStreamError`), every later one
+  is refused and counted (`replayed_state`), and the live stream, if it goes on beside the replay, is followed.
+  A robot that restarted its counter is re-synced to, with a `StateLossError` (the bridge damps until an
+  operator re-enables), only when its new ticks were never seen, start near zero (`RESTART_TICKS`) and come
+  with the joints at rest (`REST_SPEED`: a board that rebooted drove no motor), `TICK_RESYNC` in a row that
+  advance among themselves. CAN motors have no counter: there only the plausibility gate's jump check stands
+  between a replay and the motors.
 * A local port that cannot be bound is only printed by the SDK, which then sends from a random port: the port
   is checked here first.
 """
@@ -27,8 +32,9 @@ What the SDK lets us see of bad input (measured against the binding, see test_tr
 from __future__ import annotations
 
 import ipaddress
+import math
 import socket
-from collections import Counter
+from collections import Counter, deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,6 +47,8 @@ from go1_hw_bridge.errors import (
     ConfigError,
     FrozenStateError,
     ProtocolError,
+    ReplayedStateError,
+    ReplayedStreamError,
     SendError,
     StaleStateError,
     StateLossError,
@@ -55,6 +63,10 @@ RECV_OK, RECV_NOTHING, RECV_CRC = 0, -1, -3  # UDP::Recv() return codes (-2 is a
 TICK_RESYNC: int = 50  # refused ticks in a row, advancing among themselves, taken as a restarted counter
 TICK_RATE_MAX: float = 1e6  # ticks/s: the SDK documents tick in ms (go1 branch) or us (v3.8.0); allow the faster
 TICK_SLACK: float = 0.1  # s added to the time since the last state when bounding a tick's advance
+REPLAY_RUN: int = 5  # ticks already passed, in a row, that make the stream a replay (10 ms at 500 Hz)
+RESTART_TICKS: int = int(60 * TICK_RATE_MAX)  # a restarted board's first ticks: within a minute of boot (us)
+REST_SPEED: float = 1.0  # rad/s: every joint of a robot whose board restarted is at rest (noise ~0.3 rad/s)
+SEEN_WINDOW: int = 600  # s of passed ticks remembered (a us counter wraps in 71 min: all of it would be "seen")
 MOTOR_MODES_OK: frozenset[int] = frozenset({MODE_SERVO, MODE_DAMPING})  # others: overheat 0x08, unknown
 N = spec.NUM_JOINTS
 
@@ -115,6 +127,11 @@ class SdkUdpTransport:
         self._motors = self._cmd.motorCmd[:N]
         self._last_tick: int | None = None
         self._last_tick_time = 0.0
+        # One tick a second of the stream followed (since the start or the last re-sync), SEEN_WINDOW s of them:
+        # the ticks from the oldest to the last one are "seen".
+        self._seen: deque[int] = deque(maxlen=SEEN_WINDOW)
+        self._seen_time = -math.inf
+        self._replayed_in_a_row = 0
         self._refused_tick: tuple[int, float] | None = None
         self._refused_in_a_row = 0
         self._last_readings: tuple[np.ndarray, np.ndarray] = (np.empty(0), np.empty(0))
@@ -173,17 +190,37 @@ class SdkUdpTransport:
                                        "frozen stream")
             verdict = 1
         if verdict == 1:
+            if now - self._seen_time >= 1.0:
+                self._seen.append(tick)
+                self._seen_time = now
             self._last_tick, self._last_tick_time, self._refused_in_a_row = tick, now, 0
+            self._replayed_in_a_row = 0
             self._last_readings = (state.q, state.dq)
             return
         previous = self._refused_tick
         run = previous is not None and self._advance_ok(tick, previous[0], previous[1], now) == 1
-        self._refused_in_a_row = self._refused_in_a_row + 1 if run else 1
         self._refused_tick = (tick, now)
+        oldest = self._seen[0]
+        if ((tick - oldest) & 0xFFFFFFFF) <= ((last - oldest) & 0xFFFFFFFF):
+            self._refused_in_a_row = 0  # a tick seen before: whatever comes next, this is no restart
+            self._replayed_in_a_row = self._replayed_in_a_row + 1 if run else 1
+            behind = (last - tick) & 0xFFFFFFFF
+            if self._replayed_in_a_row == REPLAY_RUN:
+                raise ReplayedStreamError(f"LowState stream replayed: {REPLAY_RUN} states in a row with ticks "
+                                          f"already passed ({behind} behind {last}): refused, damping")
+            if self._replayed_in_a_row > REPLAY_RUN:
+                raise ReplayedStateError(f"LowState tick {tick} replayed ({behind} behind {last}): refused")
+            raise StaleStateError(f"LowState tick {tick} is older than {last} (delayed or reordered)")
+        self._replayed_in_a_row = 0
+        at_rest = tick < RESTART_TICKS and bool(np.all(np.abs(state.dq) <= REST_SPEED))
+        self._refused_in_a_row = (self._refused_in_a_row + 1 if run else 1) if at_rest else 0
         if self._refused_in_a_row >= TICK_RESYNC:
             self._last_tick, self._last_tick_time, self._refused_in_a_row = tick, now, 0
-            raise StateLossError(f"LowState ticks restarted ({TICK_RESYNC} in a row out of order, now {tick}): "
-                                 "re-synced; damping until an operator re-enables")
+            self._seen.clear()
+            self._seen.append(tick)
+            self._seen_time = now
+            raise StateLossError(f"LowState ticks restarted ({TICK_RESYNC} in a row out of order from near zero, "
+                                 f"joints at rest, now {tick}): re-synced; damping until an operator re-enables")
         if ((tick - last) & 0xFFFFFFFF) > 0x7FFFFFFF:
             raise StaleStateError(f"LowState tick {tick} is older than {last} (delayed or reordered)")
         raise TickJumpError(f"LowState tick {tick} is {(tick - last) & 0xFFFFFFFF} ahead of {last}, more than "

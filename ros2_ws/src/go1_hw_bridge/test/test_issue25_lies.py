@@ -139,3 +139,134 @@ def test_damping_after_wild_commands_is_bounded_under_the_commissioning_scale():
     assert robot.worst <= 1.0, robot.worst
     report("tau 1e6, q* +10 rad, then damping at torque scale 0.3 on the emulator's joints",
            f"max |torque| / limit = {robot.worst:.4f}, damping dq* 0 (was 82.6 N m at 7.1)")
+
+
+# --- the UDP path, a fake robot sending CRC-valid lies: the loop's cycle (receive, gate, publish, supervisor) ---
+class UdpRig:
+    """The official SDK binding against a socket playing the robot, under the loop's own cycle on a test clock:
+    one LowState sent, one cycle run, 2 ms of robot time per packet."""
+
+    def __init__(self, robot_port: int, local_port: int) -> None:
+        pytest.importorskip("unitree_legged_sdk.robot_interface")
+        import socket
+
+        from go1_hw_bridge.loop import LoopConfig, LowLevelLoop
+        from go1_hw_bridge.transport_udp import UdpConfig
+
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", robot_port))
+        self.peer = ("127.0.0.1", local_port)
+        self.transport = SdkUdpTransport(UdpConfig(robot_ip="127.0.0.1", robot_port=robot_port,
+                                                   local_port=local_port))
+        self.now = 0.0
+        self.sup = Supervisor(SupervisorConfig(), SafetyLayer(SafetyConfig(), wire=self.transport.wire_image))
+        self.published: list[RobotState] = []
+        self.command: JointTargets | None = None  # what the policy sends every cycle once followed
+        self.loop = LowLevelLoop(self.transport, self.sup, self.published.append, LoopConfig(),
+                                 clock=lambda: self.now)
+
+    def cycle(self, fields: p.LowStateFields) -> None:
+        import time
+
+        self.now += spec.LOWLEVEL_DT
+        self.sock.sendto(p.encode_low_state(fields), self.peer)
+        time.sleep(0.001)  # loopback delivery
+        if self.command is not None:
+            self.sup.submit_command(self.command, self.now)
+        self.loop._cycle(self.now, on_deadline=True)
+
+    def follow(self) -> None:
+        self.command = JointTargets.hold(self.loop.last_state.q, spec.POLICY_KP, spec.POLICY_KD)
+        self.sup.submit_command(self.command, self.now)
+        assert self.sup.request("enable_commands", self.now)[0], self.sup.last_event
+
+    def close(self) -> None:
+        self.transport.close()
+        self.sock.close()
+
+
+@pytest.fixture
+def rig(udp_ports):
+    r = UdpRig(*udp_ports)
+    yield r
+    r.close()
+
+
+def walking(k: int, moving: bool = True) -> p.LowStateFields:
+    """The k-th LowState of a robot walking in place (ticks in ms, as the go1 branch's comm.h says)."""
+    phase = 2.0 * np.pi * k * spec.LOWLEVEL_DT
+    q, dq = np.zeros(20), np.zeros(20)
+    amplitude = 0.2 if moving else 0.0
+    q[:N] = spec.DEFAULT_JOINT_POS + amplitude * np.sin(phase)
+    dq[:N] = amplitude * 2.0 * np.pi * np.cos(phase)  # up to 1.3 rad/s: above a resting robot's noise
+    return p.LowStateFields(
+        motor_mode=np.full(20, p.MODE_SERVO, dtype=np.uint8), q=q, dq=dq, ddq=np.zeros(20), tau_est=np.zeros(20),
+        temperature=np.full(20, 35, dtype=np.int8), quaternion=np.array([1.0, 0, 0, 0]), gyroscope=np.zeros(3),
+        accelerometer=np.array([0.0, 0.0, 9.81]), rpy=np.zeros(3), foot_force=np.full(4, 30.0),
+        foot_force_est=np.zeros(4), tick=100_000 + 2 * k)
+
+
+@pytest.mark.parametrize("moving", [True, False])
+def test_a_replayed_stream_is_refused_and_damps_and_is_never_taken_for_a_restart(rig, moving):
+    # Before: the stream recorded 2 s earlier, played back, was re-synced to as a restarted robot after 50 packets
+    # and 13 replayed states were published on /joint_states as current.
+    live = 1500  # 3 s
+    for k in range(live):
+        rig.cycle(walking(k, moving))
+    rig.follow()
+    last_live = rig.published[-1].tick
+    n_live = len(rig.published)
+    for k in range(live - 1000, live - 500):  # 1 s of the stream of 2 s before
+        rig.cycle(walking(k, moving))
+    assert len(rig.published) == n_live and rig.published[-1].tick == last_live  # nothing replayed published
+    counters = rig.transport.counters
+    assert counters["tick_resyncs"] == 0 and counters["replayed_state"] >= 490, dict(counters)
+    events = [e for e in rig.sup.drain_events() if "replayed" in e]
+    assert rig.sup.mode is Mode.DAMPING and len(events) == 1, events  # damped, with one line
+    assert rig.sup.counters["replayed_state_trips"] == 1
+    report(f"2 s old stream replayed for 1 s ({'walking' if moving else 'at rest'})",
+           f"0 states published, {counters['replayed_state']} refused as replayed, damping: {events[0]}")
+
+
+def test_a_replay_beside_the_live_stream_is_refused_and_the_live_one_followed(rig):
+    for k in range(1500):
+        rig.cycle(walking(k))
+    rig.follow()
+    for k in range(1500, 1750):
+        rig.cycle(walking(k - 1000))  # the replay
+        rig.cycle(walking(k))  # the robot
+    ticks = [s.tick for s in rig.published[-250:]]
+    assert ticks == [walking(k).tick for k in range(1500, 1750)]
+    assert rig.sup.mode is Mode.COMMAND, rig.sup.last_event
+    assert rig.transport.counters["tick_resyncs"] == 0
+
+
+def test_a_restarted_board_is_still_re_synced_to(rig):
+    for k in range(500):
+        rig.cycle(walking(k, moving=False))
+    for k in range(60):  # the board rebooted: ticks from near zero, the joints at rest
+        fields = walking(k, moving=False)
+        fields.tick = 40 + 2 * k
+        rig.cycle(fields)
+    assert rig.transport.counters["tick_resyncs"] == 1 and rig.published[-1].tick == 40 + 2 * 59
+
+
+@pytest.mark.parametrize("sensor, value", [("gyroscope", np.inf), ("accelerometer", np.nan),
+                                           ("accelerometer", 1e4)])
+def test_a_non_finite_imu_is_not_published_and_damps(rig, sensor, value):
+    # Before: gyroscope +inf or accelerometer NaN for 300 ms: 15 non-finite /imu/data published, no damping.
+    for k in range(500):
+        rig.cycle(walking(k))
+    rig.follow()
+    n_good = len(rig.published)
+    for k in range(500, 650):  # 300 ms
+        fields = walking(k)
+        getattr(fields, sensor)[1] = value
+        rig.cycle(fields)
+    assert len(rig.published) == n_good
+    assert all(np.all(np.isfinite(s.gyro)) and np.all(np.isfinite(s.acc)) for s in rig.published)
+    events = [e for e in rig.sup.drain_events() if sensor in e]
+    # damped, the same line at most twice: once more after the state watchdog's "no robot state" in between
+    assert rig.sup.mode is Mode.DAMPING and 1 <= len(events) <= 2 and len(set(events)) == 1, events
+    assert rig.loop.counters[f"invalid_{sensor}"] == 150
+    report(f"IMU {sensor} {value} for 300 ms", f"0 published, damping: {rig.sup.last_event}")
