@@ -53,11 +53,20 @@ def bringup_specs(args: argparse.Namespace) -> list[NodeSpec]:
 
 
 def bag_dir_problem(args: argparse.Namespace) -> str | None:
-    """Why the trial's bag directory cannot be recorded into (it exists), or None. A recorder refuses an existing
-    directory only once the other nodes run: checked first, a trial that would not be recorded never starts."""
-    if args.record and args.out is not None and Path(args.out).exists():
-        return (f"the bag directory {args.out} exists; give a new one (a bag is never appended to or overwritten), "
+    """Why the trial's bag directory cannot be recorded into (it exists, or cannot be made there), or None. The
+    recorder refuses it only once the other nodes run: checked first, a trial that would not be recorded never
+    starts."""
+    if not args.record:
+        return None
+    out = Path(args.out) if args.out is not None else Path("bags")
+    if args.out is not None and out.exists():
+        return (f"the bag directory {out} exists; give a new one (a bag is never appended to or overwritten), "
                 "or remove it")
+    parent = out.absolute().parent if args.out is not None else out.absolute()
+    while not parent.exists():
+        parent = parent.parent
+    if not os.access(parent, os.W_OK):  # access(2) says EROFS for a read-only mount, even to root
+        return f"cannot create the bag directory {out}: {parent} is not writable (a read-only mount?)"
     return None
 
 

@@ -7,12 +7,14 @@ The nodes, parameter files and overrides come from the project CLI's `bringup` (
 bringup_specs), given these arguments as its options: `python -m impaired_loco_controller.cli bringup` in the
 pip world and this file start the same nodes with the same parameters by construction, defaults included.
 realtime:=true (the CLI's default) runs the sim bridge under `chrt --fifo` and the policy node at SCHED_FIFO
-where this user may (root, CAP_SYS_NICE or an rtprio limit), as the CLI does. An output_dir that exists (with
-record:=true) is refused before any node starts: one error line, exit code 1.
+where this user may (root, CAP_SYS_NICE or an rtprio limit), as the CLI does. An output_dir that exists or
+cannot be made (with record:=true) is refused before any node starts, and a node that exits while the trial
+runs (a recorder on a full disk) stops the others, as the CLI does: one error line, exit code 1.
 """
 
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction, SetEnvironmentVariable
+from launch.actions import DeclareLaunchArgument, OpaqueFunction, RegisterEventHandler, SetEnvironmentVariable
+from launch.event_handlers import OnProcessExit
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
@@ -59,13 +61,19 @@ def node(spec: NodeSpec) -> Node:
                 arguments=list(spec.extra_args), prefix=prefix)
 
 
-def nodes(context) -> list[Node]:
+def stop_the_trial(event, context) -> None:
+    if not context.is_shutdown:
+        # `ros2 launch` logs the exception in one line, stops every process and exits 1.
+        raise RuntimeError(f"{event.process_name} exited with code {event.returncode}; stopping the others")
+
+
+def nodes(context) -> list:
     value = {name: LaunchConfiguration(name).perform(context) for name in ARGUMENTS}
     args = cli.parser().parse_args(cli_argv(value))
     if problem := cli.bag_dir_problem(args):
-        # Raised while the description is read, before any process: `ros2 launch` logs it in one line, exits 1.
-        raise RuntimeError(problem)
-    return [node(spec) for spec in cli.bringup_specs(args)]
+        raise RuntimeError(problem)  # while the description is read, before any process
+    started = [node(spec) for spec in cli.bringup_specs(args)]
+    return [*started, *(RegisterEventHandler(OnProcessExit(target_action=n, on_exit=stop_the_trial)) for n in started)]
 
 
 def generate_launch_description() -> LaunchDescription:

@@ -1,7 +1,8 @@
 """An existing bag folder is refused before anything starts: by `ros2 launch` of demo and bringup, and by the CLI.
 
 Recording into an existing folder fails in the recorder; before, the trial ran anyway unrecorded, the launch exited
-0 and trial_report then read the old bag. The launch cases run the real `ros2 launch` of ../shared/ros2cli (the
+0 and trial_report then read the old bag. Likewise a read-only place for the bag, and a recorder that dies
+while the trial runs (the launch stops the trial and exits 1, as the CLI does; Ctrl-C stays a clean stop). The launch cases run the real `ros2 launch` of ../shared/ros2cli (the
 ROS 2 command line's sources, installed into ros2_ws/build/ros2cli once), and skip where that folder is absent.
 """
 
@@ -10,6 +11,7 @@ from __future__ import annotations
 import argparse
 import fcntl
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -117,3 +119,67 @@ def test_cli_bringup_stop_line_lists_every_node(monkeypatch, capsys):
     for name in names:
         assert f"{name} (" in stopped, stopped
     assert stopped.index("policy_node") < stopped.index("sim_bridge_node")  # the policy node is stopped first
+
+
+def test_cli_bringup_refuses_a_read_only_place_for_the_bag(tmp_path, monkeypatch, capsys):
+    disk = tmp_path / "ro"
+    disk.mkdir()
+    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m,ro", "tmpfs", str(disk)], capture_output=True)
+    if mounted.returncode != 0:
+        pytest.skip("cannot mount a tmpfs here: needs CAP_SYS_ADMIN")
+    try:
+        monkeypatch.setattr(ProcessGroup, "start", lambda self, spec, name=None: pytest.fail("a node was started"))
+        assert cli.main(["bringup", "--out", str(disk / "trials" / "t1")]) == 1
+        err = capsys.readouterr().err.strip()
+        assert err == f"bringup: cannot create the bag directory {disk / 'trials' / 't1'}: {disk} is not writable " \
+                      "(a read-only mount?)"
+    finally:
+        subprocess.run(["umount", "-l", str(disk)], check=False)
+
+
+def _read_until(proc: subprocess.Popen, pattern: str, timeout: float, seen: list[str]) -> re.Match:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        line = proc.stdout.readline()
+        if not line:
+            break
+        seen.append(line)
+        if match := re.search(pattern, line):
+            return match
+    pytest.fail(f"no {pattern!r} from ros2 launch in {timeout} s:\n{''.join(seen[-40:])}")
+
+
+@pytest.mark.parametrize("how", ["recorder killed", "ctrl-c"])
+def test_ros2_launch_bringup_stops_when_a_node_exits_and_not_on_ctrl_c(ros2_env, tmp_path, how):
+    """A recorder that dies (a full disk, a kill) leaves the trial unrecorded: the launch stops every node and
+    exits 1, as the CLI's bringup does. Ctrl-C is still a clean stop: exit 0, the bag closed."""
+    bag = tmp_path / "bag"
+    proc = subprocess.Popen(["ros2", "launch", "impaired_loco_controller", "bringup.launch.py", f"output_dir:={bag}",
+                             "realtime:=false"], env=ros2_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, start_new_session=True)
+    seen: list[str] = []
+    try:
+        pid = int(_read_until(proc, r"\[trial_recorder-\d+\]: process started with pid \[(\d+)\]", 120, seen)[1])
+        _read_until(proc, r"recording \d+ topics", 120, seen)
+        if how == "ctrl-c":
+            os.kill(proc.pid, signal.SIGINT)
+        else:
+            os.kill(pid, signal.SIGKILL)
+        out, _ = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate(timeout=30)
+    out = "".join(seen) + out
+    assert "Traceback" not in out, out[-4000:]
+    if how == "ctrl-c":
+        assert proc.returncode == 0, out[-4000:]
+        assert "bag closed" in out and (bag / "metadata.yaml").is_file()
+    else:
+        assert proc.returncode == 1, out[-4000:]
+        errors = [line for line in out.splitlines() if "[ERROR] [launch]" in line]
+        assert len(errors) == 1 and re.search(r"trial_recorder-\d+ exited with code -9; stopping the others",
+                                              errors[0]), out[-4000:]
+    # Every node of the launch is gone (the launch waits for its processes before it exits).
+    leftover = subprocess.run(["pgrep", "-s", str(proc.pid)], capture_output=True, text=True).stdout.split()
+    assert leftover == [], leftover
