@@ -2,8 +2,9 @@
 
 Recording into an existing folder fails in the recorder; before, the trial ran anyway unrecorded, the launch exited
 0 and trial_report then read the old bag. Likewise a read-only place for the bag, and a recorder that dies
-while the trial runs (the launch stops the trial and exits 1, as the CLI does; Ctrl-C stays a clean stop). The launch cases run the real `ros2 launch` of ../shared/ros2cli (the
-ROS 2 command line's sources, installed into ros2_ws/build/ros2cli once), and skip where that folder is absent.
+while the trial runs (the launch stops the trial and exits 1, as the CLI does; Ctrl-C stays a clean stop).
+The launch cases run the real `ros2 launch` of ../shared/ros2cli (the ROS 2 command line's sources, installed into
+ros2_ws/build/ros2cli once), and skip where that folder is absent.
 """
 
 from __future__ import annotations
