@@ -14,7 +14,8 @@ ROS joystick convention of the `joy` package, so that one mapping style serves e
 A frame no operator's hand can make is refused whole (`read`): a non-finite stick or one beyond full travel (a
 corrupt lx of -3e38 must not read as full stick), more than MAX_BUTTONS buttons at once (a frame of all 16 fired
 every chord at once), or both ends of the d-pad. It reads as the remote released: sticks centred, no button.
-`ChordHold` is the e-stop release on the remote: a chord held alone, on plausible frames, for a while.
+`ChordPress` is the e-stop on the remote (at once, whatever else is held), `ChordHold` its release: a chord held
+alone, on plausible frames, for a while.
 """
 
 from __future__ import annotations
@@ -103,6 +104,22 @@ def read(raw: bytes | bytearray | list[int]) -> tuple[RemoteState, str | None]:
     """
     problem = frame_problem(raw)
     return (RemoteState(), problem) if problem is not None else (decode(raw), None)
+
+
+class ChordPress:
+    """Fires on the first plausible frame in which every button of `chord` is down (others may be too); again
+    only once it was let go. A refused frame changes nothing."""
+
+    def __init__(self, chord: frozenset[str]) -> None:
+        self.chord = frozenset(chord)
+        self._down = False
+
+    def update(self, state: RemoteState | None) -> bool:
+        if state is None or not self.chord:
+            return False
+        down = self.chord <= state.buttons
+        fired, self._down = down and not self._down, down
+        return fired
 
 
 class ChordHold:

@@ -37,6 +37,7 @@ class InputsConfig:
     console_socket: str = ""  # Unix socket of the console; "" = go1_hw_bridge.console.default_socket_path
     reset_chord: tuple[str, ...] = ("L2", "select")  # remote buttons held alone to release the e-stop
     reset_hold: float = 1.0  # s the chord must be held
+    estop_chord: tuple[str, ...] = ("L2", "B")  # remote buttons that latch the e-stop at once
 
     def problems(self) -> list[str]:
         out = []
@@ -52,6 +53,10 @@ class InputsConfig:
                 or remote.frame_problem(remote.encode(remote.RemoteState(buttons=chord))) is not None):
             out.append(f"reset_chord must be 2 to {remote.MAX_BUTTONS} remote buttons that can be held together "
                        f"({', '.join(remote.BUTTON_NAMES)}), got {list(self.reset_chord)}")
+        estop = frozenset(self.estop_chord)
+        if estop and (not estop <= set(remote.BUTTON_NAMES) or len(estop) < 2 or estop <= chord):
+            out.append(f"estop_chord must be empty or 2 or more remote buttons, not all within reset_chord, got "
+                       f"{list(self.estop_chord)}")
         if not (math.isfinite(self.reset_hold) and 0.2 <= self.reset_hold <= 10.0):
             out.append(f"reset_hold must be 0.2 to 10 s (long enough not to be an accident), got {self.reset_hold}")
         return out

@@ -94,6 +94,17 @@ def test_the_release_chord_needs_its_buttons_alone_for_the_hold_time_then_fires_
     assert chord_frames(gap, {"L2", "select"}, 0.9, 1.5) == []  # a gap of 0.3 s between frames: from the start
 
 
+def test_the_estop_chord_fires_at_once_whatever_else_is_held_and_once_per_press():
+    press = remote.ChordPress(frozenset({"L2", "B"}))
+    states = [{"L1"}, {"L1", "L2"}, {"L1", "L2", "B"}, {"L2", "B"}, None, {"L2", "B"}, {"B"}, {"L2", "B"}]
+    fired = [press.update(None if s is None else remote.RemoteState(buttons=frozenset(s))) for s in states]
+    assert fired == [False, False, True, False, False, False, False, True]
+    with pytest.raises(ConfigError, match="estop_chord"):
+        settings.from_parameters({"inputs.estop_chord": ["L2"]})
+    with pytest.raises(ConfigError, match="estop_chord"):
+        settings.from_parameters({"inputs.estop_chord": ["L2", "select"]})  # holding the release would latch
+
+
 def test_a_corrupt_frame_never_releases_an_estop():
     hold = remote.ChordHold(frozenset({"L2", "select"}), 1.0)
     for k in range(200):  # 4 s of frames with every button: never a release
