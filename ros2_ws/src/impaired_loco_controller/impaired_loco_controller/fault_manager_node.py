@@ -23,7 +23,7 @@ from impaired_loco_interfaces.msg import FaultState
 from impaired_loco_interfaces.srv import InjectFault
 from impaired_loco_ros.node_main import StartupError, run_node
 from impaired_loco_ros.parameters import declare_read_only
-from impaired_loco_ros.qos import FAULTS_QOS, SENSOR_QOS
+from impaired_loco_ros.qos import FAULTS_QOS, SENSOR_QOS, SERVICE_QOS
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
@@ -88,7 +88,7 @@ class FaultManagerNode(Node):
         self._order: dict[tuple[str, ...], np.ndarray | None] = {}
         self._pub = self.create_publisher(FaultState, "/faults", FAULTS_QOS)
         self.create_subscription(JointState, "/joint_states", self._on_joint_state, SENSOR_QOS)
-        self.create_service(InjectFault, "/inject_fault", self._on_inject)
+        self.create_service(InjectFault, "/inject_fault", self._on_inject, qos_profile=SERVICE_QOS)
         self.create_timer(self.config.publish_period, self._publish)
         self.create_timer(EXPIRY_CHECK_PERIOD, self._expire)
         self._publish()

@@ -23,7 +23,7 @@ from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.qos import QoSProfile
 from std_srvs.srv import Trigger
 
-from impaired_loco_ros.qos import RELIABLE_QOS, SENSOR_QOS
+from impaired_loco_ros.qos import RELIABLE_QOS, SENSOR_QOS, SERVICE_QOS
 POLICY_NODE = "/policy_node"
 
 
@@ -155,7 +155,8 @@ class GraphClient:
         Raises:
             GraphError: when the service does not appear or answer within `timeout` s (each attempt).
         """
-        client = self.node.create_client(srv_type, name)
+        # A deep response queue: with rclpy's default 10, answers to a burst of callers were lost (SERVICE_QOS).
+        client = self.node.create_client(srv_type, name, qos_profile=SERVICE_QOS)
         try:
             if not client.wait_for_service(timeout_sec=timeout):
                 raise GraphError(f"service {name} is not available (is the node running, in this ROS_DOMAIN_ID?)")

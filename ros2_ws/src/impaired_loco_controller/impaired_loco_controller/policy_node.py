@@ -48,7 +48,7 @@ from impaired_loco_controller.loop_timing import DeadlineLoop, PhaseAligner, Rat
 from impaired_loco_ros.node_main import StartupError, run_node
 from impaired_loco_ros.parameters import declare_read_only
 from impaired_loco_ros.polled_topic import PolledTopic
-from impaired_loco_ros.qos import RELIABLE_QOS, SENSOR_QOS
+from impaired_loco_ros.qos import RELIABLE_QOS, SENSOR_QOS, SERVICE_QOS
 
 STATS_WINDOW = 500  # control steps (10 s) behind each percentile in /diagnostics
 WARN_THROTTLE_S = 1.0
@@ -121,7 +121,7 @@ class PolicyNode(Node):
         self.create_subscription(LowState, "/low_state", self._on_low_state, SENSOR_QOS)
         self._cmd_vel = PolledTopic(self, "cmd_vel", Twist, "/cmd_vel", self._on_cmd_vel, CMD_VEL_QOS)
         for name in REQUESTS:
-            self.create_service(Trigger, f"~/{name}", self._service(name))
+            self.create_service(Trigger, f"~/{name}", self._service(name), qos_profile=SERVICE_QOS)
         self.create_timer(self.config.diagnostics_period, self._publish_diagnostics)
 
         self._stop = threading.Event()

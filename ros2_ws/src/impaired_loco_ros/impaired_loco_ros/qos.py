@@ -32,6 +32,15 @@ LATCHED_QOS = QoSProfile(
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
 
+# Every service and client of the stack (/inject_fault, ~/stand, /estop, ...): rclpy's default keeps 10, and a burst
+# of callers beyond that lost requests with no answer and no log line (of 50 at once on /inject_fault, 10 were
+# handled); on a client, answers to a burst were lost the same way. 1000 is what rclpy's own parameter services keep
+# for the same reason (qos_profile_parameters). test_service_burst.py fires 50 at once.
+SERVICE_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
 # Each topic of docs/INTERFACES.md and its profile, for code that handles topics as data (the trial recorder).
 TOPIC_QOS: dict[str, QoSProfile] = {
     "/low_state": SENSOR_QOS,
