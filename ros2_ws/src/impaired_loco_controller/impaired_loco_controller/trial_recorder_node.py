@@ -18,6 +18,7 @@ from __future__ import annotations
 import importlib
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from ament_index_python import get_package_share_directory
@@ -79,29 +80,32 @@ class TrialRecorderNode(Node):
             raise StartupError(str(err)) from None
         except OSError as err:  # a read-only mount, no space, no permission
             raise StartupError(f"cannot create the bag {path}: {describe_os_error(err)}") from None
-        for topic in TRIAL_TOPICS:
-            self._subscribe(topic)
+        self._drains = [self._subscribe(topic) for topic in TRIAL_TOPICS]
         self._dropped_logged: dict[str, int] = {}
         self._last_drop_line = -float("inf")
         self.create_timer(flush_period, self._flush)
         self.get_logger().info(f"recording {len(TRIAL_TOPICS)} topics to {path} (to disk every {flush_period} s)")
 
-    def _subscribe(self, topic: TopicSpec) -> None:
+    def _subscribe(self, topic: TopicSpec) -> Callable[[], None]:
+        """Subscribe to `topic`; returns the function that writes what its queue holds now."""
         subscription = None
 
-        def record(data: bytes, info: dict) -> None:
-            self.bag.write(topic.name, self.get_clock().now().nanoseconds, data, info["publication_sequence_number"])
+        def drain() -> None:
             for _ in range(DRAIN_MAX):
                 with subscription.handle:
                     taken = subscription.handle.take_message(subscription.msg_type, True)
                 if taken is None:
                     return
-                data, info = taken
-                self.bag.write(topic.name, self.get_clock().now().nanoseconds, data,
-                               info["publication_sequence_number"])
+                record(*taken, drained=True)
+
+        def record(data: bytes, info: dict, drained: bool = False) -> None:
+            self.bag.write(topic.name, self.get_clock().now().nanoseconds, data, info["publication_sequence_number"])
+            if not drained:
+                drain()
 
         subscription = self.create_subscription(_message_class(topic.msgtype), topic.name, record, _qos(topic),
                                                 raw=True)
+        return drain
 
     def _flush(self) -> None:
         self.bag.flush()
@@ -116,8 +120,10 @@ class TrialRecorderNode(Node):
             self._dropped_logged, self._last_drop_line = dropped, now
 
     def close(self) -> None:
-        """Close the bag and log what it holds and what it missed."""
+        """Write what the queues still hold, close the bag and log what it holds and what it missed."""
         try:
+            for drain in self._drains:
+                drain()
             counts = self.bag.close()
         except BagError as err:
             self.get_logger().fatal(f"stopped: {err}")
