@@ -9,8 +9,9 @@ read-only mount) is one FATAL line and exit code 1, and the bag is closed at the
 
 Each callback drains its subscription's queue (one executor wake-up per message keeps up with about 2 kHz here,
 not with a 5 kHz topic), and every message's publication sequence number is checked: what the recorder missed is
-counted per topic, logged (rate-limited) while recording and at close, and written into the bag's metadata.yaml
-(custom_data `dropped`), which trial_report shows.
+counted per topic, logged (rate-limited) while recording and at close, published on /diagnostics (status
+"trial_recorder: bag", WARN once anything was missed) and written into the bag's metadata.yaml (custom_data
+`dropped`), which trial_report shows.
 """
 
 from __future__ import annotations
@@ -23,8 +24,10 @@ from pathlib import Path
 
 from ament_index_python import get_package_share_directory
 from ament_index_python.packages import PackageNotFoundError
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from impaired_loco_ros.node_main import StartupError, run_node
 from impaired_loco_ros.parameters import declare_read_only
+from impaired_loco_ros.qos import RELIABLE_QOS
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -83,6 +86,7 @@ class TrialRecorderNode(Node):
         self._drains = [self._subscribe(topic) for topic in TRIAL_TOPICS]
         self._dropped_logged: dict[str, int] = {}
         self._last_drop_line = -float("inf")
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE_QOS)
         self.create_timer(flush_period, self._flush)
         self.get_logger().info(f"recording {len(TRIAL_TOPICS)} topics to {path} (to disk every {flush_period} s)")
 
@@ -110,6 +114,7 @@ class TrialRecorderNode(Node):
     def _flush(self) -> None:
         self.bag.flush()
         dropped = self.bag.dropped
+        self._publish_diagnostics(dropped)
         now = time.monotonic()
         if dropped != self._dropped_logged and now - self._last_drop_line >= DROP_LOG_PERIOD:
             before = self._dropped_logged
@@ -118,6 +123,20 @@ class TrialRecorderNode(Node):
                 "missed messages (publisher sequence gaps, not in the bag): "
                 + ", ".join(f"{t} {n}" for t, n in new.items()) + f"; in all {_listing(dropped)}")
             self._dropped_logged, self._last_drop_line = dropped, now
+
+    def _publish_diagnostics(self, dropped: dict[str, int]) -> None:
+        status = DiagnosticStatus(name="trial_recorder: bag", hardware_id=str(self.bag.path))
+        missed = sum(dropped.values())
+        if missed:
+            status.level, status.message = DiagnosticStatus.WARN, f"missed {missed} messages ({_listing(dropped)})"
+        else:
+            status.level, status.message = DiagnosticStatus.OK, "recording, nothing missed"
+        status.values = [KeyValue(key="messages", value=str(sum(self.bag.counts.values()))),
+                         KeyValue(key="missed", value=str(missed)),
+                         *(KeyValue(key=f"missed {t}", value=str(n)) for t, n in dropped.items())]
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(msg)
 
     def close(self) -> None:
         """Write what the queues still hold, close the bag and log what it holds and what it missed."""

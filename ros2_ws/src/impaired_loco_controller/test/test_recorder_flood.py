@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from ament_index_python import get_package_share_directory
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -182,3 +183,11 @@ def test_a_5khz_flood_with_a_stalled_recorder_is_counted_and_reported(tmp_path):
     closing = next(line for line in log.splitlines() if "bag closed" in line)
     assert f"missed {dropped} (/cmd_vel {dropped})" in closing
     assert "missed messages" in log  # said while recording too, not only at the end
+    # ... and on /diagnostics, which the bag holds too: the last status of the recorder says how many so far.
+    with Reader(bag) as reader:
+        wanted = [c for c in reader.connections if c.topic == "/diagnostics"]
+        statuses = [s for _, _, raw in reader.messages(wanted)
+                    for s in deserialize_message(raw, DiagnosticArray).status if s.name == "trial_recorder: bag"]
+    assert statuses and statuses[-1].level == DiagnosticStatus.WARN
+    values = {kv.key: int(kv.value) for kv in statuses[-1].values}
+    assert 0 < values["missed /cmd_vel"] <= dropped and values["missed"] == values["missed /cmd_vel"]
