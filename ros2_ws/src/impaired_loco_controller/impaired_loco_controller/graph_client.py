@@ -27,6 +27,9 @@ from impaired_loco_ros.qos import RELIABLE_QOS, SENSOR_QOS, SERVICE_QOS
 POLICY_NODE = "/policy_node"
 
 
+SPIN_WAKE = 0.05  # s the spin thread waits for work before it checks whether close() asked it to stop
+
+
 class GraphError(RuntimeError):
     """A service is not there or did not answer in time; the message names it."""
 
@@ -60,25 +63,29 @@ class GraphClient:
         self.node = Node(name, context=self.context)
         self._executor = SingleThreadedExecutor(context=self.context)
         self._executor.add_node(self.node)
+        self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, name=f"{name}_spin", daemon=True)
         self._thread.start()
 
     def _spin(self) -> None:
+        # spin_once until close() asks, not spin(): the thread must be gone before anything it uses is destroyed.
         try:
-            self._executor.spin()
+            while not self._stop.is_set():
+                self._executor.spin_once(timeout_sec=SPIN_WAKE)
         except ExternalShutdownException:
             pass
 
     def close(self) -> None:
         # Stop and join the spin thread before destroying what it spins: destroying the node first let the
-        # thread trip over a dead handle and print a traceback at exit. The context's shutdown ends spin()
-        # (ExternalShutdownException); the executor's own shutdown destroys its guard conditions after waiting
-        # at most its timeout for the thread, which a loaded machine exceeded ("InvalidHandle: ... destruction
-        # was requested" from the spin thread at the end of the demo timeline).
-        rclpy.try_shutdown(context=self.context)
+        # thread trip over a dead handle and print a traceback at exit, and so did the executor's shutdown, which
+        # destroys its guard conditions without waiting for a thread inside spin() ("InvalidHandle: ...
+        # destruction was requested", at the end of the demo timeline); shutting the context down under it made
+        # its next wait fail ("the given context is not valid").
+        self._stop.set()
         self._thread.join(timeout=5.0)
         self._executor.shutdown(timeout_sec=1.0)
         self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
 
     def __enter__(self) -> "GraphClient":
         return self

@@ -114,6 +114,10 @@ def policy_diagnostics(stack: Stack):
     return stack.client.record(DiagnosticArray, "/diagnostics", RELIABLE_QOS)
 
 
+def stamp_s(msg) -> float:
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
 def is_damping(msg: JointCommand) -> bool:
     kp, kd, tau = (np.asarray(v) for v in (msg.kp, msg.kd, msg.tau))
     return bool(np.all(kp == 0.0) and np.allclose(kd, spec.DAMPING_KD) and np.all(tau == 0.0))
@@ -183,6 +187,7 @@ def test_long_state_gap_holds_then_damps_and_stays_damped(stack, random_bundle):
     stack.policy(random_bundle, autostart=True)
     wait_walking(stack, diagnostics)
     assert wait_until(lambda: len(commands.snapshot()) > 10, 10.0)
+    frozen_at = time.time()  # the clock of the nodes' stamps
     last_state = _freeze(stack, sim, states, 1.0)
     after = [(t, m) for t, m in commands.snapshot() if t > last_state]
     first_damping = next((t for t, m in after if is_damping(m)), None)
@@ -191,7 +196,13 @@ def test_long_state_gap_holds_then_damps_and_stays_damped(stack, random_bundle):
     # and state_damp_timeout (250 ms), after the steps that still had a fresh state.
     held = [m for t, m in after if t < first_damping][-5:]
     assert len(held) == 5 and all(np.array_equal(m.q, held[0].q) and not is_damping(m) for m in held), stack.logs()
-    assert first_damping - last_state >= 0.2, f"damped {1e3 * (first_damping - last_state):.0f} ms after the state"
+    # How long after the last state the damping came, by the nodes' own stamps (both wall clock, at publish):
+    # state_damp_timeout, and at most one control period (20 ms) and some scheduling slack more.
+    last_stamp = max(stamp_s(m) for _, m in states.snapshot() if stamp_s(m) < frozen_at + 0.5)  # frozen for 1 s
+    damping = next(m for _, m in commands.snapshot() if stamp_s(m) > last_stamp and is_damping(m))
+    delay = stamp_s(damping) - last_stamp
+    print(f"damping {1e3 * delay:.1f} ms after the last state (state_damp_timeout 250 ms)")
+    assert 0.25 <= delay <= 0.25 + 0.02 + 0.03, f"damped {1e3 * delay:.0f} ms after the last state\n{stack.logs()}"
     early = [m for t, m in commands.snapshot() if t < last_state and is_damping(m)]
     assert not early, "damped before the state stopped"
     # State is back, autostart is on: the node must still not stand up by itself.
