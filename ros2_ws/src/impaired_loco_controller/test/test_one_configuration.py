@@ -41,11 +41,14 @@ class LaunchConfiguration(Recorded):
 
 def stand_in_modules() -> dict[str, types.ModuleType]:
     modules = {name: types.ModuleType(name) for name in
-               ("launch", "launch.actions", "launch.substitutions", "launch_ros", "launch_ros.actions")}
+               ("launch", "launch.actions", "launch.event_handlers", "launch.substitutions", "launch_ros",
+                "launch_ros.actions")}
     modules["launch"].LaunchDescription = Recorded
     modules["launch.actions"].DeclareLaunchArgument = Recorded
     modules["launch.actions"].OpaqueFunction = Recorded
+    modules["launch.actions"].RegisterEventHandler = Recorded
     modules["launch.actions"].SetEnvironmentVariable = Recorded
+    modules["launch.event_handlers"].OnProcessExit = Recorded
     modules["launch.substitutions"].LaunchConfiguration = LaunchConfiguration
     modules["launch_ros.actions"].Node = Recorded
     return modules
@@ -97,9 +100,14 @@ def test_launch_file_starts_what_the_cli_starts(launch_file, case, realtime_allo
     monkeypatch.setattr(cli, "realtime_available", lambda: realtime_allowed)
     declared, nodes = launch_file
     overrides, argv = CASES[case]
-    launched = [launched_command(n) for n in nodes({**declared, **overrides})]
+    entities = nodes({**declared, **overrides})
+    started = [e for e in entities if "package" in e.kwargs]
+    launched = [launched_command(n) for n in started]
     expected = [s.command() for s in cli.bringup_specs(cli.parser().parse_args(argv))]
     assert launched == expected
+    # Each node's exit is watched (a node that exits mid-trial stops the others, as the CLI's bringup does).
+    watched = [e.args[0].kwargs["target_action"] for e in entities if e not in started]
+    assert watched == started
 
 
 def test_launch_defaults_are_the_cli_defaults(launch_file):
