@@ -14,6 +14,14 @@ as a user's node would, ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST):
 
     python benchmarks/discovery_stall_bench.py [--joins 40] [--configs localhost,project]
 Writes benchmarks/discovery_stall.json and prints the table. Run inside scripts/env.sh (make setup first).
+
+`--startup N`: instead, N start-ups of the whole stack per configuration, as `cli bringup --autostart` starts it
+(sim bridge and policy node SCHED_FIFO where allowed, fault manager, TF, recorder, all at once): each node joins
+the others. Per trial: whether the policy node walked or damped (no re-stand), and the longest gap between the
+sim bridge's /low_state stamps from its first state to 1 s after the walk (a stall of the bridge's sends, or of
+this process's reception). Writes benchmarks/discovery_startup.json.
+
+    python benchmarks/discovery_stall_bench.py --startup 22 [--configs localhost,project]
 """
 
 from __future__ import annotations
@@ -23,8 +31,10 @@ import json
 import os
 import platform
 import random
+import shutil
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -33,6 +43,8 @@ import numpy as np
 from impaired_loco_controller.processes import interrupt_on_signals, localhost_discovery
 
 OUT = Path(__file__).resolve().parent / "discovery_stall.json"
+STARTUP_OUT = OUT.with_name("discovery_startup.json")
+WALK_TIMEOUT_S = 60.0  # from start to walking, on a loaded 2-core machine
 RATE_HZ = 250.0  # the sim bridge's /low_state
 STALL_S = 0.05  # the policy node's state_timeout: a longer gap makes it hold
 JOIN_EVERY_S = 0.6  # two joining nodes overlap (each lives about a second)
@@ -129,11 +141,73 @@ def run_config(name: str, joins: int) -> dict:
     }
 
 
+def startup_trial(name: str) -> dict:
+    """One start-up of the stack in configuration `name`: its outcome and the longest /low_state stamp gap."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from impaired_loco_interfaces.msg import LowState
+    from impaired_loco_ros.qos import RELIABLE_QOS
+
+    from impaired_loco_controller import cli
+    from impaired_loco_controller.graph_client import GraphClient, GraphError, wait_for_walk
+    from impaired_loco_controller.processes import ProcessGroup
+
+    domain = random.randint(1, 100)
+    base = dict(os.environ, ROS_DOMAIN_ID=str(domain))
+    user = {k: v for k, v in base.items() if k != "FASTRTPS_DEFAULT_PROFILES_FILE"}
+    user["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env = dict(base, **localhost_discovery(base)) if name == "project" else user
+    tmp = Path(tempfile.mkdtemp(prefix="discovery_startup_"))
+    specs = cli.bringup_specs(argparse.Namespace(policy="go1_fault_aware", autostart=True, record=True,
+                                                 out=tmp / "bag", realtime=True))
+    client = GraphClient("discovery_startup", domain_id=domain)  # on the graph before the stack: not a joiner
+    low = client.record(LowState, "/low_state")
+    diagnostics = client.record(DiagnosticArray, "/diagnostics", RELIABLE_QOS)
+    group = ProcessGroup(env=env, log_dir=tmp / "logs")
+    try:
+        for spec in specs:
+            group.start(spec)
+        try:
+            wait_for_walk(diagnostics, WALK_TIMEOUT_S, group.failure)
+            outcome = "walk"
+            time.sleep(1.0)
+        except GraphError as exc:
+            outcome = f"damping: {exc}"[:300]
+        stamps = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for _, m in low.snapshot()])
+    finally:
+        group.stop(["policy_node"])
+        group.stop()
+        client.close()
+        shutil.rmtree(tmp, ignore_errors=True)
+    gaps = np.diff(stamps) if stamps.size > 1 else np.array([np.inf])
+    return {"outcome": outcome, "low_state_max_gap_ms": round(float(gaps.max()) * 1e3, 1),
+            "low_state_gaps_over_50ms": int(np.sum(gaps > STALL_S))}
+
+
+def run_startups(name: str, trials: int) -> dict:
+    results = []
+    for k in range(trials):
+        results.append(startup_trial(name))
+        r = results[-1]
+        print(f"  {name}: trial {k + 1} / {trials}: {r['outcome'][:60]}, longest /low_state gap "
+              f"{r['low_state_max_gap_ms']} ms", flush=True)
+    gaps = [r["low_state_max_gap_ms"] for r in results]
+    return {
+        "config": name, "trials": trials,
+        "walked": sum(r["outcome"] == "walk" for r in results),
+        "damped": [r["outcome"] for r in results if r["outcome"] != "walk"],
+        "trials_with_gap_over_250ms": sum(g > 250.0 for g in gaps),
+        "trials_with_gap_over_50ms": sum(g > STALL_S * 1e3 for g in gaps),
+        "max_gap_ms_per_trial": gaps,
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--joins", type=int, default=40, help="nodes that join the graph, per configuration")
     parser.add_argument("--configs", default=",".join(CONFIGS), help=f"comma list of {', '.join(CONFIGS)}")
-    parser.add_argument("--out", type=Path, default=OUT)
+    parser.add_argument("--startup", type=int, default=0, metavar="N",
+                        help="N start-ups of the stack per configuration instead of the joins")
+    parser.add_argument("--out", type=Path, help=f"default {OUT.name}, or {STARTUP_OUT.name} with --startup")
     parser.add_argument("--role", choices=("publisher", "subscriber", "joiner"), help=argparse.SUPPRESS)
     parser.add_argument("--seconds", type=float, default=0.0, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -145,18 +219,36 @@ def main(argv: list[str] | None = None) -> int:
     if unknown := [c for c in configs if c not in CONFIGS]:
         parser.error(f"unknown configuration(s) {', '.join(unknown)}; valid: {', '.join(CONFIGS)}")
     interrupt_on_signals()
+    machine = {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version()}
+    if args.startup > 0:
+        # This process's own client discovers as a user's node would (processes.localhost_discovery: an
+        # in-process participant keeps LOCALHOST).
+        os.environ.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        load_before = round(os.getloadavg()[0], 2)
+        results = [run_startups(name, args.startup) for name in configs]
+        report = {"machine": dict(machine, load_average_1min_before=load_before,
+                                  load_average_1min_after=round(os.getloadavg()[0], 2)),
+                  "stall_threshold_s": STALL_S, "results": results}
+        out = args.out or STARTUP_OUT
+        out.write_text(json.dumps(report, indent=2) + "\n")
+        for r in results:
+            print(f"{r['config']:>10}: {r['walked']} of {r['trials']} walked; {r['trials_with_gap_over_250ms']} "
+                  f"trials with a /low_state gap > 250 ms, {r['trials_with_gap_over_50ms']} > 50 ms")
+        print(f"wrote {out}")
+        return 0
     results = [run_config(name, args.joins) for name in configs]
     report = {
-        "machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
-                    "load_average_1min": round(os.getloadavg()[0], 2)},
+        "machine": dict(machine, load_average_1min=round(os.getloadavg()[0], 2)),
         "rate_hz": RATE_HZ, "stall_threshold_s": STALL_S, "results": results,
     }
-    args.out.write_text(json.dumps(report, indent=2) + "\n")
+    out = args.out or OUT
+    out.write_text(json.dumps(report, indent=2) + "\n")
     for r in results:
         print(f"{r['config']:>10}: {r['joins']} joins, {r['stalls_over_50ms']} stalls > 50 ms "
               f"({r['stalls_over_250ms']} > 250 ms), longest {r['publish_max_ms']} ms, "
               f"publish p99 {r['publish_p99_ms']} ms")
-    print(f"wrote {args.out}")
+    print(f"wrote {out}")
     return 0
 
 

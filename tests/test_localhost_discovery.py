@@ -15,6 +15,7 @@ import random
 import re
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -103,3 +104,22 @@ def test_a_container_of_compose_uses_no_shared_memory_even_with_localhost_in_the
                  WORKSPACE_SETUP=str(ROOT / "ros2_ws" / "install" / "setup.bash"))
     check_no_shared_memory_and_a_localhost_node_receives(
         stack, [str(ROOT / "docker" / "entrypoint.sh"), sys.executable], cwd=ROOT)
+
+
+def test_a_node_started_from_a_localhost_shell_uses_no_shared_memory(tmp_path):
+    """However a node of the stack is started (the CLI's bringup and `ros2 launch` pass the shell's environment
+    on), LOCALHOST becomes the UDP-only profile in the node itself (impaired_loco_ros.node_main.run_node)."""
+    from impaired_loco_controller.processes import NodeSpec, ProcessGroup
+
+    shell = {k: v for k, v in isolated_env().items() if k != "FASTRTPS_DEFAULT_PROFILES_FILE"}
+    shell["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    with ProcessGroup(env=shell, log_dir=tmp_path) as group:
+        node = group.start(NodeSpec("impaired_loco_controller", "fault_manager", "fault_manager.yaml"))
+        deadline = time.monotonic() + 60.0
+        while "serving /inject_fault" not in (tmp_path / "fault_manager.log").read_text():
+            assert node.process.poll() is None and time.monotonic() < deadline, \
+                (tmp_path / "fault_manager.log").read_text()
+            time.sleep(0.2)
+        tasks = Path(f"/proc/{node.process.pid}/task")
+        threads = {(t / "comm").read_text().strip().rsplit(".", 1)[0] for t in tasks.iterdir()}
+    assert "dds.udp" in threads and "dds.shm" not in threads, sorted(threads)

@@ -7,6 +7,7 @@
   <maintainer email="maintainers@impaired-loco.example.org">impaired_loco maintainers</maintainer>
   <license>BSD-3-Clause</license>
 
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>impaired_loco_interfaces</exec_depend>

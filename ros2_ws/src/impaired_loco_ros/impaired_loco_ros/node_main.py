@@ -8,6 +8,7 @@ line naming what to fix, exit code 1, no traceback: an operator needs the reason
 
 from __future__ import annotations
 
+import os
 import signal
 import threading
 from collections.abc import Callable
@@ -18,6 +19,8 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
+
+from impaired_loco_ros.discovery import udp_instead_of_localhost
 
 SPIN_TIMEOUT = 0.1  # s: how soon the spin sees a stop signal
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -41,6 +44,8 @@ def run_node(
     in `errors` is logged as one FATAL line ("cannot start: ..." while building, "stopped: ..." later) and gives
     exit code 1. Returns the process exit code.
     """
+    # Before the first participant reads them: LOCALHOST from the shell becomes host-only discovery over UDP alone.
+    os.environ.update(udp_instead_of_localhost(os.environ))
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
 
