@@ -5,6 +5,15 @@ Modes (the bridge starts in DAMPING and only an explicit request leaves it):
     DAMPING --stand_up--> STAND_UP --(ramp done)--> HOLD --enable_commands--> COMMAND
     HOLD, COMMAND, STAND_UP --lie_down--> LIE_DOWN --(ramp done)--> DAMPING
     DAMPING --enable_commands--> COMMAND      (a policy that ramps the robot up itself)
+    COMMAND --(no command for command_timeout)--> COMMAND_LATE --(commands back)--> COMMAND
+    COMMAND_LATE --(hold_timeout)--> STOPPING --(stop_duration + settle_duration)--> LIE_DOWN
+
+A late or dead policy descends impaired_loco.stop_ladder, the sim bridge's ladder too: COMMAND_LATE holds the last
+command's pose (its velocity targets and feed-forward removed) and goes back to COMMAND when the followed
+publisher's commands return within `hold_timeout` (a stalled process, not a dead one) and are no jump; STOPPING
+crouches fast to a low stance with the stand gains and stays there, so that a robot walking at speed halts on its
+feet instead of tipping over (measured: impaired_loco.stop_ladder); then it lies down and damps, all within
+`command_timeout` + the ladder's `to_damping()`.
 
 `enable_commands` hands over only when the latest /joint_commands is fresh and its position targets are within
 `handover_max_error` of the measured joints, so that switching never makes the robot jump; from HOLD the command
@@ -19,11 +28,12 @@ switches to the one other publisher with a fresh command, under the same jump ch
 older than `command_timeout` or more than `future_tolerance` ahead are refused (a replayed bag, a wrong clock).
 
 Everything that goes wrong ends in DAMPING (kp 0, kd DAMPING_KD, tau 0), is counted, and is kept as the last
-event: no command for `command_timeout` while in COMMAND; no robot state for `state_timeout` (any mode); a
+event: no command for the whole ladder (above); no robot state for `state_timeout` (any mode); a
 command or fault message that does not validate (any mode); a safety trip (power protection, tilt); an
 implausible robot state, a loss of the state stream or an error in the loop (`trip`, called by the loop). Only an
 operator's request leaves DAMPING: nothing re-enables itself when the state comes back. The last
-command is never held. `estop` also latches: every request except `damp` is refused until `estop_reset`.
+command is held only for `hold_timeout`. `estop` also latches: every request except `damp` is refused until
+`estop_reset`.
 
 Faults (impaired_loco.faults.apply_faults) act on every active source (ramps, hold, policy). In damping only
 the zero-torque fault acts (impaired_loco.faults.remove_torque: kp = kd = 0 on that joint, as in training and the
@@ -45,6 +55,8 @@ import numpy as np
 from impaired_loco import robot_spec as spec
 from impaired_loco.command import JointTargets
 from impaired_loco.faults import FaultMode, apply_faults, describe_faults, remove_torque, validate_fault_arrays
+from impaired_loco.stop_ladder import LadderConfig, Rung, StopLadder
+from impaired_loco.stop_ladder import Ramp as _Ramp
 
 from go1_hw_bridge.safety import SafetyLayer, SafetyResult
 from go1_hw_bridge.signals import RobotState
@@ -56,6 +68,8 @@ class Mode(enum.Enum):
     HOLD = "hold"
     LIE_DOWN = "lie_down"
     COMMAND = "command"
+    COMMAND_LATE = "command_late"  # holding the last command's pose (impaired_loco.stop_ladder)
+    STOPPING = "stopping"  # crouching to a low stance, then still, before lying down
 
 
 REQUESTS: tuple[str, ...] = (
@@ -68,7 +82,10 @@ MAX_SOURCES: int = 8  # publishers remembered for enable_commands / handover (ol
 
 @dataclass(frozen=True)
 class SupervisorConfig:
-    command_timeout: float = 0.1  # s without /joint_commands in COMMAND mode before damping
+    command_timeout: float = 0.1  # s without /joint_commands in COMMAND mode before holding the last one
+    hold_timeout: float = LadderConfig.hold_timeout  # s holding it before stopping (a late policy resumes)
+    stop_duration: float = LadderConfig.stop_duration  # s from the joints' pose to the crouch
+    settle_duration: float = LadderConfig.settle_duration  # s crouched still before lying down
     state_timeout: float = 0.05  # s without a valid robot state before damping
     stand_up_duration: float = 2.0  # s, ramp from the measured pose to DEFAULT_JOINT_POS
     lie_down_duration: float = 2.0  # s, ramp from the measured pose to LYING_JOINT_POS
@@ -79,30 +96,12 @@ class SupervisorConfig:
         return [
             f"{name} must be a positive number, got {getattr(self, name)}"
             for name in ("command_timeout", "state_timeout", "stand_up_duration", "lie_down_duration",
-                         "handover_max_error", "future_tolerance")
+                         "handover_max_error", "future_tolerance", "hold_timeout", "stop_duration", "settle_duration")
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0.0)
         ] + [
             f"{name} must be at least 5 ms (a few loop cycles), got {getattr(self, name)}"
             for name in ("command_timeout", "state_timeout") if 0.0 < getattr(self, name) < 0.005
         ]
-
-
-@dataclass(frozen=True)
-class _Ramp:
-    start: np.ndarray
-    goal: np.ndarray
-    t0: float
-    duration: float
-
-    def targets(self, now: float) -> tuple[JointTargets, bool]:
-        """Smoothstep from start to goal (zero velocity at both ends); True once finished."""
-        u = min(max((now - self.t0) / self.duration, 0.0), 1.0)
-        s, ds = u * u * (3.0 - 2.0 * u), 6.0 * u * (1.0 - u) / self.duration
-        delta = self.goal - self.start
-        n = spec.NUM_JOINTS
-        return JointTargets(
-            self.start + s * delta, ds * delta, np.full(n, spec.STAND_KP), np.full(n, spec.STAND_KD), np.zeros(n)
-        ), u >= 1.0
 
 
 @dataclass(frozen=True)
@@ -130,6 +129,7 @@ class Supervisor:
         self._lock = threading.Lock()
         self.mode = Mode.DAMPING
         self.estopped = False
+        self.release_hint = "call /estop_reset"  # how an operator releases the e-stop (the node's authority)
         self.state: RobotState | None = None
         self.state_ok = False
         self._command: JointTargets | None = None
@@ -138,6 +138,9 @@ class Supervisor:
         self.source: bytes | None = None  # the publisher followed, once enable_commands has chosen one
         self._latest: dict[bytes, tuple[JointTargets, float]] = {}  # newest valid command of each publisher
         self._ramp: _Ramp | None = None
+        self._ladder = StopLadder(self.ladder_config())
+        self._late_since = -math.inf  # when the last command before a late one was received
+        self._resume_refused = False  # a returning command was a jump: said once, not resumed
         n = spec.NUM_JOINTS
         self._fault_mode = np.zeros(n, dtype=np.uint8)
         self._fault_lock = np.full(n, np.nan)
@@ -147,6 +150,10 @@ class Supervisor:
         self.counters: Counter[str] = Counter()
         self.events: deque[str] = deque(maxlen=64)  # drained by the node for its log
         self.last_event = "started in damping"
+
+    def ladder_config(self) -> LadderConfig:
+        c = self.config
+        return LadderConfig(c.hold_timeout, c.stop_duration, c.settle_duration, c.lie_down_duration)
 
     # --- inputs (ROS threads) ---------------------------------------------------------------------------
     def submit_command(self, targets: JointTargets, now: float, source: bytes = ANONYMOUS,
@@ -226,8 +233,8 @@ class Supervisor:
             if name == "estop":
                 self.counters["estops"] += 1
                 self.estopped = True
-                self._to_damping("E-STOP: damping latched until /estop_reset")
-                return True, "e-stop latched: damping until /estop_reset"
+                self._to_damping(f"E-STOP: damping latched until released ({self.release_hint})")
+                return True, f"e-stop latched: damping until released ({self.release_hint})"
             if name == "estop_reset":
                 if not self.estopped:
                     return True, "no e-stop was latched"
@@ -259,7 +266,7 @@ class Supervisor:
     def _refusal(self, name: str, now: float) -> str | None:
         """Why `name` (stand_up, lie_down, enable_commands) cannot be done now; None when it can."""
         if self.estopped:
-            return "e-stop is latched: call /estop_reset first"
+            return f"e-stop is latched: release it first ({self.release_hint})"
         if not self.state_ok or self.state is None:
             return "no fresh robot state"
         allowed = {
@@ -330,9 +337,32 @@ class Supervisor:
         elif ok and not self.state_ok:
             self._event("robot state received")
         self.state_ok = ok
-        if self.mode is Mode.COMMAND and now - self._command_time > self._command_limit:
+        late = now - self._command_time > self._command_limit
+        if self.mode is Mode.COMMAND and late:
             self.counters["command_timeouts"] += 1
-            self._to_damping(f"no /joint_commands for {(now - self._command_time) * 1e3:.0f} ms")
+            self.mode, self._late_since, self._resume_refused = Mode.COMMAND_LATE, self._command_time, False
+            self._event(f"no /joint_commands for {(now - self._command_time) * 1e3:.0f} ms: "
+                        + self._ladder.begin(self._command, now))
+        elif self.mode is Mode.COMMAND_LATE and not late and self.state_ok:
+            self._resume(now)
+
+    def _resume(self, now: float) -> None:
+        """The followed publisher's commands are back while the last one is held: follow them unless the new one
+        is a jump from where the joints are."""
+        stiff = self._command.kp > 0.0
+        error = np.where(stiff, np.abs(self._command.q - self.state.q), 0.0)
+        worst = int(np.argmax(error))
+        gap = (self._command_time - self._late_since) * 1e3
+        if error[worst] <= self.config.handover_max_error:
+            self.counters["late_commands_resumed"] += 1
+            self.mode = Mode.COMMAND
+            self._event(f"/joint_commands back after {gap:.0f} ms: following them again")
+        elif not self._resume_refused:
+            self.counters["late_commands_refused"] += 1
+            self._resume_refused = True
+            self._event(f"/joint_commands back after {gap:.0f} ms but {spec.JOINT_SHORT_NAMES[worst]} "
+                        f"{error[worst]:.2f} rad from where it is (max {self.config.handover_max_error} rad): "
+                        "not followed, the robot stops")
 
     def _source(self, now: float) -> tuple[JointTargets, int | None]:
         if self.mode is Mode.DAMPING or not self.state_ok:
@@ -340,6 +370,14 @@ class Supervisor:
         seq = None
         if self.mode is Mode.COMMAND:
             targets, seq = self._command, self.command_seq
+        elif self.mode in (Mode.COMMAND_LATE, Mode.STOPPING):
+            targets, event = self._ladder.targets(now, np.clip(self.state.q, *self.safety.config.position_bounds()))
+            if event is not None:
+                self._event(event)
+            if self._ladder.rung is Rung.STOP:
+                self.mode = Mode.STOPPING
+            elif self._ladder.rung is Rung.LIE_DOWN:  # the operator's lie_down from here on (damp still works)
+                self.mode, self._ramp = Mode.LIE_DOWN, self._ladder.ramp
         elif self.mode is Mode.HOLD:
             n = spec.NUM_JOINTS
             targets = JointTargets(

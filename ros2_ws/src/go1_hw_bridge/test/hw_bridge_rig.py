@@ -31,6 +31,7 @@ from std_srvs.srv import Trigger
 from impaired_loco import robot_spec as spec
 
 from go1_hw_bridge import go1_protocol as p
+from go1_hw_bridge.supervisor import SupervisorConfig
 
 __all__ = ["FakeGo1"]  # the tests take the fake from here with the rest of the rig
 
@@ -203,8 +204,37 @@ def stand_up(probe: Probe, timeout: float = 10.0, attempts: int = 1) -> None:
             probe.wait_bridge_status(lambda _level, _message, values: values["mode"] == "damping", timeout)
 
 
-# The robot-state watchdog's 50 ms is tested in test_supervisor.py and by the robot going quiet; processes that
-# share two cores with a training run can stall that long, which is not what these tests are about.
+def descends_the_stop_ladder(fake: FakeGo1, t_kill: float, held_kp: float) -> tuple[float, float]:
+    """The LowCmds after the command source died at `t_kill`: its last command held (kp `held_kp`), then the
+    crouch and the lie-down (stand gains), then damping, in that order and within the ladder's times
+    (impaired_loco.stop_ladder); returns (the first crouch LowCmd's time, the first damping one's) after t_kill.
+    Times are the LowCmds' arrival at the fake's socket (kernel timestamps): a test process that the loaded machine
+    stalls reads them late but measures them right."""
+    config = SupervisorConfig()
+    t_damp = fake.first_since(t_kill, is_damping, timeout=10.0)
+    fake.wait_until(t_damp + 0.5)  # half a second of what came after
+    after = fake.since(t_kill)
+    assert held_kp != spec.STAND_KP, "the crouch is told from the held command by its stand gains"
+    t_crouch = next(t for t, c in after if c.kp[0] != held_kp)
+    print(f"after the kill: crouching at {1e3 * (t_crouch - t_kill):.1f} ms, "
+          f"damping at {1e3 * (t_damp - t_kill):.1f} ms")
+    # The watchdog counts from the last message received, which left the publisher before the kill, and each rung
+    # ends on a cycle; allowance: the loop's wake-up lateness on this loaded machine.
+    assert t_crouch - t_kill <= config.command_timeout + config.hold_timeout + 0.005
+    assert t_damp - t_kill <= config.command_timeout + SupervisorConfig().lie_down_duration + config.hold_timeout \
+        + config.stop_duration + config.settle_duration + 0.01
+    assert all(c.kp[0] == held_kp and not is_damping(c) for t, c in after if t < t_crouch)  # followed, then held
+    assert all(c.kp[0] == spec.STAND_KP for t, c in after if t_crouch <= t < t_damp)  # crouch, lie down
+    assert all(is_damping(c) for t, c in after if t >= t_damp)  # never back to the held command
+    return t_crouch, t_damp
+
+
+# The robot-state watchdog's 50 ms is tested in test_supervisor.py and by the robot going quiet; here it is 0.25 s.
+# On this machine kind every thread of a process stops now and then, SCHED_FIFO ones too: a Python thread's 1 ms
+# wake-ups came up to 46 ms late beside a load average of 13 (16 ms at 3; benchmarks/stall.json), issue 25 saw a
+# 104 ms stall in `make test`, and the flood benchmark at SCHED_FIFO lost the emulator's state past 50 ms twice in
+# 5 s at a load average of 18. At 50 ms these tests would damp on the machine, which is not what they are about;
+# 0.25 s is twice the longest stall seen.
 LOADED_MACHINE_STATE_TIMEOUT = "supervisor.state_timeout:=0.25"
 
 

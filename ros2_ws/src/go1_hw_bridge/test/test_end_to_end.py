@@ -3,7 +3,7 @@
 Sequence an operator follows (docs/real_go1.md): the bridge starts in damping, ~/stand_up, policy_node ~/stand
 (its ramp starts where the robot stands), bridge ~/enable_commands, policy_node ~/walk with /cmd_vel. With a
 random bundle this checks the plumbing; walking is checked only with the trained bundle policies/go1_fault_aware.
-Also: SIGKILL of the real policy node against the recording fake Go1 damps within 100 ms.
+Also: SIGKILL of the real policy node against the recording fake Go1: hold within 100 ms, crouch, lie down, damp.
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ from hw_bridge_rig import (
     RT,
     FakeGo1,
     Probe,
+    descends_the_stop_ladder,
     is_damping,
     random_domain,
     retry_after_rig_stall,
@@ -33,6 +34,7 @@ from hw_bridge_rig import (
     start_bridge,
     stop,
 )
+from go1_hw_bridge import settings
 from impaired_loco import robot_spec as spec
 from impaired_loco.policy_bundle import POLICIES_DIR
 
@@ -135,10 +137,20 @@ def test_plumbing_with_a_random_bundle(random_bundle, udp_ports, tmp_path):
     # The bridge followed the policy node: hundreds of commands (timing: benchmarks/hw_bridge_bench.py).
     assert int(values["commands_received"]) > 200
     assert np.isfinite(float(values["command_latency_p50_ms"]))
-    # A random policy need not walk; the bridge either still follows it or went to damping through a counted trip
-    # (a fall, power, or the policy node stalling for 100 ms on this loaded machine), never an error.
-    trips = sum(int(values.get(k, 0)) for k in ("tilt_trips", "power_protect_trips", "command_timeouts"))
-    assert values["mode"] == "command" or trips == 1, values["last_event"]
+    # A random policy need not walk, and what the robot did decides what the bridge must have done: a trunk tilted
+    # past the bridge's limit (60 deg by default; the emulator's maximum over the run, 2 deg either side left to the
+    # sampling) is one tilt trip to damping; below it the bridge still follows the policy node. Any other trip
+    # (power, a command timeout: the policy node runs at the rig's real-time priority) or an error fails.
+    trips = {k: int(values.get(k, 0)) for k in ("tilt_trips", "power_protect_trips", "command_timeouts")}
+    tilt, limit = result["max_tilt_deg"], settings.defaults()["safety.tilt_limit_deg"]
+    print(f"random policy: max tilt {tilt:.1f} deg, bridge {values['mode']}, trips {trips}")
+    if tilt > limit + 2.0:
+        assert trips == {"tilt_trips": 1, "power_protect_trips": 0, "command_timeouts": 0}, values["last_event"]
+        assert values["mode"] != "command", values["last_event"]
+    elif tilt < limit - 2.0:
+        assert sum(trips.values()) == 0 and values["mode"] == "command", (tilt, values["last_event"])
+    else:
+        assert trips["power_protect_trips"] == trips["command_timeouts"] == 0, values["last_event"]
     assert int(values.get("internal_errors", 0)) == 0
     assert result["counters"]["commands"] > 1000
 
@@ -153,7 +165,7 @@ def test_trained_policy_walks_on_the_emulator(udp_ports, tmp_path):
     assert result["displacement_xy"] > WALK_SPEED * WALK_TIME / 3, result
 
 
-def test_sigkill_of_the_policy_node_damps_within_100_ms(random_bundle, udp_ports):
+def test_sigkill_of_the_policy_node_descends_the_stop_ladder(random_bundle, udp_ports):
     robot_port, local_port = udp_ports
     domain = random_domain()
     fake = FakeGo1(robot_port, RT)
@@ -167,23 +179,18 @@ def test_sigkill_of_the_policy_node_damps_within_100_ms(random_bundle, udp_ports
         fake.wait_for_commands()
 
         def attempt() -> dict[str, str] | None:
-            hand_over(probe)
+            drive(probe)  # walking: the policy's gains, not the stand ramp's (the bridge's crouch has those)
             time.sleep(0.5)
             fake.wait_until(time.monotonic())  # the fake Go1 has read what the bridge sent up to now
             return probe.bridge_status()[2] if is_damping(fake.commands[-1][1]) else None
 
         retry_after_rig_stall(probe, attempt)  # it must walk before the kill
+        policy_kp = fake.commands[-1][1].kp[0]
         t_kill = time.monotonic()
         os.kill(policy.pid, signal.SIGKILL)
-        # Times are the LowCmds' arrival at the fake's socket (kernel timestamps), so a test process that the
-        # loaded machine stalls reads them late but measures them right; and it waits for them, with a deadline.
-        t_damp = fake.first_since(t_kill, is_damping, timeout=10.0)
-        print(f"damping {1e3 * (t_damp - t_kill):.1f} ms after SIGKILL of policy_node")
-        assert t_damp - t_kill <= 0.100 + 0.005  # allowance: loop lateness on this loaded machine
-        # It was the kill: the bridge still sent the policy's commands when it came (not damping already).
-        assert any(not is_damping(c) for t, c in fake.since(t_kill) if t < t_damp)
-        fake.wait_until(t_damp + 0.5)  # half a second of what came after
-        assert all(is_damping(c) for t, c in fake.since(t_damp))
+        # It was the kill: the bridge still sent the policy's commands when it came, then held the last one.
+        t_crouch, _ = descends_the_stop_ladder(fake, t_kill, policy_kp)
+        assert any(not is_damping(c) for t, c in fake.since(t_kill) if t < t_crouch)
         assert np.all(np.isfinite(fake.commands[-1][1].q[: spec.NUM_JOINTS]))
     finally:
         stop(bridge)

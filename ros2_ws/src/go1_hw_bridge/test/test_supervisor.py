@@ -9,6 +9,7 @@ import pytest
 
 from impaired_loco import robot_spec as spec
 from impaired_loco.faults import FaultMode
+from impaired_loco.stop_ladder import CROUCH_JOINT_POS
 
 from go1_hw_bridge.safety import SafetyConfig, SafetyLayer
 from go1_hw_bridge.signals import JointTargets, RobotState
@@ -129,15 +130,76 @@ def test_command_mode_follows_commands_through_the_safety_layer(sup):
     np.testing.assert_allclose(out.targets.q, np.clip(cmd.q, spec.SAFE_POSITION_LOWER, spec.SAFE_POSITION_UPPER))
 
 
-def test_command_watchdog_damps_by_100_ms_and_does_not_resume(sup):
+def test_a_late_command_is_held_as_a_stance_and_followed_again_when_it_returns(sup):
     commanding(sup)
-    # Cycles every 2 ms: the watchdog trips on the last cycle before 100 ms, so damping is in force at 100 ms.
-    assert sup.step(0.097, robot(0.097)).mode is Mode.COMMAND
-    out = sup.step(0.0985, robot(0.0985))
-    assert out.mode is Mode.DAMPING and is_damping(out.targets)
-    assert sup.counters["command_timeouts"] == 1 and "no /joint_commands" in sup.last_event
-    sup.submit_command(policy(), 0.2)  # the publisher comes back: still damping until asked
-    assert is_damping(sup.step(0.21, robot(0.21)).targets)
+    walking = JointTargets(spec.DEFAULT_JOINT_POS + 0.05, np.full(N, 2.0), np.full(N, spec.POLICY_KP),
+                           np.full(N, spec.POLICY_KD), np.full(N, 1.5))
+    assert sup.submit_command(walking, 0.002) is None
+    # Cycles every 2 ms: the watchdog trips on the last cycle before 100 ms, so the hold is in force at 100 ms.
+    assert sup.step(0.099, robot(0.099)).mode is Mode.COMMAND
+    out = sup.step(0.1005, robot(0.1005))
+    assert out.mode is Mode.COMMAND_LATE and out.command_seq is None
+    np.testing.assert_allclose(out.targets.q, walking.q)  # the last pose, with its gains ...
+    assert np.all(out.targets.kp == spec.POLICY_KP) and np.all(out.targets.kd == spec.POLICY_KD)
+    assert np.all(out.targets.dq == 0.0) and np.all(out.targets.tau == 0.0)  # ... but neither swinging nor pushing
+    assert sup.counters["command_timeouts"] == 1 and "no /joint_commands for 98 ms: holding" in sup.last_event
+    # A process stalled 120 ms (a 140 ms gap, benchmarks/stall.json) comes back inside the hold: followed again.
+    assert sup.submit_command(policy(), 0.142) is None
+    out = sup.step(0.1425, robot(0.1425))
+    assert out.mode is Mode.COMMAND and out.command_seq == sup.command_seq
+    assert sup.counters["late_commands_resumed"] == 1 and "back after 140 ms" in sup.last_event
+
+
+def test_a_dead_policy_crouches_the_robot_to_a_stop_then_lies_down_and_damps_in_bounded_time(sup):
+    commanding(sup)
+    ladder = sup.ladder_config()
+    modes, events, t = [], [], 0.0
+    while t < 10.0:
+        t = round(t + 0.002, 6)
+        out = sup.step(t, robot(t))
+        if not modes or modes[-1][1] is not out.mode:
+            modes.append((t, out.mode, out.targets))
+            events.append(sup.last_event)
+    assert [m for _, m, _ in modes] == [Mode.COMMAND, Mode.COMMAND_LATE, Mode.STOPPING, Mode.LIE_DOWN, Mode.DAMPING]
+    (_, _, _), (t_late, _, _), (t_stop, _, _), (t_lie, _, lying), (t_damp, _, damp) = modes
+    assert t_late <= 0.1
+    assert t_stop == pytest.approx(t_late + ladder.hold_timeout, abs=0.002)
+    assert t_lie == pytest.approx(t_stop + ladder.stop_duration + ladder.settle_duration, abs=0.002)
+    assert t_damp <= 0.1 + ladder.to_damping() + 3 * 0.002  # bounded in time: each rung ends on a cycle
+    assert is_damping(damp) and np.all(lying.kp == spec.STAND_KP)
+    assert len(set(events)) == len(events) == 5 and sup.counters["command_timeouts"] == 1  # one line per rung
+    assert "crouching to a stop" in events[2] and "lying down" in events[3] and "damping" in events[4]
+    assert sup.submit_command(policy(), t) is None  # the publisher comes back: still damping until asked
+    assert is_damping(sup.step(t + 0.002, robot(t + 0.002)).targets)
+
+
+def test_the_stop_crouches_from_where_the_joints_are(sup):
+    commanding(sup)
+    bent = spec.DEFAULT_JOINT_POS + 0.2  # a leg mid-swing when the policy died
+    t, out = 0.0, None
+    while out is None or out.mode is not Mode.STOPPING:
+        t = round(t + 0.002, 6)
+        out = sup.step(t, robot(t, q=bent))
+    np.testing.assert_allclose(out.targets.q, bent, atol=1e-3)  # no jump at the start of the stop
+    end, q = t + sup.config.stop_duration, bent
+    while t < end + 0.01:  # the joints follow (the safety layer keeps each target within reach of the joint)
+        t = round(t + 0.002, 6)
+        out = sup.step(t, robot(t, q=q))
+        q = out.targets.q
+    assert out.mode is Mode.STOPPING
+    np.testing.assert_allclose(out.targets.q, CROUCH_JOINT_POS)
+    assert np.all(out.targets.kp == spec.STAND_KP) and np.all(out.targets.dq == 0.0)
+
+
+def test_a_returning_command_that_would_jump_is_not_followed(sup):
+    commanding(sup)
+    sup.step(0.1005, robot(0.1005))
+    assert sup.mode is Mode.COMMAND_LATE
+    for k in range(5):  # inside the hold (50 ms)
+        sup.submit_command(policy(q=spec.DEFAULT_JOINT_POS + 0.5), 0.11 + 0.005 * k)
+        out = sup.step(0.1105 + 0.005 * k, robot(0.1105 + 0.005 * k))
+        assert out.mode is Mode.COMMAND_LATE and out.command_seq is None
+    assert sup.counters["late_commands_refused"] == 1 and "not followed" in sup.last_event  # said once
 
 
 def test_state_watchdog_damps_in_any_mode(sup):
@@ -319,7 +381,7 @@ def test_stale_and_future_stamps_are_refused(sup):
     assert kind == "future_commands" and "future" in why
     assert sup.mode is Mode.COMMAND  # refused, not followed; the watchdog damps if nothing fresh comes
     sup.step(0.11, robot(0.11))
-    assert sup.mode is Mode.DAMPING and sup.counters["command_timeouts"] == 1
+    assert sup.mode is Mode.COMMAND_LATE and sup.counters["command_timeouts"] == 1
 
 
 def test_trip_damps_until_an_operator_request(sup):

@@ -246,7 +246,8 @@ class SimBridgeNode(Node):
             status.level, status.message = DiagnosticStatus.WARN, f"slower than real time: rtf {self._last_rtf:.2f}"
         else:
             status.level = DiagnosticStatus.OK
-            status.message = "damping (no fresh command)" if sim.damping else "following commands"
+            status.message = ("damping (no fresh command)" if sim.damping else "following commands" if sim.following
+                              else f"no fresh command: stop ladder at {sim.ladder.rung.value}")
         values = {
             "rtf": "nan" if self._last_rtf is None else f"{self._last_rtf:.3f}",
             "realtime_factor_target": f"{target}",
@@ -254,6 +255,7 @@ class SimBridgeNode(Node):
             "sim_time": f"{sim.time:.3f}",
             "command_age": "inf" if not np.isfinite(age) else f"{age:.3f}",
             "damping": str(sim.damping).lower(),
+            "stop_ladder": "following" if sim.following else sim.ladder.rung.value,
             "active_faults": faults,
             "model_variant": self.config.model_variant,
             "lockstep": str(self.config.lockstep).lower(),

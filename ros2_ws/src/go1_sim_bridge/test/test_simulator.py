@@ -101,7 +101,8 @@ def test_a_stale_command_is_held_then_the_robot_stops_lies_down_and_damps_once(s
     np.testing.assert_allclose(held[0], cmd.q)
     assert np.all(held[1] == 0.0) and np.all(held[2] == spec.POLICY_KP) and np.all(held[4] == 0.0)
     assert [e.split(":")[0] for _, e in events[2:]] == ["commands still late", "no commands", "lying down done"]
-    assert first_damped is not None and first_damped * spec.PHYSICS_DT <= 0.1 + ladder.to_damping() + 2 * spec.PHYSICS_DT
+    assert first_damped is not None
+    assert first_damped * spec.PHYSICS_DT <= 0.1 + ladder.to_damping() + 2 * spec.PHYSICS_DT
     sim.set_command(stand_command())
     state, event = sim.step()
     assert not state.damping and "following commands" in event
