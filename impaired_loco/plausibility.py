@@ -93,6 +93,7 @@ class StateGate:
         self._vmax = spec.VELOCITY_LIMIT * c.velocity_factor
         self._last: tuple[float, np.ndarray] | None = None
         self._soft_in_a_row = 0
+        self._run_message = ""
 
     def forget(self) -> None:
         self._last = None
@@ -111,8 +112,10 @@ class StateGate:
             if soft is not None:
                 self._soft_in_a_row += 1
                 damp = self._soft_in_a_row >= self.config.soft_limit
-                # The threshold, not the running count: the same bad reading gives the same line (logged once)
-                return Finding(soft[0], soft[1] + (f" ({self.config.soft_limit} in a row)" if damp else ""), damp)
+                if self._soft_in_a_row == self.config.soft_limit:
+                    self._run_message = f"{soft[1]} ({self._soft_in_a_row} in a row)"
+                # The run's first damping line for all of it, not one line per state (the values may change)
+                return Finding(soft[0], self._run_message if damp else soft[1], damp)
             self._soft_in_a_row = 0
             self._last = (stamp, np.array(q, dtype=np.float64))
         return finding

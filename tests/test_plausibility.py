@@ -85,3 +85,4 @@ def test_a_non_finite_or_impossible_imu_is_refused_and_damps_after_a_run(field, 
     assert check(gate, gyro=np.zeros(3), acc=np.array([0.0, 0.0, 9.81])) is None
     assert not check(gate, **{field: value}).damp  # a good state ended the run
     assert PlausibilityConfig(gyro_max=0.0).problems() and PlausibilityConfig(acc_max=np.nan).problems()
+

@@ -67,15 +67,20 @@ def test_a_velocity_the_joints_do_not_have_is_never_turned_into_a_push(scale, co
         pipe.sup.request("damp", 0.0)
     cmd = {"policy": JointTargets.hold(spec.DEFAULT_JOINT_POS + 0.05, spec.POLICY_KP, spec.POLICY_KD),
            "damping": None, "none": None}[command]
-    worst = 0.0
+    worst, damped_at = 0.0, None
     for k in range(126):
         sent = pipe.cycle(still_state(0.002 * (k + 1), 25.0, 127.99), cmd)
+        if damped_at is None and pipe.sup.mode is Mode.DAMPING and command == "policy":
+            damped_at = k + 1
         truth = np.abs(motor_torque(sent, spec.DEFAULT_JOINT_POS, np.zeros(N)))  # what the still joints get
         assert np.all(truth <= pipe.limit + 1e-9), (k, truth)
         assert np.all(np.abs(sent.kd * sent.dq) <= pipe.limit + 1e-9)
         worst = max(worst, float(np.max(truth / pipe.limit)))
+    if command == "policy":  # and PowerProtect notices 12 x 128 N m x 25 rad/s (38 kW) in 6 cycles
+        assert damped_at is not None and damped_at <= 25, damped_at
     report(f"dq 25 rad/s reported on still joints, {command}, scale {scale}",
-           f"max |torque| / limit on the true state = {worst:.4f} (was 101 N m at 23.7)")
+           f"max |torque| / limit on the true state = {worst:.4f} (was 101 N m at 23.7)"
+           + (f"; damping after {damped_at} LowCmds ({pipe.sup.last_event})" if damped_at else ""))
 
 
 class Board:
