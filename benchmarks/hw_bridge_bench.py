@@ -15,8 +15,12 @@ From outside: each process's CPU (from /proc), and /low_state delivery to a subs
 
 Configurations: `default` (config/hw_bridge.yaml: normal scheduling, sleep + 0.2 ms spin before each deadline),
 `flood_5khz` (the default bridge, but the followed publisher sends valid commands at 5 kHz, a hundred times the
-policy's rate: issue 9 asks the loop to keep >= 495 Hz and never damp; `published_hz` is what this process
-achieved, `mode_end` and the timeout counters say whether it damped),
+policy's rate: issues 9 and 25 ask the loop to keep >= 495 Hz with no LowCmd gap over 5 ms (`send_gap_max_ms`, the
+longest time between two commands sent, measured by the bridge) and never damp; `published_hz` is what this
+process achieved (in bursts of 50 at 100 Hz), `commands_throttled` how often the bridge waited before taking one
+(it takes one per loop period and DDS keeps the newest), `mode_end` and
+the timeout counters say whether it damped), `flood_5khz_fifo` (the same flood against the bridge as the robot runs
+it, `sched_fifo`), `flood_5khz_robot` (the same flood against `sched_fifo_pinned`, the robot's configuration),
 `no_spin` (sleep only: what the spin costs and buys), `sched_fifo` (all bridge threads SCHED_FIFO 80, as on the
 robot), `sched_fifo_pinned` (the same on CPU 1, with the emulator and this harness on CPU 0: the bridge on a core
 of its own, as docs/real_go1.md advises for the robot's computer). Without the permission for it, `sched_fifo` runs normally: the bridge says so in /diagnostics `realtime`,
@@ -44,7 +48,7 @@ from pathlib import Path
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from impaired_loco_controller.processes import localhost_discovery
+from impaired_loco_controller.processes import REALTIME_PRIORITY, localhost_discovery, realtime_available
 from impaired_loco_interfaces.msg import JointCommand, LowState
 from impaired_loco_ros.qos import RELIABLE_QOS, SENSOR_QOS
 from rclpy.executors import SingleThreadedExecutor
@@ -65,11 +69,18 @@ CONFIGS: dict[str, list[str]] = {
     # policy node) on the other core, as on the robot's 4-core computer with the bridge on an isolated core.
     "sched_fifo_pinned": ["loop.realtime_priority:=80", "loop.cpu:=1"],
     "flood_5khz": [],
+    "flood_5khz_fifo": ["loop.realtime_priority:=80"],
+    "flood_5khz_robot": ["loop.realtime_priority:=80", "loop.cpu:=1"],  # the flood against sched_fifo_pinned
 }
-PUBLISH_HZ: dict[str, float] = {"flood_5khz": 5000.0}  # others: the policy's 50 Hz
-OTHERS_CPU: dict[str, int] = {"sched_fifo_pinned": 0}  # where the emulator and this harness run; others: any CPU
+# Ticks per second of the command publisher; others: the policy's 50 Hz.
+PUBLISH_HZ: dict[str, float] = {"flood_5khz": 100.0, "flood_5khz_fifo": 100.0, "flood_5khz_robot": 100.0}
+# Messages back to back at each tick: 50 x 100 Hz is the flood, which a loaded machine cannot thin out by waking the
+# publisher late (at one message per tick, with a load average of 15, it sent 23-116 a second).
+BURST: dict[str, int] = {"flood_5khz": 50, "flood_5khz_fifo": 50, "flood_5khz_robot": 50}
+# Where the emulator and this harness run; others: any CPU.
+OTHERS_CPU: dict[str, int] = {"sched_fifo_pinned": 0, "flood_5khz_robot": 0}
 TARGETS = {"period_jitter_p99_ms": 0.5, "state_latency_p99_ms": 1.0, "command_latency_p99_ms": 1.0,
-           "flood_5khz_rate_hz_min": 495.0}
+           "flood_5khz_rate_hz_min": 495.0, "flood_send_gap_max_ms": 5.0}
 
 
 def free_port() -> int:
@@ -93,8 +104,8 @@ def cpu_seconds(pid: int) -> float:
 class Harness:
     """The 50 Hz command publisher, a /low_state latency probe, service calls, diagnostics."""
 
-    def __init__(self, domain: int, publish_hz: float = 1.0 / spec.CONTROL_DT) -> None:
-        self.publish_hz = publish_hz
+    def __init__(self, domain: int, publish_hz: float = 1.0 / spec.CONTROL_DT, burst: int = 1) -> None:
+        self.publish_hz, self.burst = publish_hz, burst
         self.published = 0
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain)
@@ -137,8 +148,9 @@ class Harness:
         deadline = time.monotonic()
         while self._publishing.is_set():
             msg.header.stamp = self.node.get_clock().now().to_msg()
-            self.pub.publish(msg)
-            self.published += 1
+            for _ in range(self.burst):
+                self.pub.publish(msg)
+            self.published += self.burst
             deadline += 1.0 / self.publish_hz
             time.sleep(max(0.0, deadline - time.monotonic()))
 
@@ -187,7 +199,10 @@ def run_config(name: str, params: list[str], seconds: float) -> dict[str, object
     everywhere = os.sched_getaffinity(0)
     if others is not None:
         set_cpu_affinity(others)  # before the harness's DDS threads start: they inherit it
-    emulator = subprocess.Popen([sys.executable, "-m", "go1_hw_bridge.go1_emulator", "--port", str(robot_port)],
+    # The emulator is the robot's board: SCHED_FIFO where this user may (as the tests run it), else a loaded
+    # machine slows its physics and the stand-up never reaches the pose (a load average of 13 did).
+    chrt = ["chrt", "--fifo", str(REALTIME_PRIORITY)] if realtime_available() else []
+    emulator = subprocess.Popen(chrt + [sys.executable, "-m", "go1_hw_bridge.go1_emulator", "--port", str(robot_port)],
                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                                 preexec_fn=None if others is None else lambda: os.sched_setaffinity(0, {others}))
     emulator.stdout.readline()
@@ -198,7 +213,7 @@ def run_config(name: str, params: list[str], seconds: float) -> dict[str, object
     for param in params:
         args += ["-p", param]
     bridge = subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    harness = Harness(domain, PUBLISH_HZ.get(name, 1.0 / spec.CONTROL_DT))
+    harness = Harness(domain, PUBLISH_HZ.get(name, 1.0 / spec.CONTROL_DT), BURST.get(name, 1))
     try:
         if not harness.call("/hw_bridge/stand_up").success:
             raise RuntimeError("stand_up refused")
@@ -234,7 +249,8 @@ def run_config(name: str, params: list[str], seconds: float) -> dict[str, object
     keys = ("rate_hz", "period_jitter_p99_ms", "period_jitter_max_ms", "lateness_p99_ms", "cycle_time_p99_ms",
             "state_latency_p50_ms", "state_latency_p99_ms", "command_latency_p50_ms", "command_latency_p99_ms",
             "overruns", "skipped_cycles", "cpu_fraction", "mode", "express_cycles", "cycles", "realtime", "cpu",
-            "command_timeouts", "state_timeouts", "commands_received")
+            "command_timeouts", "state_timeouts", "commands_received", "send_gap_p99_ms", "send_gap_max_ms",
+            "commands_throttled")
     result: dict[str, object] = {k: diag.get(k) for k in keys}
     for k, v in result.items():
         try:
@@ -263,12 +279,15 @@ def table(results: list[dict[str, object]]) -> str:
         ("state in -> publish p99 (ms)", "state_latency_p99_ms", 1.0),
         ("command in -> packet out p50 (ms)", "command_latency_p50_ms", None),
         ("command in -> packet out p99 (ms)", "command_latency_p99_ms", 1.0),
+        ("LowCmd gap p99 (ms)", "send_gap_p99_ms", None), ("LowCmd gap max (ms)", "send_gap_max_ms", 5.0),
         ("/low_state to subscriber p99 (ms)", "low_state_delivery_p99_ms", None),
         ("loop thread CPU (core)", "cpu_fraction", None), ("bridge process CPU (core)", "bridge_process_cpu", None),
         ("emulator process CPU (core)", "emulator_process_cpu", None),
         ("load average (1 min)", "load_average_1min_end", None), ("real-time scheduling", "realtime", None),
         ("bridge CPU", "cpu", None),
-        ("commands published (Hz)", "published_hz", None), ("mode at the end", "mode_end", None),
+        ("commands published (Hz)", "published_hz", None),
+        ("commands waited for (throttled)", "commands_throttled", None),
+        ("mode at the end", "mode_end", None),
         ("command timeouts (damping)", "command_timeouts", None),
     ]
     width = 38
@@ -294,12 +313,15 @@ def main() -> int:
     for name in names:
         print(f"running {name} for {args.seconds:g} s ...", flush=True)
         results.append(run_config(name, CONFIGS[name], args.seconds))
+    # A subset rerun replaces its own rows and keeps the others' (each row has its load averages).
+    rerun = {r["config"] for r in results}
+    kept = [r for r in json.loads(OUT.read_text())["results"] if r["config"] not in rerun] if OUT.exists() else []
     report = {
         "machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
                     "note": "shared with whatever else runs (see busiest_processes and the load averages)",
                     "busiest_processes": busiest},
         "targets": TARGETS,
-        "results": results,
+        "results": sorted(kept + results, key=lambda r: list(CONFIGS).index(r["config"])),
     }
     OUT.write_text(json.dumps(report, indent=2) + "\n")
     print(table(results))

@@ -14,7 +14,8 @@ deadline instead (benchmarks/hw_bridge.json). Express cycles keep the deadline s
 statistics.
 
 Express cycles are at least `min(period, LOWLEVEL_DT)` apart: a flood of commands costs the loop its callbacks, not
-its schedule, and never makes it send faster than twice the 500 Hz rate.
+its schedule, and never makes it send faster than twice the 500 Hz rate (the node also takes commands at most at
+the loop's rate: hw_bridge_node.COMMAND_TAKE_GAP).
 
 One cycle: receive the newest robot state, pass it through the plausibility gate (impaired_loco.plausibility,
 the same for every transport: a refused state is neither published nor used, and per its cause damps) and
@@ -197,6 +198,8 @@ class LowLevelLoop:
         self.state_latency = Ring(config.stats_window)
         self.command_latency = Ring(config.stats_window)
         self.cycle_time = Ring(config.stats_window)
+        self.send_gaps = Ring(config.stats_window)  # s between successive commands sent, express ones included
+        self._last_send: float | None = None
         self.last_error = ""
         self.gate = gate or StateGate()
         self.last_state: RobotState | None = None  # the newest plausible state (diagnostics)
@@ -320,6 +323,10 @@ class LowLevelLoop:
             return None
 
     def _send(self, targets: JointTargets) -> None:
+        now = self._clock()
+        if self._last_send is not None:
+            self.send_gaps.add(now - self._last_send)
+        self._last_send = now
         try:
             self.transport.send(targets)
         except TransientError as err:
@@ -342,5 +349,7 @@ class LowLevelLoop:
             "command_latency_p99": self.command_latency.percentile(99),
             "overruns": float(self.clock.overruns),
             "skipped_cycles": float(self.clock.skipped),
+            "send_gap_p99": self.send_gaps.percentile(99),
+            "send_gap_max": float(self.send_gaps.values().max()) if self.send_gaps.values().size else math.nan,
             "cpu_fraction": self._cpu / wall if wall > 0.0 else math.nan,
         }

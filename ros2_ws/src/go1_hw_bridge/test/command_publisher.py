@@ -1,8 +1,9 @@
 """A stand-in for the policy node: publishes /joint_commands at a fixed rate until killed.
 
-    python command_publisher.py [--rate 50] [--kp 35] [--nan-after N] [--q-offset RAD] [--stamp-age S]
+    python command_publisher.py [--rate 50] [--burst 1] [--kp 35] [--nan-after N] [--q-offset RAD] [--stamp-age S]
 Holds robot_spec.DEFAULT_JOINT_POS (+ --q-offset) with kp/kd; with --nan-after N the N-th and later messages
-carry a NaN; --stamp-age S stamps each message S seconds in the past (a replayed bag).
+carry a NaN; --stamp-age S stamps each message S seconds in the past (a replayed bag); --burst N sends N messages
+back to back at each tick (a flood that a loaded machine cannot slow down by delaying the publisher's wake-ups).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ def main() -> None:
     ap.add_argument("--nan-after", type=int, default=0)
     ap.add_argument("--q-offset", type=float, default=0.0)
     ap.add_argument("--stamp-age", type=float, default=0.0)
+    ap.add_argument("--burst", type=int, default=1)
     args = ap.parse_args()
     rclpy.init()
     node = rclpy.create_node("command_publisher")
@@ -42,7 +44,8 @@ def main() -> None:
             if args.nan_after and sent >= args.nan_after:
                 msg.q[5] = float("nan")
             msg.header.stamp = (node.get_clock().now() - Duration(seconds=args.stamp_age)).to_msg()
-            pub.publish(msg)
+            for _ in range(args.burst):
+                pub.publish(msg)
             deadline += period
             time.sleep(max(0.0, deadline - time.monotonic()))
     except KeyboardInterrupt:

@@ -28,6 +28,7 @@ from hw_bridge_rig import (
     RT,
     FakeGo1,
     Probe,
+    descends_the_stop_ladder,
     is_damping,
     random_domain,
     retry_after_rig_stall,
@@ -40,6 +41,7 @@ from impaired_loco import robot_spec as spec
 from impaired_loco.faults import FaultMode
 
 from go1_hw_bridge import settings
+from go1_hw_bridge.hw_bridge_node import JITTER_TARGET
 from go1_hw_bridge.can_motor_emulator import MitMotorEmulator
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
@@ -110,19 +112,17 @@ def follow(probe, fake) -> None:
 
 
 # The rate test's window (s) and floors. The loop's requirement is 500 Hz (benchmarks/hw_bridge.json measures it).
-# The bridge runs SCHED_FIFO as on the robot where this user may (RT), else at normal priority on two cores that
-# other jobs may keep busy, which take cycles from it (counted as skipped; measured at normal priority: 410-495 Hz
-# over 5 s next to a training run, 398 Hz in a whole `make test` next to two busy loops, and once 293 Hz in a
-# clean-clone `make test`). A floor of 300 Hz over 3 s allows the loaded machine and fails a loop that runs at
-# 250 Hz or skips every other cycle. ROS_PYTHON_CHECK_FIELDS costs the loop little: 4.5 us per LowState (13.6
-# against 9.2 us), 0.2 % of a core at 500 Hz.
+# The bridge runs SCHED_FIFO as on the robot where this user may (RT): there the floors are 400 Hz over 3 s and 0.7
+# of the cycles reading a state (measured at SCHED_FIFO beside a load average of 26: 500 Hz, 0.99 of the cycles), which
+# fail a loop that skips one cycle in five. Without the permission it runs at normal priority on two cores that
+# other jobs keep busy, and they take cycles from it (counted as skipped; measured: 410-495 Hz over 5 s next to a
+# training run, 398 Hz in a whole `make test` next to two busy loops, once 293 Hz in a clean-clone `make test`;
+# 0.92-0.93 of the cycles read a state next to a training run, 0.85-0.87 next to two busy loops, 0.67 when the fake
+# was a thread of this process): there 300 Hz and 0.6, which still fail a loop at 250 Hz or one that reads only
+# every other state. ROS_PYTHON_CHECK_FIELDS costs the loop little: 4.5 us per LowState, 0.2 % of a core.
 RATE_WINDOW = 3.0
-LOOP_RATE_FLOOR = 300.0  # Hz
-# The fake Go1 answers each LowCmd at once from its own SCHED_FIFO process, but the bridge here runs at normal
-# scheduling, and a cycle that reads late or early misses the reply (measured: 0.92-0.93 of the cycles read a state
-# next to a training run, 0.85-0.87 next to two busy loops; 0.67 when the fake was a thread of this process). A
-# bridge that read or published only every other state would be at 0.5.
-STATE_FRACTION_FLOOR = 0.6  # of the loop's cycles that read and publish a state
+LOOP_RATE_FLOOR = 400.0 if RT else 300.0  # Hz
+STATE_FRACTION_FLOOR = 0.7 if RT else 0.6  # of the loop's cycles that read and publish a state
 STATE_TOPICS = ("/joint_states", "/imu/data", "/foot_contacts")  # for tools, at loop.state_topics_rate
 TOOLS_RATE = settings.HwBridgeConfig().loop.state_topics_rate
 
@@ -182,35 +182,70 @@ def test_publishes_the_robot_state_and_starts_in_damping(rig):
     feet = probe.latest["/foot_contacts"]
     assert list(feet.force) == [31.0] * 4 and list(feet.contact) == [True] * 4
     assert probe.latest["/imu/data"].header.frame_id == "imu"
-    # OK, or WARN for period jitter alone: this machine shares its two cores with a training run.
+    # The level the bridge's own jitter figure calls for: WARN for the period jitter alone (this machine shares its
+    # two cores with other work), else OK.
     assert values["mode"] == "damping", message
-    assert level == DiagnosticStatus.OK or message.startswith("damping; period"), message
+    jittery = float(values["period_jitter_p99_ms"]) > JITTER_TARGET * 1e3
+    assert level == (DiagnosticStatus.WARN if jittery else DiagnosticStatus.OK), message
+    assert message.startswith("damping; period jitter p99") == jittery, message
     assert all(is_damping(c) for _, c in list(fake.commands))
 
 
-def test_stand_up_then_follow_commands_and_sigkill_of_the_publisher_damps_within_100_ms(rig):
+def test_stand_up_then_follow_commands_and_sigkill_of_the_publisher_descends_the_stop_ladder(rig):
     fake, probe, launch, publisher = rig
-    launch()
+    # The ladder's 150 ms to the crouch is the bridge's to keep: as on the robot, at SCHED_FIFO (at normal priority
+    # beside a load average of 13 the crouch reached the fake Go1 279 ms after the kill).
+    launch(f"loop.realtime_priority:={RT}")
     assert not probe.call("/hw_bridge/enable_commands").success  # nothing to follow yet
     stand_up(probe)
+    fake.wait_until(time.monotonic())  # the fake Go1 has read what the bridge sent up to now
     assert fake.commands[-1][1].kp[0] == spec.STAND_KP
     pub = publisher("--rate", "50")
     follow(probe, fake)
     t_kill = time.monotonic()
     os.kill(pub.pid, signal.SIGKILL)
-    time.sleep(0.5)
-    after = fake.since(t_kill)
-    last_policy = max(t for t, c in after if c.kp[0] == spec.POLICY_KP) if any(
-        c.kp[0] == spec.POLICY_KP for _, c in after) else t_kill
-    t_damp = next(t for t, c in after if is_damping(c))
-    print(f"damping {1e3 * (t_damp - t_kill):.1f} ms after SIGKILL")
-    # The watchdog counts 100 ms from the last message received, which left the publisher before the kill, and
-    # trips a cycle early to be in force by then; allowance: the loop's wake-up lateness on this loaded machine.
-    assert t_damp - t_kill <= 0.100 + 0.005
-    assert all(is_damping(c) for t, c in after if t > t_damp)  # never back to the held command
-    assert last_policy < t_damp
-    _, message, values = probe.bridge_status()
-    assert values["mode"] == "damping" and int(values["command_timeouts"]) == 1 and "no /joint_commands" in message
+    descends_the_stop_ladder(fake, t_kill, spec.POLICY_KP)
+    _, message, values = probe.wait_bridge_status(lambda _l, _m, v: v["last_event"] == "lie_down done: damping")
+    assert values["mode"] == "damping" and int(values["command_timeouts"]) == 1, message
+
+
+def test_a_flood_of_commands_from_the_followed_publisher_costs_the_loop_nothing(rig):
+    """Issue 25: ~4.5 kHz of valid /joint_commands stopped the LowCmd stream for 26-53 ms and once damped it. The
+    bridge takes one command per loop period (COMMAND_TAKE_GAP) and lets DDS drop the rest."""
+    fake, probe, launch, publisher = rig
+    launch(f"loop.realtime_priority:={RT}")  # as on the robot
+    stand_up(probe)
+    # Bursts of 50 back to back every 10 ms: a flood at 5 kHz that a loaded machine cannot thin out by waking the
+    # publisher late (at one message per tick, a load average of 15 let it send 23-116 a second).
+    publisher("--rate", "100", "--burst", "50")
+    enable(probe)
+    # Two of the bridge's 1 Hz statuses 3 s or more apart: its own counts over that window.
+    mark, m0, deadline = probe.diagnostics_seen(), time.monotonic(), time.monotonic() + 20.0
+    while True:
+        statuses = probe.bridge_statuses(mark)
+        later = [st for st in statuses if st[0] >= statuses[0][0] + 3.0] if statuses else []
+        if later:
+            break
+        assert time.monotonic() < deadline, f"{len(statuses)} hw_bridge statuses in 20 s"
+        time.sleep(0.1)
+    m1 = time.monotonic()
+    (t0, _, _, first), (t1, _, message, values) = statuses[0], later[0]
+    window = t1 - t0
+
+    def grew(key: str) -> int:
+        return round(float(values.get(key, 0)) - float(first.get(key, 0)))
+
+    fake.wait_until(m1)  # the LowCmds (their arrival on this clock) over about the same window
+    arrivals = np.array([t for t, _ in fake.since(m0) if t <= m1])
+    gap = float(np.diff(arrivals).max())
+    report = (f"over {window:.1f} s: loop {grew('cycles') / window:.0f} Hz, "
+              f"{grew('commands_received')} commands taken, {grew('commands_throttled')} waited for, longest LowCmd gap {gap * 1e3:.1f} ms "
+              f"(bridge: {values.get('send_gap_max_ms')} ms), mode {values['mode']}: {message}")
+    print(report)
+    assert grew("commands_throttled") > 0, report  # it was a flood
+    assert grew("commands_received") <= window / spec.LOWLEVEL_DT * 1.05 + 5, report  # one per period
+    assert values["mode"] == "command" and grew("command_timeouts") == 0 and grew("state_timeouts") == 0, report
+    assert grew("cycles") / window >= LOOP_RATE_FLOOR, report
 
 
 def test_a_second_publisher_is_never_followed_and_stale_stamps_are_refused(rig):
@@ -256,7 +291,7 @@ def test_a_second_publisher_is_never_followed_and_stale_stamps_are_refused(rig):
 
 def test_estop_latches_damping_until_reset(rig):
     fake, probe, launch, _ = rig
-    launch()
+    launch("inputs.estop_reset_authority:=[service]")  # released from the network: tests only (test_input_sources_node)
     stand_up(probe)
     assert probe.call("/estop").success
     t0 = time.monotonic()  # the bridge answered: the latch is set
@@ -354,7 +389,7 @@ def test_faults_from_the_topic_are_enforced(rig):
     msg.lock_position[:] = math.nan
     msg.header.stamp = msg.onset[FL_CALF] = probe.node.get_clock().now().to_msg()
     faults.publish(msg)  # before the bridge exists: transient local delivers it on discovery
-    launch()
+    launch("inputs.faults_source:=/hw_bridge_probe")  # the probe stands in for the fault manager
     stand_up(probe)
     cmd = fake.commands[-1][1]
     assert cmd.kp[FL_CALF] == 0.0 and cmd.kd[FL_CALF] == 0.0

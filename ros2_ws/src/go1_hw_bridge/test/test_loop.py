@@ -88,12 +88,19 @@ def test_a_stop_ends_the_wait_at_once():
 def test_loop_runs_near_rate_and_sends_damping_on_stop():
     transport = ScriptedTransport()
     loop, sup, published = make_loop(transport)
+    started = time.monotonic()
     loop.start()
     time.sleep(0.3)
+    deadlines = (time.monotonic() - started) / loop.clock.period
     loop.stop()
     stats = loop.stats()
-    assert loop.counters["cycles"] > 100  # a loaded CI machine still runs most cycles
-    assert 400.0 < stats["rate_hz"] < 600.0
+    # The schedule, whatever the load: every deadline is run or counted as skipped, none twice. How many run is
+    # the machine's: a normal-priority thread beside a load average of 17 ran 116 of 150 (skipped 33: 387 Hz by its
+    # periods), at 20 once 57 of 146; a loop at the wrong rate or one that bursts to catch up fails the first line.
+    ran, skipped = loop.counters["cycles"], loop.clock.skipped
+    assert deadlines - 5 <= ran + skipped <= deadlines + 1, (ran, skipped, deadlines)
+    assert ran >= deadlines / 4, (ran, deadlines)
+    assert stats["rate_hz"] < 600.0
     assert 0.0 < stats["cpu_fraction"] < 1.0
     assert len(published) >= loop.counters["cycles"] - 1
     tail = [t for _, t in transport.sent[-SHUTDOWN_DAMPING_CYCLES:]]
