@@ -147,8 +147,8 @@ class Harness:
         msg.kd[:] = spec.POLICY_KD
         deadline = time.monotonic()
         while self._publishing.is_set():
-            msg.header.stamp = self.node.get_clock().now().to_msg()
-            for _ in range(self.burst):
+            for _ in range(self.burst):  # each stamped when sent: a loaded machine can stretch a burst past 100 ms
+                msg.header.stamp = self.node.get_clock().now().to_msg()
                 self.pub.publish(msg)
             self.published += self.burst
             deadline += 1.0 / self.publish_hz

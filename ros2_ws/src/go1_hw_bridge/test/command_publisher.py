@@ -43,8 +43,8 @@ def main() -> None:
             sent += 1
             if args.nan_after and sent >= args.nan_after:
                 msg.q[5] = float("nan")
-            msg.header.stamp = (node.get_clock().now() - Duration(seconds=args.stamp_age)).to_msg()
-            for _ in range(args.burst):
+            for _ in range(args.burst):  # each stamped when sent: a loaded machine can stretch a burst past 100 ms
+                msg.header.stamp = (node.get_clock().now() - Duration(seconds=args.stamp_age)).to_msg()
                 pub.publish(msg)
             deadline += period
             time.sleep(max(0.0, deadline - time.monotonic()))

@@ -263,12 +263,11 @@ def test_a_second_publisher_is_never_followed_and_stale_stamps_are_refused(rig):
     enable(probe)
     t_second = time.monotonic()
     second = publisher("--rate", "50", "--q-offset", "0.05")  # a rogue node joins
-    while True:
-        level, message, values = probe.bridge_status()
-        if values["mode"] == "damping":
-            break
-        assert time.monotonic() < deadline, message
-    assert int(values["foreign_commands"]) >= 1 and "command" in values["last_event"]
+    # Its commands refused, the followed one's too (they cannot be told apart): the stop ladder, then damping.
+    _, message, values = probe.wait_bridge_status(lambda _l, _m, v: v["mode"] != "command", timeout=30.0)
+    assert int(values["foreign_commands"]) >= 1 and int(values["command_timeouts"]) >= 1, message
+    _, message, values = probe.wait_bridge_status(lambda _l, _m, v: v["mode"] == "damping", timeout=10.0)
+    assert values["last_event"] == "lie_down done: damping", message
     fake.wait_until(time.monotonic())
     rogue_q = spec.DEFAULT_JOINT_POS + 0.05
     assert not any(np.allclose(c.q[:N], rogue_q, atol=1e-3) for _, c in fake.since(t_second))  # never followed
