@@ -19,9 +19,15 @@ Writes benchmarks/discovery_stall.json and prints the table. Run inside scripts/
 (sim bridge and policy node SCHED_FIFO where allowed, fault manager, TF, recorder, all at once): each node joins
 the others. Per trial: whether the policy node walked or damped (no re-stand), and the longest gap between the
 sim bridge's /low_state stamps from its first state to 1 s after the walk (a stall of the bridge's sends, or of
-this process's reception). Writes benchmarks/discovery_startup.json.
+this process's reception; its own client discovers over UDP alone, so that it stalls nothing). The stack's
+nodes in
+  localhost        LOCALHOST with Fast DDS's shared memory, as before the nodes turned LOCALHOST into the profile
+                   (a profile file of their own, with nothing in it, keeps them from doing so)
+  localhost_shell  a LOCALHOST shell's environment, as the CLI's bringup and `ros2 launch` pass it on
+  project          the project's profile, as processes.isolated_env and compose give it
+Writes benchmarks/discovery_startup.json.
 
-    python benchmarks/discovery_stall_bench.py --startup 22 [--configs localhost,project]
+    python benchmarks/discovery_stall_bench.py --startup 22 [--configs localhost,localhost_shell,project]
 """
 
 from __future__ import annotations
@@ -50,6 +56,13 @@ STALL_S = 0.05  # the policy node's state_timeout: a longer gap makes it hold
 JOIN_EVERY_S = 0.6  # two joining nodes overlap (each lives about a second)
 SETTLE_S = 3.0  # for the publisher and the subscriber to discover each other before the first join
 CONFIGS = ("localhost", "project")
+STARTUP_CONFIGS = ("localhost", "localhost_shell", "project")
+# A Fast DDS profile file that sets nothing by default: with it, a node keeps LOCALHOST's shared memory.
+NEUTRAL_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
+<dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <profiles><participant profile_name="not_the_default"><rtps/></participant></profiles>
+</dds>
+"""
 
 
 def publisher(seconds: float) -> None:
@@ -155,8 +168,10 @@ def startup_trial(name: str) -> dict:
     base = dict(os.environ, ROS_DOMAIN_ID=str(domain))
     user = {k: v for k, v in base.items() if k != "FASTRTPS_DEFAULT_PROFILES_FILE"}
     user["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env = dict(base, **localhost_discovery(base)) if name == "project" else user
     tmp = Path(tempfile.mkdtemp(prefix="discovery_startup_"))
+    (tmp / "neutral.xml").write_text(NEUTRAL_PROFILE)
+    env = {"localhost": dict(user, FASTRTPS_DEFAULT_PROFILES_FILE=str(tmp / "neutral.xml")),
+           "localhost_shell": user, "project": dict(base, **localhost_discovery(base))}[name]
     specs = cli.bringup_specs(argparse.Namespace(policy="go1_fault_aware", autostart=True, record=True,
                                                  out=tmp / "bag", realtime=True))
     client = GraphClient("discovery_startup", domain_id=domain)  # on the graph before the stack: not a joiner
@@ -204,7 +219,8 @@ def run_startups(name: str, trials: int) -> dict:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--joins", type=int, default=40, help="nodes that join the graph, per configuration")
-    parser.add_argument("--configs", default=",".join(CONFIGS), help=f"comma list of {', '.join(CONFIGS)}")
+    parser.add_argument("--configs", help=f"comma list of {', '.join(CONFIGS)} (default all), with --startup of "
+                        f"{', '.join(STARTUP_CONFIGS)}")
     parser.add_argument("--startup", type=int, default=0, metavar="N",
                         help="N start-ups of the stack per configuration instead of the joins")
     parser.add_argument("--out", type=Path, help=f"default {OUT.name}, or {STARTUP_OUT.name} with --startup")
@@ -215,16 +231,16 @@ def main(argv: list[str] | None = None) -> int:
         {"publisher": lambda: publisher(args.seconds), "subscriber": lambda: subscriber(args.seconds),
          "joiner": joiner}[args.role]()
         return 0
-    configs = args.configs.split(",")
-    if unknown := [c for c in configs if c not in CONFIGS]:
-        parser.error(f"unknown configuration(s) {', '.join(unknown)}; valid: {', '.join(CONFIGS)}")
+    valid = STARTUP_CONFIGS if args.startup > 0 else CONFIGS
+    configs = args.configs.split(",") if args.configs else list(valid)
+    if unknown := [c for c in configs if c not in valid]:
+        parser.error(f"unknown configuration(s) {', '.join(unknown)}; valid: {', '.join(valid)}")
     interrupt_on_signals()
     machine = {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version()}
     if args.startup > 0:
-        # This process's own client discovers as a user's node would (processes.localhost_discovery: an
-        # in-process participant keeps LOCALHOST).
-        os.environ.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
-        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        # This process's own client over UDP alone (read with its first participant): no shared-memory stall of
+        # its own in what it measures.
+        os.environ.update(localhost_discovery(os.environ))
         load_before = round(os.getloadavg()[0], 2)
         results = [run_startups(name, args.startup) for name in configs]
         report = {"machine": dict(machine, load_average_1min_before=load_before,

@@ -3,9 +3,9 @@ started (the project's CLI, `ros2 launch`, `ros2 run`, a container, a supervisor
 
 rmw_fastrtps always adds the shared-memory transport for ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, and a
 participant that discovers a newcomer through it stops its own sends for ~0.33 s now and then: the sim bridge's
-/low_state stopped that long in 11 of 22 start-ups of the stack from a LOCALHOST shell
-(benchmarks/discovery_startup.json), and the policy node damps after 0.25 s without state. The project's Fast DDS
-profile (config/fastdds_localhost_udp.xml) is the same host-only discovery over UDP alone.
+/low_state stopped that long in 5 of 22 start-ups of the stack, and 2 autostarts ended in damping (the policy node
+damps after 0.25 s without state); none of 22 with this translation (benchmarks/discovery_startup.json). The
+project's Fast DDS profile (config/fastdds_localhost_udp.xml) is the same host-only discovery over UDP alone.
 """
 
 from __future__ import annotations
