@@ -17,8 +17,16 @@ policy_node:
     # s of continuously fresh joint state, IMU and foot contacts before autostart stands up (a graph that
     # is still discovering its nodes can stall a bridge for tens of ms right after start-up).
     autostart_settle: 1.0
-    # s without /cmd_vel before the command falls back to zero (a teleop that died stops the robot).
+    # s without /cmd_vel before the command falls back to zero (a teleop that died stops the robot), reached
+    # at the slew rates below.
     cmd_vel_timeout: 0.5
+    # Slew-rate limits of the command the policy sees, per component: vx, vy (m/s^2) and yaw rate (rad/s^2).
+    # A full-stick reversal handed over in one step made the simulated robot fall; at these rates no reversal
+    # between the bundle's range corners did (benchmarks/command_slew.json). A stale command's zero and a new
+    # command are both reached at these rates.
+    slew_rate_vx: 1.0
+    slew_rate_vy: 1.0
+    slew_rate_yaw: 2.0
     # The ladder (docs/runtime_controller.md): s without joint state (in walk also IMU and foot contacts)
     # before the node holds its last command (it says so, and resumes when the state is back). At most 0.1.
     state_timeout: 0.05

@@ -1,4 +1,5 @@
-"""Core of the policy node, free of ROS: state machine, stand-up ramp, velocity command filter, staleness.
+"""Core of the policy node, free of ROS: state machine, stand-up ramp, velocity command filter and slew limits,
+staleness.
 
 The node (policy_node.py) only moves messages in and out; every decision the robot's safety depends on is
 made here and unit-tested without a ROS graph. Times are seconds on one monotonic clock chosen by the caller
@@ -8,7 +9,8 @@ States:
   passive  -> no torque at all (kp = kd = tau = 0): the state the robot powers up in.
   stand_up -> ramp from the measured pose to robot_spec.DEFAULT_JOINT_POS over `stand_duration` s with the
               stand gains, then hold the default pose.
-  walk     -> the policy: ObservationPipeline.observe -> bundle.act -> record_action, q = action_to_target.
+  walk     -> the policy: ObservationPipeline.observe -> bundle.act -> record_action, q = action_to_target; the
+              command it sees follows /cmd_vel (clamped, zero when stale) at the slew rates (SlewLimiter).
   damping  -> kp = 0, kd = DAMPING_KD, tau = 0: the robot sinks slowly. Entered on request, on a real fault
               (trunk tilt past FALL_TILT, an implausible state, a non-finite action) or when the input the
               current state needs has been missing for `state_damp_timeout`; left only by an explicit request.
@@ -44,6 +46,7 @@ class Mode(str, enum.Enum):
 
 
 MAX_STATE_DAMP_TIMEOUT = 0.5  # s; the longest hold on stale input the runtime allows (docs/runtime_controller.md)
+SLEW_RATES = (1.0, 1.0, 2.0)  # vx m/s^2, vy m/s^2, yaw rad/s^2: ControllerConfig's defaults (see there)
 
 # Service name (~/<name>) -> the state it requests.
 REQUESTS: dict[str, Mode] = {"passive": Mode.PASSIVE, "stand": Mode.STAND_UP, "walk": Mode.WALK, "damp": Mode.DAMPING}
@@ -62,7 +65,12 @@ class ControllerConfig:
     inference_backend: str = "onnxruntime"
     autostart: bool = False  # stand up once the state has settled, then walk once the ramp is done
     autostart_settle: float = 1.0  # s of continuously fresh state before autostart stands up
-    cmd_vel_timeout: float = 0.5  # s without /cmd_vel -> zero command
+    cmd_vel_timeout: float = 0.5  # s without /cmd_vel -> zero command (reached at the slew rates below)
+    # Slew-rate limits of the command the policy sees (benchmarks/command_slew.json): a full-stick reversal in one
+    # step made the simulated robot fall in 3-4 of 6 runs; at these rates none of the range's corner reversals did.
+    slew_rate_vx: float = SLEW_RATES[0]  # m/s^2
+    slew_rate_vy: float = SLEW_RATES[1]  # m/s^2
+    slew_rate_yaw: float = SLEW_RATES[2]  # rad/s^2
     state_timeout: float = 0.05  # s without joint state (and, in walk, IMU / foot contacts) -> hold last command
     state_damp_timeout: float = 0.25  # s without that input -> damping (the hold's end)
     stand_duration: float = 2.0  # s, stand-up ramp from the measured pose to the default pose
@@ -82,6 +90,10 @@ class ControllerConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 out.append(f"{name} must be a positive number of seconds, got {value}")
+        for name in ("slew_rate_vx", "slew_rate_vy", "slew_rate_yaw"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                out.append(f"{name} must be a positive, finite rate (per second), got {value}")
         if self.state_timeout > 0.1:
             # The runtime promises to stop computing new targets within 100 ms of the last joint state.
             out.append(f"state_timeout must be <= 0.1 s, got {self.state_timeout}")
@@ -181,6 +193,33 @@ class VelocityCommandFilter:
     def current(self, now: float) -> np.ndarray:
         """The command to use at `now`: zero when none arrived within the timeout."""
         return np.zeros(3) if self.is_stale(now) else self._command.copy()
+
+
+class SlewLimiter:
+    """The command the policy sees: it follows the filtered command at most `rates` (vx, vy, yaw) per second.
+
+    The policy was trained on commands that change between episodes, not within a step: a full-stick reversal
+    handed over at once asks it for a gait change it never learnt, and the simulated robot fell. A stale or bad
+    command's zero is reached the same way, so a stop is a deceleration, not a jolt.
+    """
+
+    def __init__(self, rates: np.ndarray) -> None:
+        self.rates = np.asarray(rates, dtype=np.float64).reshape(3)
+        self.output = np.zeros(3)
+        self._time: float | None = None
+
+    def reset(self) -> None:
+        """Back to zero (a new walk starts standing still)."""
+        self.output = np.zeros(3)
+        self._time = None
+
+    def step(self, target: np.ndarray, now: float) -> np.ndarray:
+        """The output at `now`, moved towards `target` by at most rates x the time since the previous step."""
+        dt = 0.0 if self._time is None else max(now - self._time, 0.0)
+        self._time = now
+        limit = self.rates * dt
+        self.output = self.output + np.clip(np.asarray(target, dtype=np.float64) - self.output, -limit, limit)
+        return self.output.copy()
 
 
 @dataclass(frozen=True)
@@ -305,6 +344,7 @@ class Controller:
         self.config = config
         self.pipeline = ObservationPipeline(num_envs=1)
         self.commands = VelocityCommandFilter(actor.command_ranges, config.cmd_vel_timeout)
+        self.slew = SlewLimiter(np.array([config.slew_rate_vx, config.slew_rate_vy, config.slew_rate_yaw]))
         self.mode = Mode.PASSIVE
         self._autostart_pending = config.autostart
         self._fresh_since: float | None = None  # since when every input has been fresh, for autostart
@@ -332,8 +372,9 @@ class Controller:
             start = np.clip(q, spec.SAFE_POSITION_LOWER, spec.SAFE_POSITION_UPPER)
             self._ramp = StandUpRamp(start=start, duration=self.config.stand_duration)
         elif mode is Mode.WALK:
-            # A new walk starts from a fresh history, zero last actions and the gait clock at 0.
+            # A new walk starts from a fresh history, zero last actions, the gait clock at 0 and standing still.
             self.pipeline.reset()
+            self.slew.reset()
             # Until the first walk step, a hold keeps the pose the ramp reached.
             self._held_command = JointTargets.hold(spec.DEFAULT_JOINT_POS, spec.STAND_KP, spec.STAND_KD)
         self._hold_since, self.hold_reason = None, ""
@@ -506,7 +547,7 @@ class Controller:
             self._force_damping(now, sensors, f"trunk tilted {math.degrees(tilt):.0f} deg "
                                 f"(> {math.degrees(spec.FALL_TILT):.0f}): fallen")
             return None
-        command = self.commands.current(now)
+        command = self.slew.step(self.commands.current(now), now)
         t0 = time.perf_counter()
         obs = self.pipeline.observe(q[None], dq[None], gyro[None], quat[None], force[None], command[None])
         out = self.actor.act(obs[0], self.pipeline.history[0])

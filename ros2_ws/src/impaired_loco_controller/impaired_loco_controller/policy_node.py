@@ -306,7 +306,8 @@ class PolicyNode(Node):
             mode = self.controller.mode
             reason = self.controller.last_unsafe_reason
             hold, holds = self.controller.hold_reason, self.controller.holds
-            command = self.controller.commands.current(now)
+            # What the policy sees: the filtered command after the slew limits, zero outside walk.
+            command = self.controller.slew.output.copy() if mode is Mode.WALK else np.zeros(3)
         joints = self._sensors.joints
         state_age = (now - joints.stamp) * 1e3 if joints is not None else math.nan
         values.update(state=mode.value, state_age_ms=state_age, command=np.round(command, 3).tolist(),

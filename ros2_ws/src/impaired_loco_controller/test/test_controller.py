@@ -162,8 +162,11 @@ def test_walk_uses_the_filtered_command_in_the_observation():
     actor = FixedActor(np.zeros(12))
     ctl = make(actor)
     t = walking(ctl)
-    ctl.commands.update(np.array([5.0, 0.0, 0.0]), t)
-    ctl.step(sensors(t), t)
+    # Clamped to the range, reached at the slew rate (1.5 m/s at 1 m/s^2: 75 steps).
+    for _ in range(80):
+        ctl.commands.update(np.array([5.0, 0.0, 0.0]), t)
+        ctl.step(sensors(t, q=spec.DEFAULT_JOINT_POS), t)
+        t += DT
     obs = actor.calls[-1][0]
     from impaired_loco.observation import COMMAND_SCALE, layout
 
