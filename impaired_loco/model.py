@@ -15,6 +15,12 @@ make batch simulation on two CPU cores affordable (Playground-style):
 
 Runtimes that apply the motor-board law themselves (the sim bridge, the hardware emulator) undo the last point
 with `to_torque_motors`; `place_lying` is their lying-on-the-floor start.
+
+`load_model(..., terrain=True)` adds a height field geom `terrain` beside the floor, both with contacts (a
+caller turns one off, see impaired_loco.train.terrain; a geom compiled without contacts gets none when they are
+turned on later): a grid of TERRAIN_TILES x TERRAIN_TILES periods of
+TERRAIN_PERIOD m, which the training env keeps under the robot by moving it whole periods. Every env's model
+then has the same structure and a height field small enough to copy a thousand times (10,201 points).
 """
 
 from __future__ import annotations
@@ -31,6 +37,12 @@ ASSET_DIR: Path = Path(__file__).resolve().parent / "assets"
 ROBOT_XML: Path = ASSET_DIR / "go1.xml"
 SCENE_XML: Path = ASSET_DIR / "scene.xml"
 VARIANTS: tuple[str, ...] = ("full", "training")
+TERRAIN_GEOM: str = "terrain"
+TERRAIN_PERIOD: float = 2.0  # m: the height field repeats itself after this distance along x and y
+TERRAIN_TILES: int = 2  # periods along each axis: the robot stays within half a period of the centre
+TERRAIN_CELLS: int = 50  # grid cells per period: 4 cm, finer than the 2.3 cm foot radius needs to feel bumps
+TERRAIN_MAX_HEIGHT: float = 0.1  # m: a height field value of 1 (the largest bump the env may draw)
+TERRAIN_BASE: float = 0.05  # m of height field below its zero level
 
 
 @dataclass(frozen=True)
@@ -62,18 +74,34 @@ class ModelIds:
         )
 
 
-def load_model(variant: str = "full", scene: bool = True) -> mujoco.MjModel:
-    """Compile the Go1 (on its floor when `scene`) in one of `VARIANTS`.
+def load_model(variant: str = "full", scene: bool = True, terrain: bool = False) -> mujoco.MjModel:
+    """Compile the Go1 (on its floor when `scene`, with the `terrain` height field too) in one of `VARIANTS`.
 
     Raises:
-        ValueError: for an unknown variant.
+        ValueError: for an unknown variant, or terrain without the scene.
     """
     if variant not in VARIANTS:
         raise ValueError(f"unknown model variant '{variant}'; valid: {', '.join(VARIANTS)}")
-    model = mujoco.MjModel.from_xml_path(str(SCENE_XML if scene else ROBOT_XML))
+    if terrain and not scene:
+        raise ValueError("terrain needs the scene (its floor)")
+    if terrain:
+        model = _with_terrain(mujoco.MjSpec.from_file(str(SCENE_XML))).compile()
+    else:
+        model = mujoco.MjModel.from_xml_path(str(SCENE_XML if scene else ROBOT_XML))
     if variant == "training":
         apply_training_simplifications(model)
     return model
+
+
+def _with_terrain(model_spec: mujoco.MjSpec) -> mujoco.MjSpec:
+    """The scene with the terrain height field (flat, colliding like the floor: callers shape it)."""
+    points = TERRAIN_TILES * TERRAIN_CELLS + 1
+    half = 0.5 * TERRAIN_TILES * TERRAIN_PERIOD
+    model_spec.add_hfield(name=TERRAIN_GEOM, size=[half, half, TERRAIN_MAX_HEIGHT, TERRAIN_BASE], nrow=points,
+                          ncol=points, userdata=[0.0] * (points * points))
+    model_spec.worldbody.add_geom(name=TERRAIN_GEOM, type=mujoco.mjtGeom.mjGEOM_HFIELD, hfieldname=TERRAIN_GEOM,
+                                  material="groundplane")
+    return model_spec
 
 
 def apply_training_simplifications(model: mujoco.MjModel) -> None:
@@ -81,8 +109,7 @@ def apply_training_simplifications(model: mujoco.MjModel) -> None:
     model.opt.cone = mujoco.mjtCone.mjCONE_PYRAMIDAL
     model.opt.iterations = 4
     model.opt.ls_iterations = 5
-    floor = model.geom(spec.FLOOR_GEOM).id
-    robot_geoms = np.arange(model.ngeom) != floor
+    robot_geoms = model.geom_bodyid != 0  # the world's geoms (floor, terrain) are the ground
     model.geom_contype[robot_geoms] = 0
     model.geom_conaffinity[robot_geoms] = 1
     for name in spec.FOOT_NAMES:

@@ -12,6 +12,15 @@ biases, foot-force noise and dropout; a share of the envs have the condim-6 feet
 instead of the training variant's condim 3, and a share of those its elliptic friction cones too. Faults may end
 mid-episode, after which the joint is healthy again and the status label returns to normal.
 
+Commands: every command the paper's robot took (Table II: rotation in place at up to 3.46 rad/s, forward at up to
+1.35 m/s), each kind with its own share of the draws (see EnvConfig), within `command_ranges`, which the exported
+bundle records and the runtime clamps to.
+
+Terrain (impaired_loco.train.terrain): a share of the episodes walks on a slope (gravity tilted) or on uneven
+ground (a random height field); heights (falls, foot clearance, the critic's trunk height) are above the ground
+under the point. The actor stays blind: its observation has no terrain in it, and the trunk height enters only
+the critic.
+
 Restitution: MuJoCo has no restitution coefficient. A restitution e in [0, 0.4] is mapped to the foot contact
 damping ratio zeta = -ln(e) / sqrt(pi^2 + ln(e)^2) of a mass-spring-damper (e = 0 -> zeta = 1), which is
 what the privileged observation reports as `restitution`.
@@ -19,6 +28,7 @@ what the privileged observation reports as `restitution`.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 
 import mujoco
@@ -31,7 +41,7 @@ from impaired_loco import model as go1
 from impaired_loco import observation as obs_mod
 from impaired_loco import robot_spec as spec
 from impaired_loco.faults import FaultMode
-from impaired_loco.train import rewards, scenarios
+from impaired_loco.train import rewards, scenarios, terrain
 
 NUM_MASK_CLASSES: int = spec.NUM_JOINTS + 1
 # This episode's dynamics draws, for the teacher and the critic (never the deployed policy), each as
@@ -56,17 +66,34 @@ class EnvConfig:
     episode_length_s: float = 20.0
     nthread: int = 2
     seed: int = 0
-    # Commands: a share near the evaluation's 1 m/s forward, a share slow forward, the rest anywhere in the ranges.
-    # Why the slow share: with uniform draws about 1 command in 12 was slow forward, and under hip faults the
-    # policy nearly stopped at 0.4 m/s (0.07 m/s under RR_hip zero torque, go1_fault_aware_t5 iteration 700).
-    command_ranges: tuple[tuple[float, float], ...] = ((-1.0, 1.5), (-0.3, 0.3), (-0.5, 0.5))
-    forward_focus_range: tuple[float, float] = (0.7, 1.3)  # m/s, U()
-    forward_focus_prob: float = 0.45
+    # Commands (vx, vy m/s; yaw rate rad/s), the one source of the bundle's `command_ranges`: the paper's robot
+    # turned in place at up to 3.46 rad/s (Table II) and the bundles walk up to 1.5 m/s.
+    # Each draw is one kind: fast forward (near the evaluation's 1 m/s), slow forward (with some turning: the
+    # 0.4 m/s + 0.3 rad/s evaluation under every fault), turning in place (no linear command, a large yaw rate),
+    # sideways, standing still, or anywhere in the ranges (the rest, with every combination). Why the slow share:
+    # with uniform draws about 1 command in 12 was slow forward, and under hip faults the policy nearly stopped at
+    # 0.4 m/s (go1_fault_aware_t5). Why the turning and sideways shares: with +-0.5 rad/s and +-0.3 m/s drawn
+    # only in the uniform third, the shipped bundles reached half of a 0.5 rad/s turn and 0.18 of 0.3 m/s.
+    command_ranges: tuple[tuple[float, float], ...] = ((-1.0, 1.5), (-0.5, 0.5), (-3.5, 3.5))
+    forward_focus_range: tuple[float, float] = (0.7, 1.5)  # m/s, U()
+    forward_focus_prob: float = 0.3
     slow_focus_range: tuple[float, float] = (0.2, 0.6)  # m/s, U()
-    slow_focus_prob: float = 0.2
+    slow_focus_prob: float = 0.15
+    focus_lateral: float = 0.06  # m/s, U(-v, v) beside fast and slow forward
+    focus_yaw: float = 0.6  # rad/s, U(-w, w) beside fast and slow forward
+    turn_in_place_prob: float = 0.15
+    turn_in_place_range: tuple[float, float] = (0.3, 3.5)  # rad/s, |yaw rate| U(), either sign
+    lateral_focus_prob: float = 0.1
+    lateral_focus_range: tuple[float, float] = (0.1, 0.5)  # m/s, |vy| U(), either sign; vx and yaw as focus_*
     command_resample_s: float = 10.0
     reset_velocity: float = 0.3  # m/s, U(-v, v) trunk velocity at reset
     zero_command_prob: float = 0.1  # standing still, also under a fault
+    # Terrain: share of episodes on a slope or uneven ground (0: flat only, and no height field in the models).
+    terrain_share: float = 0.3
+    terrain_rough_fraction: float = 0.5  # of those on uneven ground (the rest on a plain slope)
+    terrain_max_slope_deg: float = 10.0  # U(0, max): the paper's outdoor runs crossed gentle slopes
+    terrain_max_rough_slope_deg: float = 5.0  # U(0, max) under uneven ground
+    terrain_max_roughness: float = 0.05  # m, U(0, max), peak to peak: a lawn's bumps, a few centimetres
     # Domain randomization.
     friction_range: tuple[float, float] = (0.2, 1.25)  # U(), foot friction; the robustness grid goes down to 0.2
     restitution_range: tuple[float, float] = (0.0, 0.4)  # U(), mapped to contact damping ratio
@@ -129,7 +156,7 @@ def nominal_env_config(**overrides: object) -> EnvConfig:
         kd_error_range=(1.0, 1.0), joint_damping_range=None, armature_scale_range=(1.0, 1.0),
         joint_friction_range=None, full_contact_share=0.0, elliptic_cone_share=0.0, bias_joint_pos=0.0, bias_gyro=0.0,
         bias_tilt=0.0, noise_foot_force=0.0, foot_force_dropout=0.0, fault_end_prob=0.0, push_interval_s=1e6,
-        reset_velocity=0.0,
+        reset_velocity=0.0, terrain_share=0.0,
     )
     values.update(overrides)
     return EnvConfig(**values)
@@ -138,6 +165,12 @@ def nominal_env_config(**overrides: object) -> EnvConfig:
 def log_uniform(rng: np.random.Generator, low: float, high: float, size: int | None = None) -> np.ndarray | float:
     """Draws whose logarithm is uniform: as many between 0.05 and 0.2 as between 0.5 and 2.0."""
     return np.exp(rng.uniform(np.log(low), np.log(high), size))
+
+
+def terrain_config(cfg: EnvConfig) -> terrain.TerrainConfig:
+    """The terrain draws of an env config."""
+    return terrain.TerrainConfig(cfg.terrain_share, cfg.terrain_rough_fraction, cfg.terrain_max_slope_deg,
+                                 cfg.terrain_max_rough_slope_deg, cfg.terrain_max_roughness)
 
 
 def restitution_to_damping_ratio(e: np.ndarray) -> np.ndarray:
@@ -188,9 +221,10 @@ class Go1MaskingEnv:
         self.rng = np.random.default_rng(cfg.seed)
         self.fault_sampler = (scenarios.FaultSampler(adaptive=cfg.adaptive_faults)
                               if cfg.masking and cfg.adaptive_faults > 0 else None)
-        self.base_model = _load_env_model(cfg.model_variant)
+        with_terrain = cfg.terrain_share > 0.0
+        self.base_model = _load_env_model(cfg.model_variant, with_terrain)
         self.ids = go1.ModelIds.of(self.base_model)
-        self.models = [_load_env_model(cfg.model_variant) for _ in range(self.num_envs)]
+        self.models = [_load_env_model(cfg.model_variant, with_terrain) for _ in range(self.num_envs)]
         shares = (cfg.full_contact_share, cfg.elliptic_cone_share) if cfg.model_variant == "training" else (0.0, 0.0)
         n_full, n_elliptic = (int(round(share * self.num_envs)) for share in shares)
         if not 0 <= n_elliptic <= n_full:
@@ -198,7 +232,7 @@ class Go1MaskingEnv:
                              f"({cfg.full_contact_share})]: elliptic cones go on condim-6 feet")
         for m in self.models[:n_full]:
             use_full_contact(m)
-        as_written = go1.load_model("full") if n_elliptic else None
+        as_written = go1.load_model("full", terrain=with_terrain) if n_elliptic else None
         for m in self.models[:n_elliptic]:
             use_elliptic_cones(m, as_written)
         self._base_dof_damping = self.base_model.dof_damping.copy()
@@ -207,10 +241,12 @@ class Go1MaskingEnv:
         self._trunk_ipos = self.base_model.body_ipos[self.ids.trunk_body].copy()
         self.datas = [mujoco.MjData(self.base_model) for _ in range(cfg.nthread)]
         self.runner = rollout.Rollout(nthread=cfg.nthread)
+        self.physics_s = 0.0  # wall time inside the rollout (MuJoCo's C), the training's own physics ceiling
         self.nstate = mujoco.mj_stateSize(self.base_model, mujoco.mjtState.mjSTATE_FULLPHYSICS)
         self._qpos = slice(1, 1 + self.base_model.nq)
         self._qvel = slice(1 + self.base_model.nq, 1 + self.base_model.nq + self.base_model.nv)
         self.pipeline = obs_mod.ObservationPipeline(self.num_envs)
+        self.terrain = terrain.TerrainBatch(self.models, terrain_config(cfg), self.rng)
         self._home = self._home_state()
         self._trunk_mass = float(self.base_model.body_mass[self.ids.trunk_body])
         self._kp = np.full((self.num_envs, spec.NUM_JOINTS), spec.POLICY_KP)
@@ -262,7 +298,24 @@ class Go1MaskingEnv:
         go1.reset_to_home(self.base_model, data)
         state = np.zeros(self.nstate)
         mujoco.mj_getState(self.base_model, data, state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        # Feet relative to the trunk in the home pose (trunk frame, yaw 0): where a reset looks for the ground.
+        self._home_feet = data.geom_xpos[self.ids.foot_geoms] - data.qpos[:3]
         return state
+
+    def _place_on_ground(self, env_ids: np.ndarray, state: np.ndarray) -> None:
+        """Raise the home poses in `state` (rows of env_ids, trunk at its xy and yaw) so that no foot starts below
+        the ground under it: on uneven ground the robot drops at most the bumps' height onto its feet."""
+        qpos = state[:, self._qpos]
+        yaw = 2.0 * np.arctan2(qpos[:, 6], qpos[:, 3])
+        c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+        fx, fy = self._home_feet[None, :, 0], self._home_feet[None, :, 1]
+        feet = np.stack([qpos[:, None, 0] + c * fx - s * fy, qpos[:, None, 1] + s * fx + c * fy], axis=2)
+        qpos[:, 2] += self.terrain.ground_height(feet, env_ids).max(axis=1)
+        state[:, self._qpos] = qpos
+
+    def height_above_ground(self, xyz: np.ndarray) -> np.ndarray:
+        """Height (m) of world points ((N, 3) or (N, K, 3), one row per env) above the ground under them."""
+        return xyz[..., 2] - self.terrain.ground_height(xyz[..., :2])
 
     def set_level(self, level: int) -> None:
         """Curriculum level for episodes that start from now on."""
@@ -373,6 +426,13 @@ class Go1MaskingEnv:
                     lo = max(spec.SAFE_POSITION_LOWER[joint], spec.DEFAULT_JOINT_POS[joint] - span[joint])
                     hi = min(spec.SAFE_POSITION_UPPER[joint], spec.DEFAULT_JOINT_POS[joint] + span[joint])
                     qpos[k, self.ids.qpos_joints[joint]] = rng.uniform(lo, hi)
+        if self.terrain.enabled:
+            self.terrain.draw(env_ids, rng)
+            # On uneven ground, anywhere on the periodic field (every reset would start on the same bumps).
+            rough = self.terrain.kind[env_ids] == terrain.ROUGH
+            qpos[rough, :2] = rng.uniform(-0.5, 0.5, (int(rough.sum()), 2)) * go1.TERRAIN_PERIOD
+            state[:, self._qpos] = qpos
+            self._place_on_ground(env_ids, state)
         b.state[env_ids] = state
         for k, i in enumerate(env_ids):
             if onset[k] == 0:
@@ -400,13 +460,18 @@ class Go1MaskingEnv:
 
     def pin_dynamics(self, joint_damping: np.ndarray | None = None, payload: np.ndarray | None = None,
                      friction: np.ndarray | None = None, latency_substeps: np.ndarray | None = None,
-                     kp_scale: np.ndarray | None = None) -> None:
+                     kp_scale: np.ndarray | None = None, slope_deg: np.ndarray | None = None,
+                     slope_heading_deg: np.ndarray | None = None, roughness: np.ndarray | None = None) -> None:
         """Evaluation: overwrite this episode's draws with per-env values, arrays of num_envs (NaN keeps the draw).
 
         payload is kg on the trunk at its centre of mass; kp_scale multiplies every joint's kp (a motor-board
-        gain error). Call after `restart`; a later reset draws again.
+        gain error). Terrain (needs terrain_share > 0): slope_deg rising along slope_heading_deg from the robot's
+        heading (0: uphill ahead, 180: downhill; default 0), roughness m peak to peak (0: a plain slope); the robot
+        is set back on its feet above the new ground. Call after `restart`; a later reset draws again.
         """
         b = self.buf
+        if slope_deg is not None or roughness is not None:
+            self._pin_terrain(slope_deg, slope_heading_deg, roughness)
         for i in range(self.num_envs):
             m = self.models[i]
             if joint_damping is not None and np.isfinite(joint_damping[i]):
@@ -426,6 +491,28 @@ class Go1MaskingEnv:
                         self._set_healthy_actuator(i, joint)
             self._record_dynamics(i)
 
+    def _pin_terrain(self, slope_deg: np.ndarray | None, slope_heading_deg: np.ndarray | None,
+                     roughness: np.ndarray | None) -> None:
+        n = self.num_envs
+        slope = np.full(n, np.nan) if slope_deg is None else np.asarray(slope_deg, dtype=np.float64)
+        rough = np.full(n, np.nan) if roughness is None else np.asarray(roughness, dtype=np.float64)
+        ids = np.flatnonzero(np.isfinite(slope) | np.isfinite(rough))
+        if len(ids) == 0:
+            return
+        slope, rough = np.nan_to_num(slope[ids]), np.nan_to_num(rough[ids])
+        relative = np.zeros(len(ids)) if slope_heading_deg is None else np.nan_to_num(np.asarray(slope_heading_deg)[ids])
+        state = self.buf.state[ids]
+        qpos = state[:, self._qpos]
+        yaw = 2.0 * np.arctan2(qpos[:, 6], qpos[:, 3])
+        kind = np.where(rough > 0.0, terrain.ROUGH, np.where(slope > 0.0, terrain.SLOPE, terrain.FLAT))
+        self.terrain.set(ids, kind, np.deg2rad(slope), yaw + np.deg2rad(relative), rough,
+                         self.rng.integers(0, terrain.NUM_PATTERNS, len(ids)))
+        qpos[:, 2] = self._home[self._qpos][2]
+        state[:, self._qpos] = qpos
+        state[:, self._qvel] = 0.0
+        self._place_on_ground(ids, state)
+        self.buf.state[ids] = state
+
     def restart(self) -> None:
         """Reset every env now (evaluation: after pinning scenarios and commands) and observe."""
         self.reset(np.arange(self.num_envs))
@@ -438,14 +525,24 @@ class Go1MaskingEnv:
             fixed = np.asarray(self.fixed_command, dtype=np.float64)
             return fixed[env_ids].copy() if fixed.ndim == 2 else np.tile(fixed, (n, 1))
         cmd = np.stack([rng.uniform(lo, hi, n) for lo, hi in cfg.command_ranges], axis=1)
-        share = rng.random(n)
-        fast = share < cfg.forward_focus_prob
-        slow = ~fast & (share < cfg.forward_focus_prob + cfg.slow_focus_prob)
-        for focus, span in ((fast, cfg.forward_focus_range), (slow, cfg.slow_focus_range)):
-            cmd[focus, 0] = rng.uniform(*span, int(focus.sum()))
-            cmd[focus, 1:] *= 0.2
+        kind = np.searchsorted(np.cumsum([cfg.forward_focus_prob, cfg.slow_focus_prob, cfg.turn_in_place_prob,
+                                          cfg.lateral_focus_prob]), rng.random(n), side="right")
+        focus = (kind <= 1) | (kind == 3)
+        side = np.stack([rng.uniform(-1.0, 1.0, n) * cfg.focus_lateral, rng.uniform(-1.0, 1.0, n) * cfg.focus_yaw,
+                         rng.uniform(-1.0, 1.0, n) * cfg.focus_lateral], axis=1)  # vy, yaw, vx of the focus kinds
+        cmd[focus, 1:] = side[focus, :2]
+        for k, span in ((0, cfg.forward_focus_range), (1, cfg.slow_focus_range)):
+            cmd[kind == k, 0] = rng.uniform(*span, int(np.sum(kind == k)))
+        sign = np.where(rng.random(n) < 0.5, -1.0, 1.0)
+        turning = kind == 2
+        cmd[turning, :2] = 0.0
+        cmd[turning, 2] = sign[turning] * rng.uniform(*cfg.turn_in_place_range, int(turning.sum()))
+        lateral = kind == 3
+        cmd[lateral, 0] = side[lateral, 2]
+        cmd[lateral, 1] = sign[lateral] * rng.uniform(*cfg.lateral_focus_range, int(lateral.sum()))
         cmd[rng.random(n) < cfg.zero_command_prob] = 0.0
-        return cmd
+        low, high = np.array(cfg.command_ranges).T
+        return np.clip(cmd, low, high)
 
     # ------------------------------------------------------------------ stepping
     def _simulate(self, target: np.ndarray) -> None:
@@ -455,11 +552,13 @@ class Go1MaskingEnv:
         self._control[:] = np.where(late, self.buf.target[:, None, :], target[:, None, :])
         # Each thread's MjData is shared by many envs: without an explicit warm start, an env's first substep
         # would start the solver from whichever env that thread ran before, which made some envs explode.
+        t0 = time.perf_counter()
         self.runner.rollout(
             self.models, self.datas, self.buf.state, self._control,
             nstep=spec.CONTROL_DECIMATION, initial_warmstart=self._warmstart,
             state=self._state_out, sensordata=self._sens_out, skip_checks=True,
         )
+        self.physics_s += time.perf_counter() - t0
         self.buf.state[:] = self._state_out[:, -1]
         self.buf.sensordata = self._sens_out[:, -1]
         self.buf.target[:] = target
@@ -489,7 +588,7 @@ class Go1MaskingEnv:
         q = qpos[:, self.ids.qpos_joints] + b.bias_q + rng.uniform(-cfg.noise_joint_pos, cfg.noise_joint_pos, (n, 12))
         dq = qvel[:, self.ids.qvel_joints] + rng.uniform(-cfg.noise_joint_vel, cfg.noise_joint_vel, (n, 12))
         gyro = sensor("imu_gyro") + b.bias_gyro + rng.uniform(-cfg.noise_gyro, cfg.noise_gyro, (n, 3))
-        quat = _tilt_quat(qpos[:, 3:7], b.bias_rot) + rng.uniform(-cfg.noise_quat, cfg.noise_quat, (n, 4))
+        quat = _tilt_quat(self.terrain.imu_quat(qpos[:, 3:7]), b.bias_rot) + rng.uniform(-cfg.noise_quat, cfg.noise_quat, (n, 4))
         quat /= np.linalg.norm(quat, axis=1, keepdims=True)
         force = np.stack([sensor(f"{f}_force")[:, 0] for f in spec.FOOT_NAMES], axis=1)
         if cfg.noise_foot_force > 0.0 or cfg.foot_force_dropout > 0.0:
@@ -507,7 +606,7 @@ class Go1MaskingEnv:
                                self._sensor("trunk_linvel")], axis=1)
 
     def _critic_extras(self) -> np.ndarray:
-        height = self.buf.state[:, self._qpos][:, 2:3]
+        height = self.height_above_ground(self.buf.state[:, self._qpos][:, :3])[:, None]
         return np.concatenate([self.privileged(), height], axis=1)
 
     def get_observations(self) -> dict[str, torch.Tensor]:
@@ -539,7 +638,7 @@ class Go1MaskingEnv:
 
         qpos, qvel = b.state[:, self._qpos], b.state[:, self._qvel]
         q, dq = qpos[:, self.ids.qpos_joints], qvel[:, self.ids.qvel_joints]
-        gravity = obs_mod.projected_gravity(qpos[:, 3:7])
+        gravity = obs_mod.projected_gravity(self.terrain.imu_quat(qpos[:, 3:7]))  # true gravity, on a slope too
         force = np.stack([self._sensor(f"{f}_force")[:, 0] for f in spec.FOOT_NAMES], axis=1)
         contact = force > spec.FOOT_CONTACT_FORCE
         first_contact = contact & ~b.last_contact & (b.air_time > 0)
@@ -558,12 +657,12 @@ class Go1MaskingEnv:
             gravity=gravity, torques=torque, action=action, last_action=last_action,
             joint_pos_error=(q - spec.DEFAULT_JOINT_POS) * healthy, first_contact=first_contact,
             air_time=air_at_touchdown, foot_force=force, foot_vel_xy=np.linalg.norm(foot_vel[..., :2], axis=2),
-            foot_height=foot_pos[..., 2], desired_contact=gait.desired_contact(phase),
+            foot_height=self.height_above_ground(foot_pos), desired_contact=gait.desired_contact(phase),
             swing_progress=gait.swing_progress(phase),
         )
         reward, parts = rewards.compute(inputs, normal=b.mask == 0, dt=self.dt)
 
-        fell = (qpos[:, 2] < spec.FALL_HEIGHT) | (gravity[:, 2] > -np.cos(spec.FALL_TILT))
+        fell = (self.height_above_ground(qpos[:, :3]) < spec.FALL_HEIGHT) | (gravity[:, 2] > -np.cos(spec.FALL_TILT))
         # A diverging simulation reaches absurd speeds a step or two before its state turns non-finite; the
         # evaluation counted one such step as 21 m/s of tracking error instead of a fall.
         unstable = ~np.isfinite(b.state).all(axis=1) | (np.abs(inputs.base_lin_vel) > DIVERGED_SPEED).any(axis=1)
@@ -587,6 +686,9 @@ class Go1MaskingEnv:
             b.command[resample] = self._sample_commands(np.flatnonzero(resample))
         reset_ids = np.flatnonzero(done)
         self._score_episodes(reset_ids, fell)
+        if self.terrain.enabled:
+            xy = slice(self._qpos.start, self._qpos.start + 2)
+            b.state[:, xy] += self.terrain.wrap(b.state[:, xy])
         level_at_step = self.level
         # A reset env observes its new pose with the sensor readings of its last step (gyro, foot force) for
         # this one observation; the next step's physics refreshes them.
@@ -625,9 +727,9 @@ class Go1MaskingEnv:
         self.runner.close()
 
 
-def _load_env_model(variant: str) -> mujoco.MjModel:
+def _load_env_model(variant: str, with_terrain: bool = False) -> mujoco.MjModel:
     """The model an env steps: either variant with the 12 actuators as PD servos (the law the motor board runs)."""
-    model = go1.load_model(variant)
+    model = go1.load_model(variant, terrain=with_terrain)
     if variant != "training":
         go1.set_pd_servos(model, np.full(spec.NUM_JOINTS, spec.POLICY_KP), np.full(spec.NUM_JOINTS, spec.POLICY_KD))
     return model

@@ -23,6 +23,8 @@ from impaired_loco.diagnosis import DiagnosisConfig, DiagnosisFilter
 from impaired_loco.faults import FaultMode
 from impaired_loco.train.env import NUM_MASK_CLASSES, Go1MaskingEnv, nominal_env_config
 
+_STEPS_RUN = [0]  # env steps run_episodes stepped in this process (a recipe's stage records its share)
+
 EVAL_FRICTION: tuple[float, float] = (0.4, 1.0)
 CORRECT_FOR_S: float = 0.25  # a diagnosis counts from the first time it holds this long
 SETTLE_S: float = 1.0  # start-up from standstill, left out of false-alarm counts
@@ -130,7 +132,13 @@ def run_episodes(bundle: policy_bundle.PolicyBundle, spec: EpisodeSet, variant: 
             velocity[t] = np.where(fallen[:, None], 0.0, v)  # a fallen robot stands still for the rest
     finally:
         env.close()
+    _STEPS_RUN[0] += steps * n
     return Traces(env.dt, velocity, fall_step, truth, reported, raw, bundle.has_estimator)
+
+
+def env_steps_run() -> int:
+    """Env steps `run_episodes` has stepped in this process so far."""
+    return _STEPS_RUN[0]
 
 
 def first_held(hit: np.ndarray, start: int, hold: int) -> int | None:

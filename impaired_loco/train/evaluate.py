@@ -24,6 +24,10 @@ Metrics:
 * Robustness grid: one axis at a time (joint damping, payload, foot friction, action latency, kp error) x
   {normal, 4 representative faults} x the grid's seeds (3 reported); a cell passes when every seed has no fall
   and RMSE <= 0.25.
+* Turning: forward at 1.5 m/s and turning in place at 3.0 rad/s with all joints working, turning in place under
+  the 12 FL and RR faults (the paper's Table II), every fault at 0.4 m/s with 0.3 rad/s; a command beyond the
+  bundle's `command_ranges` is clamped as the runtime does, and scored against what was asked for. Terrain: 1.0
+  m/s up, down and across a 10 degree slope and on 4 cm uneven ground, normal and under the 12 FL and RR faults.
 """
 
 from __future__ import annotations
@@ -58,6 +62,24 @@ COMMANDS: dict[str, tuple[float, float, float]] = {
 }
 SLOW_COMMAND = (0.4, 0.0, 0.0)  # every fault at this speed too
 SLOW_MIN_SPEED = 0.25  # m/s the robot must keep under every fault at SLOW_COMMAND
+# The turning suite: the bundles' top speed, turning in place as the paper's Table II did (3.46 rad/s with all
+# joints working, 2.60-3.95 under the FL and RR faults), and every fault walking slowly while turning. Commands
+# beyond a bundle's command_ranges are clamped to them, as the runtime does, and scored against the command.
+TOP_SPEED_COMMAND = (1.5, 0.0, 0.0)
+TURN_IN_PLACE_COMMAND = (0.0, 0.0, 3.0)
+SLOW_TURN_COMMAND = (0.4, 0.0, 0.3)
+TABLE_II_LEGS = ("FL", "RR")  # the legs whose faults the paper's real-robot table tried
+# The terrain suite (1.0 m/s forward, normal and the Table II faults); slope headings from the robot's heading.
+TERRAINS: dict[str, dict[str, float]] = {
+    "slope 10 up": {"slope_deg": 10.0, "slope_heading_deg": 0.0},
+    "slope 10 down": {"slope_deg": 10.0, "slope_heading_deg": 180.0},
+    "slope 10 across": {"slope_deg": 10.0, "slope_heading_deg": 90.0},
+    "uneven 4 cm": {"roughness": 0.04},
+}
+# Issue 24's targets for these suites: mean achieved (m/s, rad/s) and no fall.
+TURN_IN_PLACE_MIN = {"normal": 2.7, "fault": 2.5}
+SLOW_TURN_MIN = (0.25, 0.15)  # vx, yaw under every fault at SLOW_TURN_COMMAND
+TERRAIN_MIN_SPEED = 0.8
 GRID_AXES: dict[str, list[float]] = {
     "joint_damping": [0.1, 0.5, 1.0, 2.0],  # N m s/rad
     "payload": [-1.0, 0.0, 3.0],  # kg
@@ -212,20 +234,7 @@ def evaluate_commands(bundle: policy_bundle.PolicyBundle, episodes: int, seed: i
              for name, mask, mode in conditions()[1:]]
     spec_all = ep.EpisodeSet.concat(sets)
     tr = ep.run_episodes(bundle, spec_all, variant, seed, EPISODE_S, progress, f"{bundle.name} commands ({variant})")
-    window = slice(onset, control_steps(EPISODE_S))
-    labels = np.array(spec_all.label)
-    rows = []
-    for s in sets:
-        idx = np.flatnonzero(labels == s.label[0])
-        cmd = s.command[0]
-        v = tr.velocity[window][:, idx]
-        rows.append({
-            "condition": s.label[0], "command": cmd.tolist(), "episodes": len(idx),
-            "rmse_vx": rounded(velocity_rmse(v[..., 0], cmd[0])), "rmse_vy": rounded(velocity_rmse(v[..., 1], cmd[1])),
-            "rmse_yaw": rounded(velocity_rmse(v[..., 2], cmd[2])),
-            "mean": [rounded(x, 3) for x in v.reshape(-1, 3).mean(axis=0)],
-            "falls": int(tr.fallen[idx].sum()),
-        })
+    rows = _component_rows(sets, spec_all, tr)
     slow = [r for r in rows if r["condition"].endswith(f"@ {SLOW_COMMAND[0]}")]
     out = {"bundle": bundle.name, "variant": variant, "episodes_per_condition": episodes, "seed": seed,
            "rows": rows, "slow_min_mean_speed": rounded(min(r["mean"][0] for r in slow), 3),
@@ -236,6 +245,99 @@ def evaluate_commands(bundle: policy_bundle.PolicyBundle, episodes: int, seed: i
         fa, normal_steps = ep.false_alarm_steps(tr)
         out["false_alarm_steps"], out["normal_steps"] = fa, normal_steps
     return out
+
+
+def _component_rows(sets: list[ep.EpisodeSet], spec_all: ep.EpisodeSet, tr: ep.Traces,
+                    commanded: list[np.ndarray] | None = None) -> list[dict]:
+    """One row per set: RMSE and mean of each command component over [ONSET_S, EPISODE_S], falls. `commanded`:
+    what each set was asked for, where the env was sent less (clamped to the bundle's ranges)."""
+    window = slice(control_steps(ONSET_S), control_steps(EPISODE_S))
+    labels = np.array(spec_all.label)
+    rows = []
+    for k, s in enumerate(sets):
+        idx = np.flatnonzero(labels == s.label[0])
+        cmd = s.command[0] if commanded is None else commanded[k]
+        v = tr.velocity[window][:, idx]
+        row = {
+            "condition": s.label[0], "command": cmd.tolist(), "episodes": len(idx),
+            "rmse_vx": rounded(velocity_rmse(v[..., 0], cmd[0])), "rmse_vy": rounded(velocity_rmse(v[..., 1], cmd[1])),
+            "rmse_yaw": rounded(velocity_rmse(v[..., 2], cmd[2])),
+            "mean": [rounded(x, 3) for x in v.reshape(-1, 3).mean(axis=0)],
+            "falls": int(tr.fallen[idx].sum()),
+        }
+        if commanded is not None and not np.array_equal(s.command[0], cmd):
+            row["sent"] = s.command[0].tolist()
+        rows.append(row)
+    return rows
+
+
+def _clamped(bundle: policy_bundle.PolicyBundle, command: tuple[float, float, float]) -> tuple[float, float, float]:
+    """The command as the runtime passes it to `bundle`: clamped to its command_ranges."""
+    low, high = bundle.command_ranges.T
+    return tuple(float(x) for x in np.clip(command, low, high))
+
+
+def table_ii_conditions() -> list[tuple[str, int, int]]:
+    """The 12 faults of the FL and RR legs (the paper's Table II), as `conditions` names them."""
+    return [c for c in conditions()[1:] if c[0].split("_")[0] in TABLE_II_LEGS]
+
+
+def evaluate_turning(bundle: policy_bundle.PolicyBundle, episodes: int, seed: int, progress: bool = True,
+                     variant: str = HEADLINE_VARIANT) -> dict:
+    """Top speed and turning in place with all joints working, turning in place under the Table II faults, and
+    every fault at SLOW_TURN_COMMAND; each component's RMSE and mean against the command asked for."""
+    onset = control_steps(ONSET_S)
+    asked = [("forward 1.5", 0, 0, TOP_SPEED_COMMAND), ("turn in place 3.0", 0, 0, TURN_IN_PLACE_COMMAND)]
+    asked += [(f"{name} turn in place 3.0", mask, mode, TURN_IN_PLACE_COMMAND)
+              for name, mask, mode in table_ii_conditions()]
+    asked += [(f"{name} @ 0.4 + yaw 0.3", mask, mode, SLOW_TURN_COMMAND) for name, mask, mode in conditions()[1:]]
+    sets = [ep.episodes(label, episodes, mask, mode, onset, command=_clamped(bundle, cmd))
+            for label, mask, mode, cmd in asked]
+    spec_all = ep.EpisodeSet.concat(sets)
+    tr = ep.run_episodes(bundle, spec_all, variant, seed, EPISODE_S, progress, f"{bundle.name} turning ({variant})")
+    rows = _component_rows(sets, spec_all, tr, [np.asarray(a[3], dtype=np.float64) for a in asked])
+    in_place = [r for r in rows if r["condition"].endswith("turn in place 3.0")]
+    normal_turn, fault_turns = in_place[0], in_place[1:]
+    slow = [r for r in rows if r["condition"].endswith("@ 0.4 + yaw 0.3")]
+    worst_turn = min(fault_turns, key=lambda r: r["mean"][2])
+    return {
+        "bundle": bundle.name, "variant": variant, "episodes_per_condition": episodes, "seed": seed,
+        "command_ranges": bundle.command_ranges.tolist(), "rows": rows,
+        "turn_in_place_normal_yaw": normal_turn["mean"][2],
+        "turn_in_place_fault_min_yaw": worst_turn["mean"][2], "turn_in_place_fault_slowest": worst_turn["condition"],
+        "turn_in_place_fault_falls": int(sum(r["falls"] for r in fault_turns)),
+        "slow_turn_min_vx": min(r["mean"][0] for r in slow), "slow_turn_min_yaw": min(r["mean"][2] for r in slow),
+        "slow_turn_falls": int(sum(r["falls"] for r in slow)),
+        "targets_met": {
+            "turn_in_place_normal": normal_turn["mean"][2] >= TURN_IN_PLACE_MIN["normal"] and not normal_turn["falls"],
+            "turn_in_place_faults": all(r["mean"][2] >= TURN_IN_PLACE_MIN["fault"] and not r["falls"]
+                                        for r in fault_turns),
+            "slow_turn_faults": all(r["mean"][0] >= SLOW_TURN_MIN[0] and r["mean"][2] >= SLOW_TURN_MIN[1]
+                                    and not r["falls"] for r in slow),
+        },
+        "falls": int(sum(r["falls"] for r in rows)),
+    }
+
+
+def evaluate_terrain(bundle: policy_bundle.PolicyBundle, episodes: int, seed: int, progress: bool = True,
+                     variant: str = HEADLINE_VARIANT) -> dict:
+    """COMMAND on each of TERRAINS, normal and under the Table II faults (onset at ONSET_S)."""
+    onset = control_steps(ONSET_S)
+    sets = [ep.episodes(f"{terrain} {name}", episodes, mask, mode, onset, command=tuple(COMMAND), **ground)
+            for terrain, ground in TERRAINS.items()
+            for name, mask, mode in [("normal", 0, int(FaultMode.NORMAL))] + table_ii_conditions()]
+    spec_all = ep.EpisodeSet.concat(sets)
+    tr = ep.run_episodes(bundle, spec_all, variant, seed, EPISODE_S, progress, f"{bundle.name} terrain ({variant})",
+                         terrain_share=1.0)
+    rows = _component_rows(sets, spec_all, tr)
+    slowest = min(rows, key=lambda r: r["mean"][0])
+    return {
+        "bundle": bundle.name, "variant": variant, "episodes_per_condition": episodes, "seed": seed,
+        "terrains": TERRAINS, "rows": rows, "min_mean_speed": slowest["mean"][0], "slowest": slowest["condition"],
+        "below_target": [r["condition"] for r in rows if r["mean"][0] < TERRAIN_MIN_SPEED],
+        "falls": int(sum(r["falls"] for r in rows)),
+        "targets_met": {"terrain": all(r["mean"][0] >= TERRAIN_MIN_SPEED and not r["falls"] for r in rows)},
+    }
 
 
 # ---------------------------------------------------------------------------------------------- grid
@@ -410,6 +512,7 @@ def write_markdown(results: list[dict], path: Path, plots: list[Path]) -> None:
                       f"{r['commands']['slow_min_mean_speed']:.2f} ({r['commands']['slow_slowest']})" for r in results) + " |",
                   "| conditions below 0.25 m/s | " + " | ".join(
                       str(len(r["commands"]["slow_below_target"])) for r in results) + " |"]
+    lines += _turning_and_terrain_markdown(results, names)
     if all("grid" in r for r in results):
         grid_seeds = "; ".join(f"{r['bundle']} {', '.join(map(str, r['grid']['seeds']))}" for r in results)
         lines += ["", f"## Robustness grid (`{HEADLINE_VARIANT}` model, seeds {grid_seeds}, pass = no fall and RMSE <= "
@@ -441,7 +544,32 @@ def write_markdown(results: list[dict], path: Path, plots: list[Path]) -> None:
     path.write_text("\n".join(lines))
 
 
-SUITES = ("table", "commands", "grid")
+def _turning_and_terrain_markdown(results: list[dict], names: list[str]) -> list[str]:
+    """EVAL.md's sections of the turning and terrain suites (where every bundle has them)."""
+    lines = []
+    for suite, title in (("turning", "Top speed and turning (RMSE vx / vy / yaw rate against the command asked "
+                                     "for, mean vx / vy / yaw, falls)"),
+                         ("terrain", "Terrain, 1.0 m/s (RMSE vx / vy / yaw rate, mean vx / vy / yaw, falls)")):
+        if not all(suite in r for r in results):
+            continue
+        lines += ["", f"## {title}, `{HEADLINE_VARIANT}` model", "",
+                  "| condition | command | " + " | ".join(names) + " |", "|---|---|" + "---|" * len(names)]
+        for i, row in enumerate(results[0][suite]["rows"]):
+            cells = []
+            for r in results:
+                x = r[suite]["rows"][i]
+                mean = " / ".join(f"{m:.2f}" for m in x["mean"])
+                sent = f" (sent {x['sent']})" if "sent" in x else ""
+                cells.append(f"{x['rmse_vx']:.3f} / {x['rmse_vy']:.3f} / {x['rmse_yaw']:.3f}; {mean}; {x['falls']}{sent}")
+            lines.append(f"| {row['condition']} | {row['command']} | " + " | ".join(cells) + " |")
+        lines += ["", "| targets met | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
+        for key in results[0][suite]["targets_met"]:
+            lines.append(f"| {key} | " + " | ".join("yes" if r[suite]["targets_met"][key] else "no" for r in results)
+                         + " |")
+    return lines
+
+
+SUITES = ("table", "commands", "grid", "turning", "terrain")
 
 
 def evaluate_all(bundle: policy_bundle.PolicyBundle, suites: tuple[str, ...], episodes: int, seed: int,
@@ -459,6 +587,10 @@ def evaluate_all(bundle: policy_bundle.PolicyBundle, suites: tuple[str, ...], ep
         res["commands"] = evaluate_commands(bundle, episodes, seed, progress)
     if "grid" in suites:
         res["grid"] = evaluate_grid(bundle, grid_seeds, progress)
+    if "turning" in suites:
+        res["turning"] = evaluate_turning(bundle, episodes, seed, progress)
+    if "terrain" in suites:
+        res["terrain"] = evaluate_terrain(bundle, episodes, seed, progress)
     res["eval_wall_time_s"] = round(time.perf_counter() - t0, 1)
     return res
 

@@ -5,6 +5,12 @@ not scaled by dt, added after the clip), as in legged_gym / the CPU recipe of tr
 The three gait terms of the paper's Table "selectively utilized reward terms" (swing phase tracking,
 stance phase tracking, foot swing tracking) count only while the robot's joints are all normal; the fault terms
 (not in the paper) only while a joint is impaired.
+
+Tracking has a broad and a fine term per command part: the broad one pulls from far off, the fine one pays for
+the last tenths. With the broad terms alone in normal walking (and 0.5 weight on yaw), the shipped bundles
+reached 0.27 rad/s of a 0.5 rad/s turn and 0.18 m/s of a 0.3 m/s sideways command: 0.23 rad/s short cost 19 %
+of a term worth a third of the linear one. The broad yaw term's sigma grows with the commanded rate, so that a
+3 rad/s turn in place still pays something at 1.5 rad/s.
 """
 
 from __future__ import annotations
@@ -13,19 +19,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
-TRACKING_SIGMA: float = 0.25  # (m/s)^2 and (rad/s)^2
-FAULT_TRACKING_SIGMA: float = 0.05  # (m/s)^2: 0.2 m/s off the command keeps 45 % of the term, not 85 %
+TRACKING_SIGMA: float = 0.25  # (m/s)^2 and (rad/s)^2; the yaw term's grows with max(1, |rate|)^2
+FINE_TRACKING_SIGMA: float = 0.05  # (m/s)^2 and (rad/s)^2: 0.2 off the command keeps 45 % of the term, not 85 %
 SWING_FORCE_SCALE: float = 30.0  # N: a swing foot pushing this hard scores exp(-1)
 STANCE_SLIP_SIGMA: float = 0.25  # (m/s)^2, the paper's exp(-|v_xy|^2 / 0.25)
 SWING_HEIGHT: float = 0.08  # m of foot clearance commanded at mid-swing
 FOOT_RADIUS: float = 0.023  # m: foot site height when standing on the floor
 AIR_TIME_TARGET: float = 0.2  # s, the swing duration of the 2.5 Hz trot clock
 AIR_TIME_MAX: float = 0.3  # s: a longer swing earns no more than this one
-MOVING_SPEED: float = 0.1  # m/s: a planar command slower than this is standing still
+MOVING_SPEED: float = 0.1  # m/s: a planar command slower than this is standing still...
+MOVING_YAW_RATE: float = 0.2  # rad/s: ...unless it turns faster than this (in place)
 
 WEIGHTS: dict[str, float] = {
     "tracking_lin_vel": 1.5,
-    "tracking_ang_vel": 0.5,
+    "tracking_ang_vel": 0.75,
+    "fine_tracking_lin_vel": 1.5,
+    "fine_tracking_ang_vel": 0.75,
     "lin_vel_z": -2.0,
     "ang_vel_xy": -0.05,
     "orientation": -1.0,
@@ -36,11 +45,10 @@ WEIGHTS: dict[str, float] = {
     "swing_phase_tracking": 1.0,
     "stance_phase_tracking": 1.0,
     "foot_swing_tracking": -30.0,
-    "fault_tracking_lin_vel": 1.5,
     "fault_overshoot": -4.0,
 }
 GAIT_TERMS: frozenset[str] = frozenset({"swing_phase_tracking", "stance_phase_tracking", "foot_swing_tracking"})
-FAULT_TERMS: frozenset[str] = frozenset({"fault_tracking_lin_vel", "fault_overshoot"})
+FAULT_TERMS: frozenset[str] = frozenset({"fault_overshoot"})
 TERMINATION_PENALTY: float = -1.0
 
 
@@ -70,17 +78,22 @@ def tracking_lin_vel(r: RewardInputs) -> np.ndarray:
     return np.exp(-err / TRACKING_SIGMA)
 
 
-def fault_tracking_lin_vel(r: RewardInputs) -> np.ndarray:
-    """A sharp velocity-tracking term in place of the gait terms, which a fault switches off. With only the
-    broad term, fine-tunes ran 1.2-1.35 m/s on the 1.0 m/s command under calf faults while their latent read
-    the speed to 0.05 m/s: 0.2 m/s too fast cost 15 % of that term. This one costs 55 % there, and keeps the
-    reward of a fault episode on the scale of a normal one."""
+def fine_tracking_lin_vel(r: RewardInputs) -> np.ndarray:
+    """The sharp linear-velocity term (until issue 24 `fault_tracking_lin_vel`, under faults only). Under faults,
+    with only the broad term, fine-tunes ran 1.2-1.35 m/s on the 1.0 m/s command under calf faults while their
+    latent read the speed to 0.05 m/s: 0.2 m/s too fast cost 15 % of that term, this one 55 %. In normal walking
+    it pays for the sideways command's last 0.1 m/s, which the broad term hardly did (6 %)."""
     err = np.sum((r.command[:, :2] - r.base_lin_vel[:, :2]) ** 2, axis=1)
-    return np.exp(-err / FAULT_TRACKING_SIGMA)
+    return np.exp(-err / FINE_TRACKING_SIGMA)
 
 
 def _command_speed(r: RewardInputs) -> np.ndarray:
     return np.linalg.norm(r.command[:, :2], axis=1)
+
+
+def _moving(r: RewardInputs) -> np.ndarray:
+    """The command asks to step: walking, or turning in place."""
+    return (_command_speed(r) > MOVING_SPEED) | (np.abs(r.command[:, 2]) > MOVING_YAW_RATE)
 
 
 def fault_overshoot(r: RewardInputs) -> np.ndarray:
@@ -94,7 +107,13 @@ def fault_overshoot(r: RewardInputs) -> np.ndarray:
 
 
 def tracking_ang_vel(r: RewardInputs) -> np.ndarray:
-    return np.exp(-((r.command[:, 2] - r.base_ang_vel[:, 2]) ** 2) / TRACKING_SIGMA)
+    """Broad yaw-rate term, its sigma scaled by the commanded rate (relative error beyond 1 rad/s)."""
+    scale = np.maximum(1.0, np.abs(r.command[:, 2])) ** 2
+    return np.exp(-((r.command[:, 2] - r.base_ang_vel[:, 2]) ** 2) / (TRACKING_SIGMA * scale))
+
+
+def fine_tracking_ang_vel(r: RewardInputs) -> np.ndarray:
+    return np.exp(-((r.command[:, 2] - r.base_ang_vel[:, 2]) ** 2) / FINE_TRACKING_SIGMA)
 
 
 def lin_vel_z(r: RewardInputs) -> np.ndarray:
@@ -120,8 +139,8 @@ def action_rate(r: RewardInputs) -> np.ndarray:
 def feet_air_time(r: RewardInputs) -> np.ndarray:
     """Swings about as long as the clock's, no gain beyond AIR_TIME_MAX: under a fault the gait terms are off,
     and an unbounded air-time reward paid for ever longer strides (fine-tunes ran 1.2-1.35 m/s on the 1.0 m/s
-    command under calf faults, with the teacher's true latent too)."""
-    moving = _command_speed(r) > MOVING_SPEED
+    command under calf faults, with the teacher's true latent too). Turning in place steps too."""
+    moving = _moving(r)
     air = np.minimum(r.air_time, AIR_TIME_MAX) - AIR_TIME_TARGET
     return np.sum(air * r.first_contact, axis=1) * moving
 
