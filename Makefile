@@ -3,8 +3,10 @@ SHELL := /bin/bash
 .SHELLFLAGS := -eo pipefail -c
 .DEFAULT_GOAL := help
 
-# Extra arguments for demo/train/eval/bench, e.g. make train ARGS="--config configs/x.yaml".
+# Extra arguments for demo/train/eval/bench, e.g. make train ARGS="--smoke".
 ARGS ?=
+# A recipe of recipes/ for make train, e.g. make train RECIPE=go1_fault_aware (the bundle's whole line, resumable).
+RECIPE ?=
 # Extra arguments for pytest, e.g. make test PYTEST_ARGS="-m 'not slow' -x".
 PYTEST_ARGS ?=
 ENV := source scripts/env.sh &&
@@ -23,8 +25,8 @@ test: setup ## Run the test suite (tests/ and ros2_ws/src/*/test) in the environ
 demo: setup ## Run the demo: python -m impaired_loco_controller.demo
 	@$(ENV) python -m impaired_loco_controller.demo $(ARGS)
 
-train: setup ## Train a policy: python -m impaired_loco.train.cli train $(ARGS)
-	@$(ENV) python -m impaired_loco.train.cli train $(ARGS)
+train: setup ## Train: RECIPE=go1_fault_aware runs recipes/<RECIPE>.yaml end to end (ARGS="--resume", "--smoke"); else cli train $(ARGS)
+	@$(ENV) $(if $(RECIPE),python -m impaired_loco.train.recipe run recipes/$(RECIPE).yaml,python -m impaired_loco.train.cli train) $(ARGS)
 
 eval: setup ## Evaluate every bundle on its report seeds, write eval.json and EVAL.md (ARGS=... evaluates, writes only if asked)
 	@$(ENV) python -m impaired_loco.train.evaluate $(if $(ARGS),$(ARGS),all --write-bundles)

@@ -66,7 +66,8 @@ def test_the_shipped_bundles_record_their_selection_and_report_on_fresh_seeds():
 @pytest.mark.parametrize("main, argv, what", [
     (evaluate.main, ["table", "go1_fault_aware", "--seed", "0"], "evaluation seed(s) 0"),
     (evaluate.main, ["grid", "go1_fault_aware", "--grid-seeds", "2001", "4"], "grid seed(s) 4"),
-    (evaluate.main, ["all", "go1_fault_aware", "--seed", "2000", "--grid-seeds", "3", "6", "8"], "grid seed(s) 3, 6, 8"),
+    (evaluate.main, ["all", "go1_fault_aware", "--seed", "2000", "--grid-seeds", "3", "6", "8"],
+     "grid seed(s) 3, 6, 8"),
     (fall_screen.main, ["go1_fault_aware", "--seeds", "2004", "21"], "fall screen seed(s) 21"),
 ], ids=["table", "grid", "grid-of-all", "fall-screen"])
 def test_a_seed_the_selection_saw_is_refused_with_one_line(main, argv, what, capsys):

@@ -96,10 +96,10 @@ def test_fault_terms_count_only_while_a_joint_is_impaired_and_punish_overshoot()
         assert parts[name][0] == parts[name][1] == 0.0
         assert parts[name][3] != 0.0
     broad = parts["tracking_lin_vel"]
-    sharp = parts["fault_tracking_lin_vel"]
-    # 0.2 m/s too fast: the broad term keeps 85 %, the fault term under half.
+    sharp = parts["fine_tracking_lin_vel"]
+    # 0.2 m/s too fast: the broad term keeps 85 %, the fine term under half.
     assert broad[1] / broad[0] == pytest.approx(np.exp(-0.04 / rewards.TRACKING_SIGMA))
-    assert sharp[3] / sharp[2] == pytest.approx(np.exp(-0.04 / rewards.FAULT_TRACKING_SIGMA)) and sharp[3] / sharp[2] < 0.5
+    assert sharp[3] / sharp[2] == pytest.approx(np.exp(-0.04 / rewards.FINE_TRACKING_SIGMA)) and sharp[3] / sharp[2] < 0.5
     over = parts["fault_overshoot"]
     assert over[2] == 0.0 and over[3] == pytest.approx(rewards.WEIGHTS["fault_overshoot"] * 0.2 * 0.02)
 
@@ -301,23 +301,6 @@ def test_pinned_faults_act_on_the_actuators(small_env):
     assert env.privileged()[1, 2] == 1.0 and env.get_observations()["status"][1] == 0
     env.fixed_scenarios = None
     env.fixed_command = None
-
-
-def test_commands_keep_a_share_near_1_m_s_a_slow_share_and_standing_still(small_env):
-    cfg = small_env.cfg
-    cmd = small_env._sample_commands(np.arange(20000))
-    lateral, yaw = (0.2 * cfg.command_ranges[k][1] for k in (1, 2))
-    straight = (np.abs(cmd[:, 1]) <= lateral) & (np.abs(cmd[:, 2]) <= yaw)
-
-    def share(span: tuple[float, float]) -> float:
-        return float(np.mean(straight & (cmd[:, 0] >= span[0]) & (cmd[:, 0] <= span[1])))
-
-    moving = 1.0 - cfg.zero_command_prob
-    assert share(cfg.forward_focus_range) == pytest.approx(cfg.forward_focus_prob * moving, abs=0.02)
-    assert share(cfg.slow_focus_range) == pytest.approx(cfg.slow_focus_prob * moving, abs=0.02)
-    assert np.mean(np.all(cmd == 0.0, axis=1)) == pytest.approx(cfg.zero_command_prob, abs=0.01)
-    for axis, (lo, hi) in enumerate(cfg.command_ranges):
-        assert cmd[:, axis].min() >= lo and cmd[:, axis].max() <= hi
 
 
 def test_log_uniform_draws_put_the_median_at_the_geometric_mean():

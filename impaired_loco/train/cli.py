@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -15,9 +16,13 @@ from impaired_loco.train import export
 from impaired_loco.train import runner as runner_mod
 from impaired_loco.train import distill, status_head, warm_start
 
+DEFAULT_NAME = "go1_fault_aware"
+
 
 def _train_config(args: argparse.Namespace) -> runner_mod.TrainConfig:
-    cfg = runner_mod.TrainConfig(name=args.name, variant=args.variant, iterations=args.iterations, seed=args.seed,
+    # A smoke run without --name gets a fresh folder of its own: never runs/go1_fault_aware/, never an earlier smoke's.
+    name = args.name or (time.strftime("smoke_%Y%m%d_%H%M%S", time.gmtime()) if args.smoke else DEFAULT_NAME)
+    cfg = runner_mod.TrainConfig(name=name, variant=args.variant, iterations=args.iterations, seed=args.seed,
                                  checkpoint_interval=args.checkpoint_interval, log_dir=str(args.log_dir))
     cfg.env.num_envs = args.num_envs
     if args.smoke:
@@ -37,6 +42,10 @@ def _interrupt(signum: int, frame: object) -> None:
 def cmd_train(args: argparse.Namespace) -> int:
     cfg = _train_config(args)
     torch.set_num_threads(2)
+    if args.smoke and not args.resume and (Path(cfg.log_dir) / cfg.name).exists():
+        print(f"error: {Path(cfg.log_dir) / cfg.name} exists: a smoke run starts in a fresh folder (--resume continues "
+              f"it; without --name each smoke run gets its own)", file=sys.stderr)
+        return 2
     run = runner_mod.Runner(cfg)
     latest = run.run_dir / "latest.pt"
     if args.resume:
@@ -91,7 +100,7 @@ def _check_smoke(stats: dict, bundle: Path) -> int:
     return 0
 
 
-def _runner_from_checkpoint(path: Path, name: str | None = None) -> tuple[runner_mod.Runner, dict]:
+def runner_from_checkpoint(path: Path, name: str | None = None) -> tuple[runner_mod.Runner, dict]:
     """A Runner holding a checkpoint's weights, counters and configuration (its own env is a single one), and
     the checkpoint itself. A missing file is a ValueError, which each command turns into one line."""
     if not Path(path).is_file():
@@ -110,7 +119,7 @@ def _runner_from_checkpoint(path: Path, name: str | None = None) -> tuple[runner
 
 def cmd_export(args: argparse.Namespace) -> int:
     try:
-        run, _ = _runner_from_checkpoint(args.checkpoint, args.name)
+        run, _ = runner_from_checkpoint(args.checkpoint, args.name)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -119,22 +128,30 @@ def cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_calibrate_status(args: argparse.Namespace) -> int:
-    torch.set_num_threads(2)
-    cfg = status_head.StatusHeadConfig(num_envs=args.num_envs, steps=args.steps, seed=args.seed)
-    try:
-        run, ckpt = _runner_from_checkpoint(args.checkpoint)
-        report = status_head.calibrate(run.ac.deployed(), run.cfg.env, cfg, progress=not args.no_progress)
-    except ValueError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+def calibrate_checkpoint(checkpoint: Path, out: Path, cfg: status_head.StatusHeadConfig,
+                         progress: bool = True) -> dict:
+    """calibrate-status: the checkpoint with its status head refitted, written to `out`; returns the report.
+    A missing checkpoint or a policy without an estimator is a ValueError."""
+    run, ckpt = runner_from_checkpoint(checkpoint)
+    report = status_head.calibrate(run.ac.deployed(), run.cfg.env, cfg, progress=progress)
     report = {"commit": export.git_commit(), **report}  # the code that calibrated, beside the code that trained
     run.status_head_calibration = report
     # The original checkpoint with the refitted weights: its optimizer and RNG states stay, so a resume still works.
     ckpt["model"] = run.ac.state_dict()
     ckpt["status_head_calibration"] = report
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    torch.save(ckpt, args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    torch.save(ckpt, out)
+    return report
+
+
+def cmd_calibrate_status(args: argparse.Namespace) -> int:
+    torch.set_num_threads(2)
+    cfg = status_head.StatusHeadConfig(num_envs=args.num_envs, steps=args.steps, seed=args.seed)
+    try:
+        report = calibrate_checkpoint(args.checkpoint, args.out, cfg, progress=not args.no_progress)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     print(f"held-out status accuracy {report['held_out_mean_accuracy_before']:.3f} -> "
           f"{report['held_out_mean_accuracy_after']:.3f} (mean over classes); wrote {args.out}")
     return 0
@@ -148,19 +165,10 @@ def cmd_distill_student(args: argparse.Namespace) -> int:
                                     final_lr_fraction=args.final_lr_fraction,
                                     elliptic_cone_share=args.elliptic_cone_share,
                                     adaptive_faults=args.adaptive_faults)
-        run, ckpt = _runner_from_checkpoint(args.checkpoint)
-        report = distill.distill(run, cfg, progress=not args.no_progress)
+        report = distill_checkpoint(args.checkpoint, args.out, cfg, progress=not args.no_progress)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    report = {"commit": export.git_commit(), **report}
-    # A distillation of a distilled checkpoint adds a segment. The student's new weights invalidate a status head
-    # calibrated on the old features.
-    run.student_distillation.append(report)
-    run.status_head_calibration = None
-    ckpt.update(model=run.ac.state_dict(), student_distillation=run.student_distillation, status_head_calibration=None)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    torch.save(ckpt, args.out)
     first, last = report["first"], report["last"]
     print(f"action match {first['student/action_match']:.4f} -> {last['student/action_match']:.4f}, L_KD "
           f"{first['student/kd_loss']:.4f} -> {last['student/kd_loss']:.4f}, falls per 1000 env steps "
@@ -168,11 +176,28 @@ def cmd_distill_student(args: argparse.Namespace) -> int:
     return 0
 
 
+def distill_checkpoint(checkpoint: Path, out: Path, cfg: distill.DistillConfig, progress: bool = True) -> dict:
+    """distill-student: the checkpoint with its student distilled, written to `out`; returns the report.
+    A missing checkpoint or a policy without an estimator is a ValueError."""
+    run, ckpt = runner_from_checkpoint(checkpoint)
+    report = distill.distill(run, cfg, progress=progress)
+    report = {"commit": export.git_commit(), **report}
+    # A distillation of a distilled checkpoint adds a segment. The student's new weights invalidate a status head
+    # calibrated on the old features.
+    run.student_distillation.append(report)
+    run.status_head_calibration = None
+    ckpt.update(model=run.ac.state_dict(), student_distillation=run.student_distillation, status_head_calibration=None)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    torch.save(ckpt, out)
+    return report
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="impaired_loco.train.cli", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     train = sub.add_parser("train", help="train a policy (PPO + random joint masking + estimator + curriculum)")
-    train.add_argument("--name", default="go1_fault_aware", help="run name: runs/<name>/ holds logs and checkpoints")
+    train.add_argument("--name", help=f"run name: runs/<name>/ holds logs and checkpoints (default {DEFAULT_NAME}; "
+                       "with --smoke a fresh smoke_<UTC time>)")
     train.add_argument("--variant", default="fault_aware", choices=list(runner_mod.VARIANTS),
                        help="fault_aware = the paper's method; baseline = no masking, no estimator")
     train.add_argument("--iterations", type=int, default=3000, help="total PPO iterations (a resumed run continues to it)")
@@ -186,7 +211,8 @@ def build_parser() -> argparse.ArgumentParser:
                             "and a warmed-up critic (impaired_loco/train/warm_start.py); ignored with --resume")
     train.add_argument("--thresholds", type=float, nargs=3, metavar=("L1", "L2", "L3"),
                        help="curriculum reward thresholds per second (knee, hip pitch, hip roll)")
-    train.add_argument("--smoke", action="store_true", help="a few tiny iterations: checks the pipeline in seconds")
+    train.add_argument("--smoke", action="store_true", help="a few tiny iterations: checks the pipeline in seconds "
+                       "(the whole line: python -m impaired_loco.train.recipe run RECIPE --smoke)")
     train.add_argument("--no-progress", action="store_true", help="no progress bar (for log files)")
     train.set_defaults(func=cmd_train)
     exp = sub.add_parser("export", help="export a checkpoint as a policy bundle")

@@ -71,7 +71,8 @@ class ActorCritic(nn.Module):
 
     def distribution(self, obs: torch.Tensor, priv: torch.Tensor) -> torch.distributions.Normal:
         mean = self.action_mean(obs, self.latent(priv))
-        return torch.distributions.Normal(mean, self.log_std.exp().expand_as(mean))
+        # No argument validation: its checks on every rollout step and minibatch cost about 2 % of an iteration.
+        return torch.distributions.Normal(mean, self.log_std.exp().expand_as(mean), validate_args=False)
 
     def value(self, critic_obs: torch.Tensor) -> torch.Tensor:
         return self.critic(self.critic_norm(critic_obs)).squeeze(-1)

@@ -75,6 +75,7 @@ class Runner:
         self._episode_len = np.zeros(self.env.num_envs)
         self._finished_returns: list[float] = []
         self._finished_falls: list[float] = []
+        self._last_fall_rate: float | None = None
 
     # ------------------------------------------------------------------ checkpoints
     def save(self, path: Path) -> None:
@@ -257,8 +258,13 @@ class Runner:
             for k, v in stats.items():
                 writer.add_scalar(k, v, self.iteration)
             bar.update(1)
+            # The fall rate of the episodes that ended this iteration; until one has ended there is none to show
+            # (a smoke run's few short iterations end none), and the last one stays shown until the next.
+            fall_rate = stats.get("episode/fall_rate", self._last_fall_rate)
+            self._last_fall_rate = fall_rate
             bar.set_postfix(rew=f"{mean_reward_per_s:.2f}", lvl=self.curriculum.level,
-                            sps=f"{stats['perf/steps_per_s']:.0f}", fall=f"{stats.get('episode/fall_rate', float('nan')):.2f}")
+                            sps=f"{stats['perf/steps_per_s']:.0f}",
+                            **({} if fall_rate is None else {"fall": f"{fall_rate:.2f}"}))
             if self.iteration % self.cfg.checkpoint_interval == 0 or self.iteration == end:
                 self.save(self.run_dir / "latest.pt")
                 self.save(self.run_dir / f"model_{self.iteration}.pt")
