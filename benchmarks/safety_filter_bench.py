@@ -4,7 +4,8 @@ rounding): a policy command (the common case, under the limit) and a command ove
     python benchmarks/safety_filter_bench.py [--baseline OLD_IMPAIRED_LOCO_SAFETY_PY]
 
 `--baseline`: a previous impaired_loco/safety.py (e.g. `git show 6de56ce:impaired_loco/safety.py > /tmp/old.py`),
-timed in the same process against the current one, alternating, so that both see the same load.
+timed in the same process against the current one, alternating, so that both see the same load. The clock is the
+thread's CPU time: on a shared machine the wall clock measures the other processes.
 Writes benchmarks/safety_filter.json.
 """
 
@@ -14,6 +15,7 @@ import argparse
 import importlib.util
 import json
 import sys
+import time
 import timeit
 from pathlib import Path
 
@@ -54,7 +56,8 @@ def time_filter(core) -> dict[str, float]:
         "over_the_limit": JointTargets(spec.DEFAULT_JOINT_POS + 1.0, np.full(N, 20.0), np.full(N, 60.0),
                                        np.full(N, 5.0), np.full(N, 10.0)),
     }
-    return {name: min(timeit.repeat(lambda t=t: layer.filter(t, state), number=CALLS, repeat=REPEATS)) / CALLS * 1e6
+    return {name: min(timeit.repeat(lambda t=t: layer.filter(t, state), number=CALLS, repeat=REPEATS,
+                                    timer=time.thread_time)) / CALLS * 1e6
             for name, t in cases.items()}
 
 
@@ -66,11 +69,11 @@ def main() -> int:
     if args.baseline:
         runs["baseline"] = load(args.baseline)
     results: dict[str, list[dict[str, float]]] = {name: [] for name in runs}
-    for _ in range(3):  # alternate, so that a burst of load on the machine hits both
+    for _ in range(5):  # alternate, so that a burst of load on the machine hits both
         for name, core in runs.items():
             results[name].append(time_filter(core))
     out = {name: {case: round(min(r[case] for r in rs), 1) for case in rs[0]} for name, rs in results.items()}
-    out["unit"] = "us per SafetyLayer.filter call (best of 3 x 7 x 5000)"
+    out["unit"] = "us per SafetyLayer.filter call (thread CPU time, best of 5 x 7 x 5000)"
     print(json.dumps(out, indent=2))
     (ROOT / "benchmarks" / "safety_filter.json").write_text(json.dumps(out, indent=2) + "\n")
     return 0
