@@ -1,11 +1,15 @@
 """Training throughput benchmark (not a timed test): end-to-end env steps/s of the training loop next to the
-bare-physics ceiling measured in the same run, time per PPO update, the wall time of the shipped runs, and
-batch-1 inference of the shipped bundle with each backend (TorchScript, ONNX Runtime).
+ceiling of its own physics, where the time goes, the wall time of the shipped runs and of a from-scratch run at
+this rate, and batch-1 inference of the shipped bundle with each backend (TorchScript, ONNX Runtime).
 
-    python benchmarks/train_bench.py [--num-envs 1024] [--iterations 5]
+    python benchmarks/train_bench.py [--num-envs 1024] [--iterations 3] [--repeats 3] [--num-epochs 5]
 
-Writes benchmarks/training.json and prints a table. Targets (issue 3): >= 12,000 env steps/s end to end and
->= 70 % of the bare-physics ceiling.
+The ceiling is the training rollout's own physics: the time spent inside MuJoCo's rollout (`env.physics_s`)
+during the very iterations timed end to end, with the training's models, randomization, terrain, contacts and
+resets; what is left is the loop around it (env glue: observation, rewards, resets; inference and storage; the
+PPO and student update). The machine is shared: the load average before and after each repeat is recorded, and
+the figures are the median repeat. Writes benchmarks/training.json and prints it. Target (issue 24): end to end
+>= 80 % of the ceiling.
 """
 
 from __future__ import annotations
@@ -22,28 +26,36 @@ import torch
 
 from impaired_loco import observation as obs_mod
 from impaired_loco import policy_bundle
-from impaired_loco import robot_spec as spec
 from impaired_loco.policy_bundle import BACKENDS, BundleError, PolicyBundle
 from impaired_loco.train.runner import Runner, TrainConfig
 
 OUT = Path(__file__).resolve().parent / "training.json"
 
 
-def bare_physics(run: Runner, seconds: float) -> float:
-    """Control steps/s of the rollout alone (same models, threads and substeps; no Python glue, no learning)."""
-    env = run.env
-    rng = np.random.default_rng(0)
-    control = np.tile(spec.DEFAULT_JOINT_POS, (env.num_envs, spec.CONTROL_DECIMATION, 1))
-    state = env.buf.state.copy()
-    steps, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
-        noisy = control + rng.uniform(-0.2, 0.2, control.shape)
-        env.runner.rollout(env.models, env.datas, state, noisy, nstep=spec.CONTROL_DECIMATION,
-                           initial_warmstart=env._warmstart, state=env._state_out, sensordata=env._sens_out,
-                           skip_checks=True)
-        state[:] = env._state_out[:, -1]
-        steps += env.num_envs
-    return steps / (time.perf_counter() - t0)
+def timed_repeat(run: Runner, iterations: int) -> dict:
+    """`iterations` training iterations: wall time and its split, the rollout's physics among them."""
+    run.timing = {k: 0.0 for k in run.timing}
+    run.env.physics_s = 0.0
+    load_before = os.getloadavg()[0]
+    t0 = time.perf_counter()
+    run.train(iterations, progress=False)
+    wall = time.perf_counter() - t0
+    samples = iterations * run.env.num_envs * run.cfg.ppo.num_steps_per_env
+    physics = run.env.physics_s
+    return {
+        "wall_s": round(wall, 2), "env_steps": samples,
+        "end_to_end_env_steps_per_s": round(samples / wall),
+        "physics_ceiling_env_steps_per_s": round(samples / physics),
+        "fraction_of_ceiling": round(physics / wall, 3),
+        "split_s_per_iteration": {
+            "physics": round(physics / iterations, 3),
+            "env_glue": round((run.timing["physics"] - physics) / iterations, 3),
+            "inference_and_storage": round((run.timing["rollout"] - run.timing["physics"]) / iterations, 3),
+            "ppo_and_student_update": round(run.timing["update"] / iterations, 3),
+            "other": round((wall - run.timing["rollout"] - run.timing["update"]) / iterations, 3),
+        },
+        "load_average_1min": [round(load_before, 2), round(os.getloadavg()[0], 2)],
+    }
 
 
 def batch1_inference(bundle: str = "go1_fault_aware") -> dict:
@@ -74,43 +86,50 @@ def batch1_inference(bundle: str = "go1_fault_aware") -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--num-envs", type=int, default=1024)
-    parser.add_argument("--iterations", type=int, default=5, help="training iterations timed end to end")
-    parser.add_argument("--physics-seconds", type=float, default=20.0)
+    parser.add_argument("--iterations", type=int, default=3, help="training iterations per timed repeat")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--level", type=int, default=3, help="curriculum level (3: every fault, as most of a run)")
+    parser.add_argument("--num-epochs", type=int, help="PPO epochs per update (default: PPOConfig's)")
+    parser.add_argument("--no-inference", action="store_true", help="skip the batch-1 inference timing")
+    parser.add_argument("--out", type=Path, default=OUT)
     args = parser.parse_args()
     torch.set_num_threads(2)
     cfg = TrainConfig(name="bench", log_dir="/tmp/impaired_loco_bench", checkpoint_interval=10**9)
     cfg.env.num_envs = args.num_envs
+    if args.num_epochs:
+        cfg.ppo.num_epochs = args.num_epochs
     run = Runner(cfg)
-    run.env.set_level(3)
-    ceiling = bare_physics(run, args.physics_seconds)
+    run.env.set_level(args.level)
     run.train(1, progress=False)  # warm-up
-    run.timing = {k: 0.0 for k in run.timing}
-    t0 = time.perf_counter()
-    run.train(args.iterations, progress=False)
-    wall = time.perf_counter() - t0
-    samples = args.iterations * args.num_envs * cfg.ppo.num_steps_per_env
-    end_to_end = samples / wall
+    repeats = [timed_repeat(run, args.iterations) for _ in range(args.repeats)]
+    median = sorted(repeats, key=lambda r: r["end_to_end_env_steps_per_s"])[len(repeats) // 2]
     shipped = {}
     for meta in sorted(policy_bundle.POLICIES_DIR.glob("*/metadata.json")):
         training = json.loads(meta.read_text()).get("training", {})
         shipped[meta.parent.name] = {k: training.get(k) for k in ("wall_time_s", "env_steps", "iteration", "curriculum_level")}
+    steps_per_iteration = args.num_envs * cfg.ppo.num_steps_per_env
     result = {
         "machine": {"cpus": os.cpu_count(), "processor": platform.processor() or platform.machine(),
-                    "python": platform.python_version(), "torch": torch.__version__},
-        "num_envs": args.num_envs, "iterations_timed": args.iterations,
-        "bare_physics_control_steps_per_s": round(ceiling),
-        "end_to_end_env_steps_per_s": round(end_to_end),
-        "fraction_of_ceiling": round(end_to_end / ceiling, 3),
-        "time_split_s_per_iteration": {
-            "physics": round(run.timing["physics"] / args.iterations, 3),
-            "rollout_total": round(run.timing["rollout"] / args.iterations, 3),
-            "ppo_and_student_update": round(run.timing["update"] / args.iterations, 3),
-        },
-        "batch1_inference": batch1_inference(),
+                    "python": platform.python_version(), "torch": torch.__version__,
+                    "nice": os.nice(0), "note": "shared with other agents' work: see load_average_1min"},
+        "num_envs": args.num_envs, "iterations_per_repeat": args.iterations, "curriculum_level": args.level,
+        "ppo": {"num_epochs": cfg.ppo.num_epochs, "num_minibatches": cfg.ppo.num_minibatches,
+                "num_steps_per_env": cfg.ppo.num_steps_per_env, "student_fraction": cfg.ppo.student_fraction},
+        "env": {k: getattr(cfg.env, k) for k in ("terrain_share", "full_contact_share", "elliptic_cone_share",
+                                                  "model_variant")},
+        **{k: median[k] for k in ("end_to_end_env_steps_per_s", "physics_ceiling_env_steps_per_s",
+                                  "fraction_of_ceiling", "split_s_per_iteration", "load_average_1min")},
+        "repeats": repeats,
+        "from_scratch_estimate_h": {
+            f"{n} PPO iterations ({n * steps_per_iteration / 1e6:.1f} M env steps)":
+                round(n * steps_per_iteration / median["end_to_end_env_steps_per_s"] / 3600, 2)
+            for n in (1000, cfg.iterations)},
         "shipped_training_runs": shipped,
-        "targets": {"end_to_end_env_steps_per_s": 12000, "fraction_of_ceiling": 0.7},
+        "targets": {"fraction_of_ceiling": 0.8},
     }
-    OUT.write_text(json.dumps(result, indent=2) + "\n")
+    if not args.no_inference:
+        result["batch1_inference"] = batch1_inference()
+    args.out.write_text(json.dumps(result, indent=2) + "\n")
     print(json.dumps(result, indent=2))
     run.env.close()
 
