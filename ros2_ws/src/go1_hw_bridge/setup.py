@@ -29,6 +29,7 @@ setup(
             "go1_emulator = go1_hw_bridge.go1_emulator:main",
             "can_motor_emulator = go1_hw_bridge.can_motor_emulator:main",
             "go1_estop_release = go1_hw_bridge.console:main",
+            "go1_hw = go1_hw_bridge.cli:main",
         ]
     },
 )
