@@ -35,3 +35,8 @@ sim_bridge:
     # Hz of /joint_states, /imu/data and /foot_contacts, the state for tools (recorder, rviz); 0 = every
     # physics step. /low_state, the controller's input, goes out at every step whatever this says.
     state_topics_rate: 50.0
+    # The one node whose /joint_commands are taken, fully qualified (/policy_node); "" = the first node seen
+    # publishing them alone, followed from then on (across its restarts). While several nodes publish, none is.
+    command_source: ""
+    # The one node whose /faults are applied (fully qualified); any other publisher's are refused and counted.
+    faults_source: /fault_manager

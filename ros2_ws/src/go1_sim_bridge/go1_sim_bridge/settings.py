@@ -31,6 +31,8 @@ class SimBridgeConfig:
     initial_pose: str = "lying"  # "lying" = on the floor, LYING_JOINT_POS, as a Go1 powers up; "standing" = home key
     realtime_factor: float = 1.0  # sim seconds per wall second (ignored in lock-step)
     state_topics_rate: float = 50.0  # Hz of the standard state topics for tools; 0 = every step
+    command_source: str = ""  # the one node whose /joint_commands are taken; "" = the first seen publishing alone
+    faults_source: str = "/fault_manager"  # the one node whose /faults are applied (fully qualified name)
 
     def problems(self) -> list[str]:
         """What is wrong with these values; empty when they are valid."""
@@ -48,6 +50,10 @@ class SimBridgeConfig:
         for name in ("min_solver_iterations", "video_every_n_steps", "video_width", "video_height"):
             if getattr(self, name) < 1:
                 out.append(f"{name} must be >= 1, got {getattr(self, name)}")
+        for name in ("command_source", "faults_source"):
+            value = getattr(self, name)
+            if not (value.startswith("/") or (name == "command_source" and value == "")):
+                out.append(f"{name} must be a fully qualified node name (/fault_manager), got '{value}'")
         if self.video_path and Path(self.video_path).suffix not in ("", ".gif"):
             out.append(f"video_path must be a directory (PNG frames) or a .gif file, got '{self.video_path}'")
         return out

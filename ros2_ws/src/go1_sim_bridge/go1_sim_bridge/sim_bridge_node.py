@@ -3,7 +3,8 @@
 Thin ROS wiring around go1_sim_bridge.simulator: the physics runs on its own thread (PhysicsLoop) and publishes
 the robot's state after every physics step; ROS callbacks only hand commands and faults to the simulator.
 
-Subscribes /joint_commands (JointCommand), /faults (FaultState, transient local).
+Subscribes /joint_commands (JointCommand), /faults (FaultState, transient local), each from one identified node
+(`command_source`, `faults_source`: impaired_loco_ros.sources); another publisher's messages are refused and counted.
 Publishes at every physics step /low_state (the controller's input), /odom (ground truth, `publish_odom`), /clock
 (when use_sim_time); /joint_states, /imu/data, /foot_contacts at `state_topics_rate`; /diagnostics at 1 Hz.
 """
@@ -29,6 +30,7 @@ from impaired_loco_interfaces.msg import FaultState, JointCommand  # noqa: E402
 from impaired_loco_ros.node_main import StartupError, run_node  # noqa: E402
 from impaired_loco_ros.parameters import declare_read_only  # noqa: E402
 from impaired_loco_ros.qos import CLOCK_QOS, FAULTS_QOS, RELIABLE_QOS, SENSOR_QOS  # noqa: E402
+from impaired_loco_ros.sources import UNLISTED, GraphSource  # noqa: E402
 from impaired_loco_ros.state_topics import StateTopics  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.clock import Clock, ClockType  # noqa: E402
@@ -53,6 +55,7 @@ VIEWER_SYNC_STEPS = 4  # sync the viewer every 4 physics steps (62.5 Hz)
 # The executor thread, busy with incoming messages, keeps the GIL up to the switch interval (5 ms by default)
 # while the physics thread, due for its 4 ms step, waits: as in the policy node and the hw bridge, 0.2 ms.
 GIL_SWITCH_INTERVAL = 0.0002  # s
+PENDING_FAULTS_RETRY = 0.05  # s between graph looks for the publisher of a /faults that came before discovery
 ODOM_FRAME, BASE_FRAME = "odom", "base_link"
 
 
@@ -60,6 +63,19 @@ ODOM_FRAME, BASE_FRAME = "odom", "base_link"
 def _stamp(seconds: float) -> Time:
     sec = int(seconds // 1)
     return Time(sec=sec, nanosec=min(int(round((seconds - sec) * 1e9)), 999_999_999))
+
+
+class NamedSource(GraphSource):
+    """A GraphSource whose identity is the node's name: a node SIGKILLed and restarted is the same source.
+
+    A killed node's endpoint stays on the graph until its DDS lease runs out (~20 s measured, Fast DDS defaults),
+    so the restarted fault manager's clear would be refused for that long as a second publisher. Two live nodes
+    of one name still interleave their sequence numbers, which the gate refuses.
+    """
+
+    def refresh(self) -> None:
+        super().refresh()
+        self.publishers = list({name: (gid, name) for gid, name in self.publishers}.values())
 
 
 class SimBridgeNode(Node):
@@ -85,6 +101,11 @@ class SimBridgeNode(Node):
         self._odom_pub = self.create_publisher(Odometry, "/odom", SENSOR_QOS) if self.config.publish_odom else None
         self._clock_pub = self.create_publisher(ClockMsg, "/clock", CLOCK_QOS) if self.sim_time else None
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE_QOS)
+        # One source per input: a rogue /joint_commands or /faults publisher is refused, not mixed in.
+        self._command_source = NamedSource(self, "/joint_commands", self.config.command_source)
+        self._faults_source = NamedSource(self, "/faults", self.config.faults_source)
+        self._fault_refusals = RefusalLog("/faults")
+        self._pending_faults: bytes | None = None  # came before the graph listed its publisher
         self.create_subscription(JointCommand, "/joint_commands", self._on_command, SENSOR_QOS)
         self._last_faults: bytes | None = None  # the last /faults taken, serialized, to skip repeats
         self.create_subscription(FaultState, "/faults", self._on_faults, FAULTS_QOS, raw=True)
@@ -108,6 +129,7 @@ class SimBridgeNode(Node):
         self._refusals = RefusalLog("/joint_commands")
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics, clock=wall)
+        self.create_timer(PENDING_FAULTS_RETRY, self._retry_pending_faults, clock=wall)
 
         sys.setswitchinterval(GIL_SWITCH_INTERVAL)
         self.loop.start()
@@ -121,7 +143,16 @@ class SimBridgeNode(Node):
         )
 
     # --- inputs -------------------------------------------------------------------------------------------
-    def _on_command(self, msg: JointCommand) -> None:
+    def _on_command(self, msg: JointCommand, info: dict) -> None:
+        refused = self._command_source.admit(info)
+        if refused is not None:
+            line = self._refusals.note(*refused)
+            if line is not None:
+                self.get_logger().warning(line)
+            return
+        self._take_command(msg)
+
+    def _take_command(self, msg: JointCommand) -> None:
         targets = JointTargets.from_arrays(msg.q, msg.dq, msg.kp, msg.kd, msg.tau)
         capped_before = self.sim.capped_commands
         problem = self.loop.submit(targets)
@@ -141,7 +172,24 @@ class SimBridgeNode(Node):
                 self.get_logger().info(line)
         self._command_problem = problem
 
-    def _on_faults(self, raw: bytes) -> None:
+    def _on_faults(self, raw: bytes, info: dict) -> None:
+        refused = self._faults_source.admit(info)
+        if refused is not None:
+            # Latest wins: taken at the next graph look if its publisher turns out to be the one followed.
+            self._pending_faults = raw if refused[0] == UNLISTED else None
+            line = self._fault_refusals.note(*refused)
+            if line is not None:
+                self.get_logger().warning(line)
+            return
+        self._pending_faults = None
+        self._take_faults(raw)
+
+    def _retry_pending_faults(self) -> None:
+        if self._pending_faults is not None and self._faults_source.recheck() is None:
+            raw, self._pending_faults = self._pending_faults, None
+            self._take_faults(raw)
+
+    def _take_faults(self, raw: bytes) -> None:
         # Taken serialized: /faults repeats at 2 Hz and can be flooded, and the same bytes again change nothing;
         # only a new state is worth deserializing (12 nested Time messages, the bulk of the cost).
         # The CDR bytes after the encapsulation (4) and header.stamp (8): the fault manager's repeats differ only
@@ -263,6 +311,9 @@ class SimBridgeNode(Node):
             "divergences": str(sim.divergences),
             "capped_commands": str(sim.capped_commands),
             **{f"refused_{k}": str(v) for k, v in self._refusals.totals.items()},
+            **{f"refused_faults_{k}": str(v) for k, v in self._fault_refusals.totals.items()},
+            "command_publishers": self._command_source.describe(),
+            "faults_publishers": self._faults_source.describe(),
         }
         if self._video is not None:
             values["video_frames"] = str(self._video.frames_written)

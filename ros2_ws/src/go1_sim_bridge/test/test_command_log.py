@@ -1,7 +1,8 @@
 """The sim bridge's log under bad /joint_commands alternating with valid ones: one line a second per kind.
 
 Issue 25: 150 NaN commands alternating with valid ones gave 3 'refused' lines and 148 'valid /joint_commands again'
-lines. The node runs in this process on a private context; its _on_command is what the subscription calls.
+lines. The node runs in this process on a private context; _take_command is what the subscription calls for a command
+from the publisher followed.
 """
 
 from __future__ import annotations
@@ -54,8 +55,8 @@ def test_alternating_bad_and_valid_commands_log_at_most_once_a_second_each():
         good = command(spec.DEFAULT_JOINT_POS.copy())
         start = time.monotonic()
         for _ in range(150):
-            node._on_command(bad)
-            node._on_command(good)
+            node._take_command(bad)
+            node._take_command(good)
         seconds = time.monotonic() - start
         refused = [t for _, t in log.lines if t.startswith("refused /joint_commands [invalid_commands]")]
         recovered = [t for _, t in log.lines if t.startswith("valid /joint_commands again")]
