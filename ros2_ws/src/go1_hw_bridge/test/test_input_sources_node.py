@@ -18,6 +18,7 @@ import pytest
 import rclpy
 from impaired_loco_interfaces.msg import FaultState
 from impaired_loco_ros.qos import FAULTS_QOS
+from impaired_loco_ros.sources import FOREIGN, SEVERAL, UNLISTED
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 from sensor_msgs.msg import Joy
@@ -66,15 +67,19 @@ def fault(joint: int, mode: int, lock: float, probe: Probe) -> FaultState:
 
 def test_faults_from_any_node_but_the_fault_manager_are_refused(rig):
     fake, probe, launch = rig
-    launch()
+    bridge = launch()
     stand_up(probe)
     # The rogue: FR_hip held at 0.5 rad with kp 300, repeated at 10 Hz from the probe's own node.
     rogue = probe.node.create_publisher(FaultState, "/faults", FAULTS_QOS)
     lock = fault(FR_HIP, FaultMode.LOCKED, 0.5, probe)
+    t_rogue = time.monotonic()
     timer = probe.node.create_timer(0.1, lambda: rogue.publish(lock))
-    _, message, values = probe.wait_bridge_status(
-        lambda _l, _m, v: int(v.get("faults_foreign_publisher", 0)) + int(v.get("faults_several_publishers", 0)) >= 5,
-        timeout=30.0)
+
+    def refused(values: dict[str, str]) -> int:
+        return sum(int(values.get(f"faults_{cause}", 0)) for cause in (FOREIGN, SEVERAL, UNLISTED))
+
+    # Three seconds of refusals (30 messages): enough to see that they are logged at most once a second per cause.
+    _, message, values = probe.wait_bridge_status(lambda _l, _m, v: refused(v) >= 30, timeout=30.0)
     assert values["active_faults"] == "none" and values["mode"] == "hold", message
     assert "/hw_bridge_probe" in values["faults_publishers"]
     fake.wait_until(time.monotonic())
@@ -94,6 +99,14 @@ def test_faults_from_any_node_but_the_fault_manager_are_refused(rig):
     fake.wait_until(time.monotonic())
     cmd = fake.commands[-1][1]
     assert cmd.kp[FL_CALF] == 0.0 and cmd.kp[FR_HIP] == spec.STAND_KP
+    # Every refusal counted, the log rate-limited: the first of each cause, then at most one line a second per
+    # cause (impaired_loco.refusals), each naming the count since the line before.
+    total, seconds = refused(probe.bridge_status()[2]), time.monotonic() - t_rogue
+    lines = [line for line in stop(bridge).splitlines() if "refused /faults" in line]
+    causes = {line.split("refused /faults [", 1)[1].split("]", 1)[0] for line in lines}
+    print(f"{total} /faults refused over {seconds:.1f} s, {len(lines)} log lines, causes {sorted(causes)}")
+    assert any("/hw_bridge_probe" in line for line in lines), lines
+    assert len(lines) <= len(causes) * (math.ceil(seconds) + 1) and len(lines) < total / 3, lines
 
 
 def test_the_network_latches_an_estop_but_only_the_console_releases_it(rig, tmp_path):
