@@ -28,6 +28,7 @@ import numpy as np
 
 from go1_sim_bridge.simulator import Go1Simulator
 from impaired_loco import robot_spec as spec
+from impaired_loco.attitude import tilt
 from impaired_loco.policy_bundle import PolicyBundle
 from impaired_loco_controller.controller import Controller, ControllerConfig, Mode, Sensors, low_state_sensors
 
@@ -50,11 +51,6 @@ class Run:
 def corners(ranges: np.ndarray) -> list[tuple[float, float, float]]:
     """The 8 full-stick commands: every combination of each component's min and max."""
     return [tuple(float(v) for v in c) for c in itertools.product(*ranges.tolist())]
-
-
-def tilt(quat_wxyz: np.ndarray) -> float:
-    w, x, y, z = quat_wxyz
-    return math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (x * x + y * y))))
 
 
 def run_reversals(bundle: PolicyBundle, config: ControllerConfig, a, b, reversals: int = 4, period: float = 2.0,
@@ -85,7 +81,7 @@ def run_reversals(bundle: PolicyBundle, config: ControllerConfig, a, b, reversal
             ctl.commands.update(due[-1] if due else np.array(a), now)
             if schedule and now >= schedule[0][0]:
                 min_height = min(min_height, float(s.base_pos[2]))
-                max_tilt = max(max_tilt, tilt(s.quat_wxyz))
+                max_tilt = max(max_tilt, float(tilt(s.quat_wxyz)))
             if s.base_pos[2] < FALLEN_HEIGHT:
                 return Run(True, f"trunk at {s.base_pos[2]:.3f} m", min_height, math.degrees(max_tilt))
             if schedule and now >= schedule[-1][0] + period:

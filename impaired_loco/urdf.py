@@ -13,7 +13,6 @@ URDF has no capsule), and fixed frames for the feet and the IMU. The free joint 
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -22,6 +21,7 @@ import mujoco
 import numpy as np
 
 from impaired_loco import robot_spec as spec
+from impaired_loco.attitude import quat_to_rpy
 from impaired_loco.model import ASSET_DIR, ROBOT_XML
 
 URDF_PATH: Path = ASSET_DIR / "go1.urdf"
@@ -29,15 +29,6 @@ ROBOT_NAME: str = "go1"
 BASE_LINK: str = "base_link"
 IMU_LINK: str = "imu"  # the frame_id of /imu/data
 _GEOM_COLOR = "0.15 0.15 0.15 1"
-
-
-def quat_to_rpy(quat_wxyz: np.ndarray) -> tuple[float, float, float]:
-    """URDF rpy (fixed-axis roll about x, pitch about y, yaw about z: R = Rz Ry Rx) of a unit quaternion."""
-    w, x, y, z = quat_wxyz / np.linalg.norm(quat_wxyz)
-    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
-    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    return roll, pitch, yaw
 
 
 def _fmt(values) -> str:

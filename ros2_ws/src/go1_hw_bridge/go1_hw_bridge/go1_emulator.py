@@ -38,6 +38,7 @@ import numpy as np
 
 from impaired_loco import model as go1
 from impaired_loco import robot_spec as spec
+from impaired_loco.attitude import quat_to_rpy, tilt
 
 from go1_hw_bridge import remote
 from go1_hw_bridge.errors import ProtocolError
@@ -60,14 +61,6 @@ RESYNC_STEPS: int = 50  # steps behind real time after which the emulator stops 
 # folded leg) at the safety layer's kd cap of 10 needs dt <= ~1 ms; the real board runs its loop far faster.
 PHYSICS_STEP: float = 0.001  # s
 MOTOR_TEMPERATURE: int = 30  # deg C reported
-
-
-def quat_to_rpy(w: float, x: float, y: float, z: float) -> np.ndarray:
-    return np.array([
-        math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)),
-        math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x)))),
-        math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)),
-    ])
 
 
 class Go1Board:
@@ -133,13 +126,12 @@ class Go1Board:
             motor_mode=mode, q=motors(q), dq=motors(dq), ddq=motors(d.qacc[self.ids.qvel_joints]),
             tau_est=motors(self.tau), temperature=np.full(NUM_MOTORS, MOTOR_TEMPERATURE, dtype=np.int8),
             quaternion=quat, gyroscope=d.sensordata[self._gyro].copy(), accelerometer=d.sensordata[self._acc].copy(),
-            rpy=quat_to_rpy(*quat), foot_force=feet, foot_force_est=feet, tick=tick, imu_temperature=MOTOR_TEMPERATURE,
+            rpy=quat_to_rpy(quat), foot_force=feet, foot_force_est=feet, tick=tick, imu_temperature=MOTOR_TEMPERATURE,
         )
 
     def trunk(self) -> tuple[np.ndarray, float]:
         """Trunk position (m, world) and tilt (rad from vertical)."""
-        w, x, y, z = self.data.qpos[3:7]
-        return self.data.qpos[:3].copy(), math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (x * x + y * y))))
+        return self.data.qpos[:3].copy(), float(tilt(self.data.qpos[3:7]))
 
 
 class Go1Emulator:

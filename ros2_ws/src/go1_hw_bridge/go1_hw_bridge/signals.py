@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from impaired_loco.attitude import tilt
 from impaired_loco.command import JointTargets
 from impaired_loco.plausibility import Finding, StateGate
 
@@ -41,11 +42,8 @@ class RobotState:
                           gyro=self.gyro, acc=self.acc)
 
     def tilt(self) -> float | None:
-        """Angle between the trunk's z axis and the vertical (rad); None without an IMU."""
+        """Angle between the trunk's z axis and the vertical (rad, impaired_loco.attitude); None without an IMU."""
         if self.quaternion is None:
             return None
-        norm = np.linalg.norm(self.quaternion)
-        if not (np.isfinite(norm) and norm > 0.0):
-            return None
-        w, x, y, z = self.quaternion / norm
-        return math.acos(min(1.0, max(-1.0, 1.0 - 2.0 * (x * x + y * y))))
+        angle = float(tilt(self.quaternion))
+        return angle if math.isfinite(angle) else None

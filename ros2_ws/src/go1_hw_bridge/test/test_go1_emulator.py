@@ -16,7 +16,7 @@ import pytest
 from impaired_loco import robot_spec as spec
 
 from go1_hw_bridge import go1_protocol as p
-from go1_hw_bridge.go1_emulator import Go1Board, quat_to_rpy
+from go1_hw_bridge.go1_emulator import Go1Board
 
 sdk = pytest.importorskip("unitree_legged_sdk.robot_interface")
 N = spec.NUM_JOINTS
@@ -121,8 +121,3 @@ def test_board_law_per_motor():
     assert tau[0] == pytest.approx(-2.0 + 0.5) and tau[1] == pytest.approx(2.0 + 0.5)
     assert tau[2] == pytest.approx(-spec.DAMPING_KD * 2.0)
     assert tau[3] == pytest.approx(spec.TORQUE_LIMIT[3])
-
-
-def test_rpy_of_a_pure_roll():
-    half = 0.3 / 2
-    np.testing.assert_allclose(quat_to_rpy(np.cos(half), np.sin(half), 0.0, 0.0), [0.3, 0.0, 0.0], atol=1e-12)
