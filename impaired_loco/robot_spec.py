@@ -18,8 +18,6 @@ import numpy as np
 
 LEGS: tuple[str, ...] = ("FR", "FL", "RR", "RL")
 JOINT_TYPES: tuple[str, ...] = ("hip", "thigh", "calf")
-# Paper names of the three joint types (Table I).
-JOINT_TYPE_PAPER_NAMES: dict[str, str] = {"hip": "HR", "thigh": "HP", "calf": "KP"}
 
 # Short names (FR_hip) are what people type; full names (FR_hip_joint) are the URDF/MJCF joint names
 # and what /joint_states carries.

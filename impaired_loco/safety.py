@@ -1,4 +1,4 @@
-"""The torque invariant every bridge enforces on what it sends to the motors. No ROS.
+"""The torque invariant the hardware bridge enforces on what it sends, and the static caps both bridges apply. No ROS.
 
 Whatever arrives, `limit_targets` returns a command that satisfies, per joint:
 

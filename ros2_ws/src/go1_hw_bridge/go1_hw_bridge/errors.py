@@ -58,18 +58,6 @@ class BadCrcError(ProtocolError):
     counter = "bad_crc"
 
 
-class UnknownIdError(ProtocolError):
-    """A CAN frame from an id no joint is configured with."""
-
-    counter = "unknown_id"
-
-
-class InvalidStateError(ProtocolError):
-    """A packet that decodes, but carries NaN/inf or values no robot produces."""
-
-    counter = "invalid_state"
-
-
 class StaleStateError(ProtocolError):
     """A state older than one already received (a delayed or reordered packet)."""
 
@@ -107,19 +95,7 @@ class StateLossError(ProtocolError):
     damps = True
 
 
-class MotorFaultError(TransientError):
-    """A motor reports an error code in its reply (over-temperature, over-current, ...)."""
-
-    counter = "motor_faults"
-
-
 class SendError(TransientError):
     """A packet or frame could not be sent (socket error, CAN bus error or full transmit queue)."""
 
     counter = "send_errors"
-
-
-class BusError(TransientError):
-    """The CAN bus reported an error (error frame, bus-off, read failure)."""
-
-    counter = "bus_errors"

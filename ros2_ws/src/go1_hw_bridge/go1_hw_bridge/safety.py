@@ -15,7 +15,7 @@ Every cycle, whatever the source of the targets (policy, stand-up ramp, damping)
    sees them);
 3. runs the SDK's PowerProtect (facts 1.6): P = sum |tauEst * dq| over the 12 motors against 100 W x factor,
    with its counter (up 1 per cycle over, down 1 per cycle under; trip above 5);
-4. checks the trunk tilt against `tilt_limit`.
+4. checks the trunk tilt (impaired_loco.attitude) against `tilt_limit_deg`.
 
 Checks 3 and 4 report a trip; the supervisor turns a trip into damping that only an operator leaves.
 """
