@@ -79,11 +79,12 @@ hw_bridge:
       # followed again; after it the robot crouches fast to a low stance (stopping: a walking robot halts on its
       # feet; standing still tipped it over at 1 m/s), stays settle_duration, lies down over lie_down_duration and
       # damps: damping at most command_timeout + hold_timeout + stop_duration + settle_duration + lie_down_duration
-      # (3.25 s) after the last command.
+      # (3.3 s) after the last command.
       command_timeout: 0.1
-      # s of the hold: covers a stall of the policy's process up to 130 ms (benchmarks/stall.json); every 50 ms
-      # held at 1 m/s costs the stop about 5 degrees of pitch (measured in MuJoCo).
-      hold_timeout: 0.05
+      # s of the hold: covers a stall of the policy's process up to 180 ms (measured: up to 111 ms at SCHED_FIFO,
+      # 134 ms at normal priority on a loaded machine, benchmarks/stall.json); every 50 ms held at 1 m/s costs the
+      # stop about 5 degrees of pitch (measured in MuJoCo).
+      hold_timeout: 0.1
       # s to the crouch (0.2 s pitched the walking robot 33-49 degrees, 0.1 s 17-42), and crouched still.
       stop_duration: 0.1
       settle_duration: 1.0

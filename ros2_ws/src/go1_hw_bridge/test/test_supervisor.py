@@ -143,11 +143,13 @@ def test_a_late_command_is_held_as_a_stance_and_followed_again_when_it_returns(s
     assert np.all(out.targets.kp == spec.POLICY_KP) and np.all(out.targets.kd == spec.POLICY_KD)
     assert np.all(out.targets.dq == 0.0) and np.all(out.targets.tau == 0.0)  # ... but neither swinging nor pushing
     assert sup.counters["command_timeouts"] == 1 and "no /joint_commands for 98 ms: holding" in sup.last_event
-    # A process stalled 120 ms (a 140 ms gap, benchmarks/stall.json) comes back inside the hold: followed again.
-    assert sup.submit_command(policy(), 0.142) is None
-    out = sup.step(0.1425, robot(0.1425))
+    # The longest stall measured (134 ms at normal priority, benchmarks/stall.json: a 154 ms gap after a 20 ms
+    # period) comes back inside the hold: followed again. The 50 ms hold before it stopped the robot.
+    assert sup.step(0.1545, robot(0.1545)).mode is Mode.COMMAND_LATE
+    assert sup.submit_command(policy(), 0.156) is None
+    out = sup.step(0.1565, robot(0.1565))
     assert out.mode is Mode.COMMAND and out.command_seq == sup.command_seq
-    assert sup.counters["late_commands_resumed"] == 1 and "back after 140 ms" in sup.last_event
+    assert sup.counters["late_commands_resumed"] == 1 and "back after 154 ms" in sup.last_event
 
 
 def test_a_dead_policy_crouches_the_robot_to_a_stop_then_lies_down_and_damps_in_bounded_time(sup):
