@@ -27,7 +27,7 @@ def tilt(quat_wxyz: np.ndarray) -> np.ndarray:
 
 
 def quat_to_rpy(quat_wxyz: np.ndarray) -> np.ndarray:
-    """(roll, pitch, yaw) in rad about fixed axes, R = Rz(yaw) Ry(pitch) Rx(roll): URDF's rpy, the Go1's LowState.rpy."""
+    """(roll, pitch, yaw) in rad about fixed axes, R = Rz(yaw) Ry(pitch) Rx(roll): URDF's rpy, LowState.rpy."""
     # One quaternion at a time (the emulator's 500 Hz LowState): math on floats is 4x faster than numpy here.
     w, x, y, z = (float(v) for v in quat_wxyz)
     n2 = w * w + x * x + y * y + z * z

@@ -43,6 +43,7 @@ import numpy as np
 from impaired_loco import robot_spec as spec
 from impaired_loco.command import JointTargets
 from impaired_loco.plausibility import StateGate
+from impaired_loco.rolling_stats import RollingStats
 from impaired_loco.threads import for_each_thread
 
 from go1_hw_bridge.errors import TransientError
@@ -120,27 +121,6 @@ def set_cpu_affinity(cpu: int) -> str | None:
     return for_each_thread(lambda tid: os.sched_setaffinity(tid, {cpu}))
 
 
-
-
-class Ring:
-    """Fixed-size window of floats; percentiles over what it holds."""
-
-    def __init__(self, size: int) -> None:
-        self._data = np.full(size, np.nan)
-        self._n = 0
-
-    def add(self, value: float) -> None:
-        self._data[self._n % self._data.size] = value
-        self._n += 1
-
-    def values(self) -> np.ndarray:
-        return self._data[: min(self._n, self._data.size)].copy()
-
-    def percentile(self, q: float) -> float:
-        v = self.values()
-        return float(np.percentile(v, q)) if v.size else math.nan
-
-
 class DeadlineClock:
     """Absolute-deadline pacing: sleeps until `spin_s` before each deadline, then busy-waits the rest."""
 
@@ -193,12 +173,12 @@ class LowLevelLoop:
         self._on_error, self._clock = on_error, clock
         self.clock = DeadlineClock(1.0 / config.rate_hz, config.spin_s, clock)
         self.counters: Counter[str] = Counter()
-        self.periods = Ring(config.stats_window)
-        self.lateness = Ring(config.stats_window)
-        self.state_latency = Ring(config.stats_window)
-        self.command_latency = Ring(config.stats_window)
-        self.cycle_time = Ring(config.stats_window)
-        self.send_gaps = Ring(config.stats_window)  # s between successive commands sent, express ones included
+        self.periods = RollingStats(config.stats_window)
+        self.lateness = RollingStats(config.stats_window)
+        self.state_latency = RollingStats(config.stats_window)
+        self.command_latency = RollingStats(config.stats_window)
+        self.cycle_time = RollingStats(config.stats_window)
+        self.send_gaps = RollingStats(config.stats_window)  # s between successive commands sent, express ones included
         self._last_send: float | None = None
         self.last_error = ""
         self.gate = gate or StateGate()
