@@ -11,9 +11,10 @@ ROS joystick convention of the `joy` package, so that one mapping style serves e
   buttons (JOY_BUTTONS) 0..15 in the bit order of the field: R1, L1, start, select, R2, L2, F1, F2, A, B, X, Y,
                         up, right, down, left; 1 pressed, 0 released.
 
-A frame no operator's hand can make is refused whole (`read`): a non-finite stick or one beyond full travel (a
-corrupt lx of -3e38 must not read as full stick), more than MAX_BUTTONS buttons at once (a frame of all 16 fired
-every chord at once), or both ends of the d-pad. It reads as the remote released: sticks centred, no button.
+A frame no operator's hand can make is refused whole (`read`, by impaired_loco.joystick's limits, joy_teleop's
+too): a non-finite stick or one beyond full travel (a corrupt lx of -3e38 must not read as full stick), more than
+MAX_BUTTONS buttons at once (a frame of all 16 fired every chord at once), or both ends of the d-pad. It reads as
+the remote released: sticks centred, no button.
 `ChordPress` is the e-stop on the remote (at once, whatever else is held), `ChordHold` its release: a chord held
 alone, on plausible frames, for a while.
 """
@@ -24,6 +25,8 @@ import math
 import struct
 from dataclasses import dataclass, field
 
+from impaired_loco.joystick import AXIS_TOLERANCE, CONTRADICTORY, MAX_BUTTONS
+
 REMOTE_LENGTH: int = 40
 BUTTON_NAMES: tuple[str, ...] = (
     "R1", "L1", "start", "select", "R2", "L2", "F1", "F2", "A", "B", "X", "Y", "up", "right", "down", "left",
@@ -31,9 +34,6 @@ BUTTON_NAMES: tuple[str, ...] = (
 JOY_AXES: tuple[str, ...] = ("left_x", "left_y", "right_x", "right_y", "L2")
 JOY_BUTTONS: tuple[str, ...] = BUTTON_NAMES
 DEFAULT_DEAD_ZONE: float = 0.05  # of full stick travel: Go1 remote sticks rest within a few percent of centre
-AXIS_TOLERANCE: float = 0.05  # beyond full travel a stick may read (calibration) before the frame is refused
-MAX_BUTTONS: int = 4  # pressed at once: a deadman and a chord of three at most
-CONTRADICTORY: tuple[tuple[str, str], ...] = (("up", "down"), ("left", "right"))  # one rocker each: not both
 CHORD_GAP: float = 0.1  # s between two frames beyond which a held chord counts again from the start
 _LAYOUT = struct.Struct("<2sH5f16s")  # head, btn, lx, rx, ry, L2, ly, idle
 

@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
+from impaired_loco.joystick import MAX_BUTTONS
 from impaired_loco.plausibility import PlausibilityConfig
 
 from go1_hw_bridge import remote
@@ -51,7 +52,7 @@ class InputsConfig:
         chord = frozenset(self.reset_chord)
         if (not chord <= set(remote.BUTTON_NAMES) or len(chord) < 2
                 or remote.frame_problem(remote.encode(remote.RemoteState(buttons=chord))) is not None):
-            out.append(f"reset_chord must be 2 to {remote.MAX_BUTTONS} remote buttons that can be held together "
+            out.append(f"reset_chord must be 2 to {MAX_BUTTONS} remote buttons that can be held together "
                        f"({', '.join(remote.BUTTON_NAMES)}), got {list(self.reset_chord)}")
         estop = frozenset(self.estop_chord)
         if estop and (not estop <= set(remote.BUTTON_NAMES) or len(estop) < 2 or estop <= chord):

@@ -17,6 +17,7 @@ import yaml
 from hypothesis import given
 from hypothesis import strategies as st
 
+from impaired_loco.joystick import MAX_BUTTONS
 from impaired_loco_ros.sources import FOREIGN, SEVERAL, UNLISTED, SourceGate
 
 from go1_hw_bridge import console, remote, settings
@@ -64,7 +65,7 @@ def test_any_frame_is_refused_or_a_reading_in_range(raw):
         assert state == remote.RemoteState()
         return
     axes, _ = remote.to_joy(state)
-    assert all(-1.0 <= a <= 1.0 for a in axes) and len(state.buttons) <= remote.MAX_BUTTONS
+    assert all(-1.0 <= a <= 1.0 for a in axes) and len(state.buttons) <= MAX_BUTTONS
     assert not {"up", "down"} <= state.buttons and not {"left", "right"} <= state.buttons
 
 
