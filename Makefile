@@ -22,8 +22,8 @@ setup: ## Create .venv, install the pinned packages, build ros2_ws (skips what h
 test: setup ## Run the test suite (tests/ and ros2_ws/src/*/test) in the environment
 	@$(ENV) python -m pytest $(PYTEST_ARGS)
 
-demo: setup ## Run the demo: python -m impaired_loco_controller.demo
-	@$(ENV) python -m impaired_loco_controller.demo $(ARGS)
+demo: setup ## Run the demo: python -m impaired_loco_bringup.demo
+	@$(ENV) python -m impaired_loco_bringup.demo $(ARGS)
 
 train: setup ## Train: RECIPE=go1_fault_aware runs recipes/<RECIPE>.yaml end to end (ARGS="--resume", "--smoke"); else cli train $(ARGS)
 	@$(ENV) $(if $(RECIPE),python -m impaired_loco.train.recipe run recipes/$(RECIPE).yaml,python -m impaired_loco.train.cli train) $(ARGS)

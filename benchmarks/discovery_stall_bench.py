@@ -46,7 +46,8 @@ from pathlib import Path
 
 import numpy as np
 
-from impaired_loco_controller.processes import interrupt_on_signals, localhost_discovery
+from impaired_loco_bringup.processes import localhost_discovery
+from impaired_loco_ros.interrupts import interrupt_on_signals
 
 OUT = Path(__file__).resolve().parent / "discovery_stall.json"
 STARTUP_OUT = OUT.with_name("discovery_startup.json")
@@ -160,9 +161,9 @@ def startup_trial(name: str) -> dict:
     from impaired_loco_interfaces.msg import LowState
     from impaired_loco_ros.qos import RELIABLE_QOS
 
-    from impaired_loco_controller import cli
-    from impaired_loco_controller.graph_client import GraphClient, GraphError, wait_for_walk
-    from impaired_loco_controller.processes import ProcessGroup
+    from impaired_loco_bringup import cli
+    from impaired_loco_bringup.graph_client import GraphClient, GraphError, wait_for_walk
+    from impaired_loco_bringup.processes import ProcessGroup
 
     domain = random.randint(1, 100)
     base = dict(os.environ, ROS_DOMAIN_ID=str(domain))

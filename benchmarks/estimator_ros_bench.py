@@ -27,7 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from runtime_bench import run_stack  # noqa: E402
 
 from impaired_loco.policy_bundle import POLICIES_DIR  # noqa: E402
-from impaired_loco_controller.processes import interrupt_on_signals  # noqa: E402
+from impaired_loco_ros.interrupts import interrupt_on_signals  # noqa: E402
 
 OUT = Path(__file__).resolve().parent / "estimator_ros.json"
 SETTLE_S = 2.0  # after the walk starts and after each command change: the gait settles, history refills

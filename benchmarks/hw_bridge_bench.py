@@ -48,7 +48,7 @@ from pathlib import Path
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from impaired_loco_controller.processes import REALTIME_PRIORITY, localhost_discovery, realtime_available
+from impaired_loco_bringup.processes import REALTIME_PRIORITY, localhost_discovery, realtime_available
 from impaired_loco_interfaces.msg import JointCommand, LowState
 from impaired_loco_ros.qos import RELIABLE_QOS, SENSOR_QOS
 from rclpy.executors import SingleThreadedExecutor

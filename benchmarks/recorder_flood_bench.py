@@ -23,7 +23,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from impaired_loco_controller.processes import NodeSpec, ProcessGroup, interrupt_on_signals, isolated_env
+from impaired_loco_bringup.processes import NodeSpec, ProcessGroup, isolated_env
+from impaired_loco_ros.interrupts import interrupt_on_signals
 
 OUT = Path(__file__).resolve().parent / "recorder_flood.json"
 START_TIMEOUT_S = 60.0  # s for the recorder to open its bag and the sender to see its subscription
@@ -78,7 +79,7 @@ def run_once(topic: str, rate: float, seconds: float, work: Path) -> dict:
     env = isolated_env()
     env["PYTHONUNBUFFERED"] = "1"
     with ProcessGroup(env=env, log_dir=work) as group:
-        recorder = group.start(NodeSpec("impaired_loco_controller", "trial_recorder", "trial_recorder.yaml",
+        recorder = group.start(NodeSpec("impaired_loco_recording", "trial_recorder", "trial_recorder.yaml",
                                         {"output_dir": str(bag)}))
         deadline = time.monotonic() + START_TIMEOUT_S
         while "recording" not in recorder.log_path.read_text() and time.monotonic() < deadline:

@@ -47,7 +47,7 @@ from geometry_msgs.msg import Twist
 from impaired_loco import robot_spec as spec
 from impaired_loco.policy_bundle import BACKENDS
 from impaired_loco.train.export import export_random_bundle
-from impaired_loco_controller.graph_client import (
+from impaired_loco_bringup.graph_client import (
     GraphClient,
     GraphError,
     diagnostic_values,
@@ -55,15 +55,15 @@ from impaired_loco_controller.graph_client import (
     wait_for_walk,
     wait_until,
 )
-from impaired_loco_controller.processes import (
+from impaired_loco_bringup.processes import (
     REALTIME_PRIORITY,
     NodeSpec,
     ProcessGroup,
-    interrupt_on_signals,
     isolated_env,
     log_tail,
     realtime_available,
 )
+from impaired_loco_ros.interrupts import interrupt_on_signals
 from impaired_loco_ros.qos import RELIABLE_QOS
 from stress import STARTED as LOAD_STARTED  # this script's own directory
 
@@ -161,7 +161,7 @@ def run_stack(name: str, rt: int, policy: Path, seconds: float, work: Path, back
     try:
         group.start(NodeSpec("go1_sim_bridge", "sim_bridge_node", "sim_bridge.yaml", realtime_priority=rt))
         group.start(NodeSpec("impaired_loco_controller", "fault_manager", "fault_manager.yaml"))
-        group.start(NodeSpec("impaired_loco_controller", "trial_recorder", "trial_recorder.yaml",
+        group.start(NodeSpec("impaired_loco_recording", "trial_recorder", "trial_recorder.yaml",
                              {"output_dir": str(work / name / "bag")}))
         if missing := client.wait_for_nodes(["sim_bridge", "trial_recorder", "fault_manager"], 30.0):
             raise RuntimeError(f"{missing} did not start")

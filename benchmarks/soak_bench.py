@@ -27,8 +27,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from runtime_bench import busiest_processes, run_stack, table  # noqa: E402
 
 from impaired_loco.policy_bundle import BACKENDS, POLICIES_DIR  # noqa: E402
-from impaired_loco_controller.processes import REALTIME_PRIORITY, interrupt_on_signals, realtime_available  # noqa: E402
-from impaired_loco_controller.trial_report import report  # noqa: E402
+from impaired_loco_bringup.processes import REALTIME_PRIORITY, realtime_available  # noqa: E402
+from impaired_loco_recording.trial_report import report  # noqa: E402
+from impaired_loco_ros.interrupts import interrupt_on_signals  # noqa: E402
 from rosbags.rosbag2 import ReaderError  # noqa: E402
 
 OUT = Path(__file__).resolve().parent / "soak.json"

@@ -6,7 +6,7 @@
 #   docker compose -f docker/compose.yaml --profile sim up        # the same with sim instead of hw_bridge
 #   docker compose -f docker/compose.yaml down                    # SIGTERM: the bag closes, the bridge damps
 # Each service runs its node executable directly under tini (the image's entrypoint), never `ros2 run`, so the
-# stop signal reaches the node. The commands start the nodes as `python -m impaired_loco_controller.cli bringup`
+# stop signal reaches the node. The commands start the nodes as `python -m impaired_loco_bringup.cli bringup`
 # and bringup.launch.py do (same executables, parameter files and overrides; test_onboard_image.py compares).
 # Not run on the development machine (no Docker engine there): docker/README.md says what was checked.
 
@@ -68,14 +68,14 @@ services:
   tf:
     <<: *onboard
     pull_policy: never  # the image `policy` builds; not in any registry
-    command: [ros2_ws/install/impaired_loco_controller/lib/impaired_loco_controller/tf_publisher, --ros-args,
-              --params-file, ros2_ws/install/impaired_loco_controller/share/impaired_loco_controller/config/tf_publisher.yaml]
+    command: [ros2_ws/install/impaired_loco_bringup/lib/impaired_loco_bringup/tf_publisher, --ros-args,
+              --params-file, ros2_ws/install/impaired_loco_bringup/share/impaired_loco_bringup/config/tf_publisher.yaml]
 
   recorder:
     <<: *onboard
     pull_policy: never  # the image `policy` builds; not in any registry
-    command: [ros2_ws/install/impaired_loco_controller/lib/impaired_loco_controller/trial_recorder, --ros-args,
-              --params-file, ros2_ws/install/impaired_loco_controller/share/impaired_loco_controller/config/trial_recorder.yaml]
+    command: [ros2_ws/install/impaired_loco_recording/lib/impaired_loco_recording/trial_recorder, --ros-args,
+              --params-file, ros2_ws/install/impaired_loco_recording/share/impaired_loco_recording/config/trial_recorder.yaml]
     volumes:
       - ../policies:/opt/impaired_loco/policies:ro
       - ../bags:/opt/impaired_loco/bags

@@ -22,8 +22,8 @@ import pytest
 import yaml
 
 from go1_hw_bridge import settings
-from impaired_loco_controller import cli
-from impaired_loco_controller.processes import LOCALHOST_UDP_PROFILE, config_path, isolated_env
+from impaired_loco_bringup import cli
+from impaired_loco_bringup.processes import LOCALHOST_UDP_PROFILE, config_path, isolated_env
 
 ROOT = Path(__file__).resolve().parent.parent
 COMPOSE = ROOT / "docker" / "compose.yaml"

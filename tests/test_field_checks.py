@@ -10,7 +10,7 @@ from __future__ import annotations
 import subprocess
 import sys
 
-from impaired_loco_controller.processes import isolated_env
+from impaired_loco_bringup.processes import isolated_env
 
 CHILD = """
 import rclpy

@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from impaired_loco_controller.processes import isolated_env
+from impaired_loco_bringup.processes import isolated_env
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -109,7 +109,7 @@ def test_a_container_of_compose_uses_no_shared_memory_even_with_localhost_in_the
 def test_a_node_started_from_a_localhost_shell_uses_no_shared_memory(tmp_path):
     """However a node of the stack is started (the CLI's bringup and `ros2 launch` pass the shell's environment
     on), LOCALHOST becomes the UDP-only profile in the node itself (impaired_loco_ros.node_main.run_node)."""
-    from impaired_loco_controller.processes import NodeSpec, ProcessGroup
+    from impaired_loco_bringup.processes import NodeSpec, ProcessGroup
 
     shell = {k: v for k, v in isolated_env().items() if k != "FASTRTPS_DEFAULT_PROFILES_FILE"}
     shell["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"

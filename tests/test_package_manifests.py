@@ -2,8 +2,9 @@
 
 ROS packages and the apt Python packages the onboard image has (numpy, PyYAML, pytest) are rosdep keys; what
 comes from pip (requirements-onboard.txt) is named in a `pip-only:` comment and has no key, because a key such
-as python3-can would make rosdep apt-install a copy that pip cannot replace. Nothing is declared that the code
-does not use, except the launch tooling the launch files need.
+as python3-can would make rosdep apt-install a copy that pip cannot replace. A package whose code starts another's
+nodes (by name: `NodeSpec("go1_sim_bridge", ...)`) depends on it too. Nothing is declared that the code does not
+use, except the launch tooling the launch files need.
 """
 
 from __future__ import annotations
@@ -32,6 +33,8 @@ WORKSPACE = set(PACKAGES) | {"impaired_loco_interfaces"}
 
 
 def imports(paths: list[Path]) -> set[str]:
+    """The top-level modules these files import, and the workspace packages they name in a string (whose
+    executables, parameter files or share directories they use)."""
     found = set()
     for path in paths:
         for node in ast.walk(ast.parse(path.read_text())):
@@ -39,6 +42,8 @@ def imports(paths: list[Path]) -> set[str]:
                 found |= {alias.name.split(".")[0] for alias in node.names}
             elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
                 found.add(node.module.split(".")[0])
+            elif isinstance(node, ast.Constant) and node.value in WORKSPACE:
+                found.add(node.value)
     return found - set(sys.stdlib_module_names) - {"__future__"}
 
 
@@ -53,7 +58,10 @@ def manifest(package: str) -> tuple[dict[str, set[str]], set[str]]:
 
 def needed(modules: set[str], package: str) -> tuple[set[str], set[str]]:
     """(rosdep keys, pip-only PyPI names) for these imported modules."""
-    local = {package} | {p.stem for p in (SRC / package / "test").glob("*.py")}  # the tests' own helper modules
+    # The tests' own helper modules, those all packages' tests share (src/test_support) and the repository's
+    # benchmarks some tests run (test_command_slew.py).
+    local = {package} | {p.stem for d in (SRC / package / "test", SRC / "test_support", ROOT / "benchmarks")
+                         for p in d.glob("*.py")}
     unknown = modules - local - WORKSPACE - set(APT_KEYS) - set(PIP_ONLY)
     ros = {m for m in unknown if re.fullmatch(r"[a-z][a-z0-9_]*", m)}  # ROS packages are importable by their name
     keys = {APT_KEYS[m] for m in modules if m in APT_KEYS} | ros | ((modules & WORKSPACE) - {package})
@@ -76,6 +84,25 @@ def test_manifest_declares_what_the_code_imports(package):
         "a python3-* rosdep key for a package the onboard image takes from pip"
 
 
-def test_launch_files_have_their_tooling_declared():
-    declared, _ = manifest("impaired_loco_controller")
+@pytest.mark.parametrize("package", [p for p in PACKAGES if any((SRC / p / "launch").glob("*.launch.py"))])
+def test_launch_files_have_their_tooling_declared(package):
+    declared, _ = manifest(package)
     assert LAUNCH_TOOLING <= declared["exec_depend"]
+
+
+def workspace_dependencies(package: str) -> set[str]:
+    """The workspace packages this one's code needs (exec_depend, depend), test-only ones left out."""
+    declared, _ = manifest(package)
+    return (declared["exec_depend"] | declared["depend"]) & WORKSPACE
+
+
+def test_no_package_imports_upwards_and_there_is_no_cycle():
+    """Bring-up sits on top: it may use the controller, teleop and recording; none of them, nor the bridges and the
+    shared ROS layer below them, uses bring-up or a sibling. The run-time graph has no cycle."""
+    layer = {"impaired_loco_interfaces": 0, "impaired_loco_ros": 1, "go1_sim_bridge": 2, "go1_hw_bridge": 2,
+             "impaired_loco_controller": 2, "impaired_loco_teleop": 2, "impaired_loco_recording": 2,
+             "impaired_loco_bringup": 3}
+    assert set(PACKAGES) <= set(layer), "a new package: give it its layer here"
+    for package in PACKAGES:
+        upwards = {d for d in workspace_dependencies(package) if layer[d] >= layer[package]}
+        assert upwards == set(), f"{package} depends on its own layer or above: {sorted(upwards)}"

@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from impaired_loco_controller.processes import isolated_env
+from impaired_loco_bringup.processes import isolated_env
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
@@ -109,7 +109,7 @@ def wait_for_walk(env: dict[str, str], launch: Ros2Process) -> None:
 
 def test_ros2_launch_bringup_walks_takes_a_fault_and_closes_its_bag_on_ctrl_c(ros2_env, tmp_path):
     bag = tmp_path / "bag"
-    launch = Ros2Process(ros2_env, ["launch", "impaired_loco_controller", "bringup.launch.py", "autostart:=true",
+    launch = Ros2Process(ros2_env, ["launch", "impaired_loco_bringup", "bringup.launch.py", "autostart:=true",
                                     f"output_dir:={bag}"], tmp_path / "launch.log")
     try:
         wait_for_walk(ros2_env, launch)
@@ -132,7 +132,7 @@ def test_ros2_launch_demo_runs_its_timeline_and_ends_with_the_bag_closed(ros2_en
     """The timeline needs no operator: it waits for the walk, commands 1 m/s, injects FL_calf zero torque after
     5 s and ends the launch, which stops every node (exit 0)."""
     bag = tmp_path / "demo"
-    launch = Ros2Process(ros2_env, ["launch", "impaired_loco_controller", "demo.launch.py", "duration:=7.0",
+    launch = Ros2Process(ros2_env, ["launch", "impaired_loco_bringup", "demo.launch.py", "duration:=7.0",
                                     f"output_dir:={bag}"], tmp_path / "demo.log")
     try:
         assert launch.proc.wait(WALK_TIMEOUT + 60.0) == 0, launch.text()[-4000:]
@@ -142,7 +142,7 @@ def test_ros2_launch_demo_runs_its_timeline_and_ends_with_the_bag_closed(ros2_en
     assert "demo: walking" in log and "inject FL_calf zero_torque" in log and "Traceback" not in log, log[-4000:]
     topics = bag_topics(bag)
     assert topics["/cmd_vel"] > 0 and topics["/faults"] > 0 and topics["/odom"] > 0, topics
-    report = ros2(ros2_env, "run", "impaired_loco_controller", "trial_report", str(bag), timeout=120.0)
+    report = ros2(ros2_env, "run", "impaired_loco_recording", "trial_report", str(bag), timeout=120.0)
     assert "FL_calf" in report, report
 
 

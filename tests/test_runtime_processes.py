@@ -42,7 +42,7 @@ from sensor_msgs.msg import Imu, JointState  # noqa: E402
 
 from impaired_loco import robot_spec as spec  # noqa: E402
 from impaired_loco.stop_ladder import LadderConfig  # noqa: E402
-from impaired_loco_controller.processes import REALTIME_PRIORITY, realtime_available  # noqa: E402
+from impaired_loco_bringup.processes import REALTIME_PRIORITY, realtime_available  # noqa: E402
 
 pytestmark = pytest.mark.integration
 
@@ -305,7 +305,7 @@ def test_faults_hold_their_meaning_without_the_fault_manager(graph, tmp_path):
 def test_recorder_writes_a_complete_bag_and_the_report_reads_it(graph, tmp_path):
     bag = tmp_path / "trial"
     recorder = graph.start(
-        "impaired_loco_controller", "trial_recorder", "-p", f"output_dir:={bag}", log=tmp_path / "rec.log"
+        "impaired_loco_recording", "trial_recorder", "-p", f"output_dir:={bag}", log=tmp_path / "rec.log"
     )
     node = graph.node
     pubs = {
@@ -389,7 +389,7 @@ def test_recorder_writes_a_complete_bag_and_the_report_reads_it(graph, tmp_path)
 
     out = tmp_path / "report.json"
     result = subprocess.run(
-        [sys.executable, "-m", "impaired_loco_controller.trial_report", str(bag), "--json", str(out)],
+        [sys.executable, "-m", "impaired_loco_recording.trial_report", str(bag), "--json", str(out)],
         capture_output=True, text=True, timeout=60,
     )
     assert result.returncode == 0, result.stderr
@@ -409,7 +409,7 @@ def test_recorder_writes_a_complete_bag_and_the_report_reads_it(graph, tmp_path)
 def test_recorder_closes_the_bag_on_sigterm(graph, tmp_path):
     bag = tmp_path / "trial"
     recorder = graph.start(
-        "impaired_loco_controller", "trial_recorder", "-p", f"output_dir:={bag}", log=tmp_path / "rec.log"
+        "impaired_loco_recording", "trial_recorder", "-p", f"output_dir:={bag}", log=tmp_path / "rec.log"
     )
     pub = graph.node.create_publisher(Twist, "/cmd_vel", RELIABLE_QOS)
     assert graph.spin_until(lambda: pub.get_subscription_count() > 0, 20.0)
@@ -429,7 +429,7 @@ def test_a_sigkilled_recorder_leaves_a_bag_that_trial_reindex_makes_whole(graph,
     holds the trial up to at most about a second before the kill (flush_period 0.5 s)."""
     bag = tmp_path / "trial"
     recorder = graph.start(
-        "impaired_loco_controller", "trial_recorder", "-p", f"output_dir:={bag}", log=tmp_path / "rec.log"
+        "impaired_loco_recording", "trial_recorder", "-p", f"output_dir:={bag}", log=tmp_path / "rec.log"
     )
     pub = graph.node.create_publisher(JointState, "/joint_states", SENSOR_QOS)
     assert graph.spin_until(lambda: pub.get_subscription_count() > 0, 20.0)
@@ -444,10 +444,10 @@ def test_a_sigkilled_recorder_leaves_a_bag_that_trial_reindex_makes_whole(graph,
     recorder.kill()
     recorder.wait()
     assert not (bag / "metadata.yaml").exists()
-    report = subprocess.run([executable("impaired_loco_controller", "trial_report"), str(bag)],
+    report = subprocess.run([executable("impaired_loco_recording", "trial_report"), str(bag)],
                             capture_output=True, text=True, timeout=60)
     assert report.returncode == 1 and f"trial_reindex {bag}" in report.stderr, report.stderr
-    result = subprocess.run([executable("impaired_loco_controller", "trial_reindex"), str(bag)],
+    result = subprocess.run([executable("impaired_loco_recording", "trial_reindex"), str(bag)],
                             capture_output=True, text=True, timeout=60)
     assert result.returncode == 0, result.stderr
     print(result.stdout)

@@ -20,7 +20,7 @@ from runtime_bench import SCENARIOS, busiest_processes, run_stack  # noqa: E402
 from soak_bench import soak  # noqa: E402
 
 from impaired_loco.policy_bundle import POLICIES_DIR  # noqa: E402
-from impaired_loco_controller.processes import REALTIME_PRIORITY, realtime_available  # noqa: E402
+from impaired_loco_bringup.processes import REALTIME_PRIORITY, realtime_available  # noqa: E402
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 

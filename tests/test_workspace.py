@@ -15,10 +15,16 @@ import ament_index_python
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-ROS_PACKAGES = (
-    "impaired_loco_interfaces", "impaired_loco_ros", "impaired_loco_controller", "go1_sim_bridge", "go1_hw_bridge",
-)
-PYTHON_PACKAGES = ("impaired_loco_controller", "go1_sim_bridge", "go1_hw_bridge")
+SRC = ROOT / "ros2_ws" / "src"
+# Every package of the workspace, read from the tree: one added or split off is checked without an edit here.
+ROS_PACKAGES = sorted(p.parent.name for p in SRC.glob("*/package.xml"))
+PYTHON_PACKAGES = sorted(p.parent.name for p in SRC.glob("*/setup.py"))
+
+
+def test_the_workspace_has_its_packages():
+    """The split of issue 26: the control loop, driving, recording and bring-up are packages of their own."""
+    assert {"impaired_loco_interfaces", "impaired_loco_ros", "impaired_loco_controller", "impaired_loco_teleop",
+            "impaired_loco_recording", "impaired_loco_bringup", "go1_sim_bridge", "go1_hw_bridge"} <= set(ROS_PACKAGES)
 
 
 def test_core_package_imports_without_rclpy():
@@ -48,7 +54,6 @@ def test_ros_package_is_in_the_overlay(package):
 def test_console_scripts_are_where_ros2_run_looks(package):
     """`ros2 run <pkg> <exe>` looks in <prefix>/lib/<pkg>; every console script declared must be there."""
     lib = Path(ament_index_python.get_package_prefix(package)) / "lib" / package
-    assert lib.is_dir()
     scripts = importlib.metadata.distribution(package).entry_points.select(group="console_scripts")
     for script in scripts:
         exe = lib / script.name

@@ -23,7 +23,10 @@
        repository's core package (pip install -e .). -->
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
+  <!-- The tests start the policy node and joy_teleop, with bring-up's process launcher and graph client. -->
+  <test_depend>impaired_loco_bringup</test_depend>
   <test_depend>impaired_loco_controller</test_depend>
+  <test_depend>impaired_loco_teleop</test_depend>
   <test_depend>python3-yaml</test_depend>
   <test_depend>geometry_msgs</test_depend>
 

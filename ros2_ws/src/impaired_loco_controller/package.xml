@@ -3,39 +3,28 @@
 <package format="3">
   <name>impaired_loco_controller</name>
   <version>0.1.0</version>
-  <description>Policy, joint status estimator, fault injection and trial recording nodes of the impaired-joint Go1 locomotion stack.</description>
+  <description>The control loop of the impaired-joint Go1 stack: the policy node (policy, joint status estimator, 50 Hz deadline loop) and the fault manager.</description>
   <maintainer email="maintainers@impaired-loco.example.org">impaired_loco maintainers</maintainer>
   <license>BSD-3-Clause</license>
 
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
-  <exec_depend>nav_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
-  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>impaired_loco_interfaces</exec_depend>
   <exec_depend>impaired_loco_ros</exec_depend>
-  <exec_depend>launch</exec_depend>
-  <exec_depend>launch_ros</exec_depend>
-  <exec_depend>ros2launch</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
-  <exec_depend>tf2_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-evdev</exec_depend>
-  <!-- pip-only: impaired-loco onnxruntime rosbags matplotlib
+  <!-- pip-only: impaired-loco onnxruntime
        Installed from requirements-onboard.txt (with requirements-onboard.lock; requirements.txt in the pip
-       world), never by rosdep: these have no rosdep key, or one that names an apt copy (python3-can,
-       python3-matplotlib) which pip then could not replace ("installed by debian"). impaired-loco is this
-       repository's core package (pip install -e .). -->
+       world), never by rosdep: these have no rosdep key. impaired-loco is this repository's core package
+       (pip install -e .). -->
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
-  <test_depend>go1_sim_bridge</test_depend>
   <test_depend>python3-yaml</test_depend>
-  <!-- pip-only (tests): mcap mcap-ros2-support torch mujoco -->
+  <test_depend>go1_sim_bridge</test_depend>
+  <!-- pip-only (tests): mujoco torch -->
 
   <export>
     <build_type>ament_python</build_type>

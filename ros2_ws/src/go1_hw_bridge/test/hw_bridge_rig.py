@@ -22,7 +22,7 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from fake_go1 import FakeGo1
-from impaired_loco_controller.processes import REALTIME_PRIORITY, isolated_env, realtime_available
+from impaired_loco_bringup.processes import REALTIME_PRIORITY, isolated_env, realtime_available
 from impaired_loco_ros.qos import RELIABLE_QOS
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy

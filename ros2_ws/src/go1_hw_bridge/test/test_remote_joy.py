@@ -18,7 +18,7 @@ from sensor_msgs.msg import Joy
 
 from go1_hw_bridge import remote
 from hw_bridge_rig import random_domain, ros_env, start_bridge, stop
-from impaired_loco_controller.graph_client import GraphClient, wait_until
+from impaired_loco_bringup.graph_client import GraphClient, wait_until
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 STICK_FROM, STICK_TO, CHORD_AT = 10.0, 25.0, 28.0  # s after the emulator starts
@@ -40,7 +40,7 @@ def test_remote_drives_joy_teleop_and_l2_b_latches_the_estop(udp_ports, tmp_path
     started = time.monotonic()
     bridge = start_bridge(robot_port, local_port, domain)
     teleop = subprocess.Popen(
-        [sys.executable, "-m", "impaired_loco_controller.joy_teleop_node", "--ros-args", "-p", "mapping:=go1_remote"],
+        [sys.executable, "-m", "impaired_loco_teleop.joy_teleop_node", "--ros-args", "-p", "mapping:=go1_remote"],
         env=ros_env(domain), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     client = GraphClient("remote_probe", domain_id=domain)
     try:

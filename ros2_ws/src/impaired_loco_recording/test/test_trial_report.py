@@ -1,0 +1,109 @@
+"""Trial report maths on hand-made series (no bag, no ROS graph)."""
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from impaired_loco import robot_spec as spec
+from impaired_loco_recording.trial_report import (
+    FaultEvent,
+    TrialData,
+    _fault_events,
+    format_summary,
+    plot,
+    summarize,
+    tilt,
+)
+
+FL_CALF = spec.resolve_joint("FL_calf").index
+
+
+def _trial(vx_after=0.3, z=None):
+    """4 s at 100 Hz walking forward at 0.5 m/s as commanded; from t = 2 s the robot only makes vx_after."""
+    t = np.arange(400) * 0.01
+    vx = np.where(t < 2.0, 0.5, vx_after)
+    x = np.concatenate([[0.0], np.cumsum(vx[:-1] * 0.01)])
+    pos = np.stack([x, np.zeros_like(x), np.full_like(x, 0.28) if z is None else z], axis=1)
+    quat = np.tile([1.0, 0.0, 0.0, 0.0], (t.size, 1))
+    status_t = np.arange(200) * 0.02
+    # Estimator: normal until 2.3 s, then FL_calf (status = motor index + 1), with one wrong guess at 3 s.
+    status = np.where(status_t < 2.3, 0, FL_CALF + 1)
+    status[np.argmin(np.abs(status_t - 3.0))] = 1
+    return TrialData(
+        duration=4.0, odom_t=t, position=pos, quat_wxyz=quat, vx=vx,
+        cmd_t=np.array([0.0]), cmd_vx=np.array([0.5]),
+        faults=[FaultEvent("FL_calf", "zero_torque", onset=2.0, end=None)],
+        status_t=status_t, status=status,
+    )
+
+
+def test_rmse_before_and_after_the_onset():
+    summary = summarize(_trial())
+    fault = summary["faults"][0]
+    assert fault["rmse_vx_before"] == pytest.approx(0.0)
+    assert fault["rmse_vx_after"] == pytest.approx(0.2)  # 0.5 commanded, 0.3 made
+    assert summary["rmse_vx"] == pytest.approx(np.sqrt(0.5 * 0.2**2))  # half the samples 0.2 off
+
+
+def test_diagnosis_distance_and_no_falls():
+    summary = summarize(_trial())
+    fault = summary["faults"][0]
+    # After the onset: 100 estimates, 15 'normal' (2.0-2.28 s), 1 wrong (FR_hip), 84 FL_calf.
+    assert fault["diagnosis"] == "FL_calf" and fault["diagnosis_correct"]
+    assert fault["diagnosis_fraction"] == pytest.approx(0.84)
+    assert fault["detection_latency_s"] == pytest.approx(0.3)
+    assert summary["distance_m"] == pytest.approx(0.5 * 2.0 + 0.3 * 2.0 - 0.3 * 0.01, abs=1e-6)
+    assert summary["falls"] == 0 and summary["first_fall_s"] is None
+
+
+def test_a_fall_counts_once_and_lying_at_the_start_does_not():
+    z = np.full(400, 0.28)
+    z[:50] = 0.08  # lying before the stand-up
+    z[300:] = 0.10  # falls at 3 s
+    summary = summarize(_trial(z=z))
+    assert summary["falls"] == 1 and summary["first_fall_s"] == pytest.approx(3.0)
+    assert summary["started_down"] and summary["first_up_s"] == pytest.approx(0.5)
+
+
+def test_tilt():
+    half = np.deg2rad(70.0) / 2
+    np.testing.assert_allclose(tilt(np.array([[np.cos(half), np.sin(half), 0.0, 0.0]])), np.deg2rad(70.0))
+    assert np.deg2rad(70.0) > spec.FALL_TILT
+
+
+def test_no_command_no_faults():
+    data = _trial()
+    data.cmd_t, data.cmd_vx, data.faults = np.zeros(0), np.zeros(0), []
+    summary = summarize(data)
+    assert summary["rmse_vx"] is None and summary["faults"] == []
+
+
+def _fault_state(mode, onset_s):
+    sec = int(onset_s)
+    onset = [SimpleNamespace(sec=sec if m else 0, nanosec=int(round((onset_s - sec) * 1e9)) if m else 0) for m in mode]
+    return SimpleNamespace(mode=mode, onset=onset)
+
+
+def test_fault_events_from_fault_state_messages():
+    normal = [0] * 12
+    calf = list(normal)
+    calf[FL_CALF] = 1
+    t0 = 100_000_000_000  # bag start, ns
+    msgs = [
+        (0.0, _fault_state(normal, 0.0)),
+        (2.0, _fault_state(calf, 102.0)),
+        (2.5, _fault_state(calf, 102.0)),  # periodic repeat: same fault
+        (3.0, _fault_state(normal, 0.0)),  # cleared
+    ]
+    events = _fault_events(msgs, t0)
+    assert events == [FaultEvent("FL_calf", "zero_torque", onset=pytest.approx(2.0), end=3.0)]
+
+
+def test_plot_and_text(tmp_path):
+    data = _trial()
+    summary = summarize(data)
+    summary.update(bag="x", plot=str(plot(data, summary, tmp_path / "r.png")))
+    assert (tmp_path / "r.png").stat().st_size > 10_000
+    text = format_summary(summary)
+    assert "FL_calf zero_torque at 2.00 s" in text and "estimator says FL_calf" in text
