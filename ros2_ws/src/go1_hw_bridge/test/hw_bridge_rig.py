@@ -47,8 +47,24 @@ def ros_env(domain: int) -> dict[str, str]:
     return {**isolated_env(domain), "PYTHONUNBUFFERED": "1"}
 
 
+def dds_domains_in_use() -> set[int]:
+    """ROS domains some participant on this host has bound a UDP port of (RTPS: 7400 + 250 domain + offset)."""
+    ports = set()
+    for table in ("/proc/net/udp", "/proc/net/udp6"):
+        try:
+            lines = Path(table).read_text().splitlines()[1:]
+        except OSError:
+            continue
+        ports.update(int(line.split()[1].rsplit(":", 1)[1], 16) for line in lines)
+    return {(port - 7400) // 250 for port in ports if port >= 7400}
+
+
 def random_domain() -> int:
-    return random.randint(1, 100)  # isolated_env's range: above 101 the DDS port numbers overflow on Linux
+    """A random domain in isolated_env's range (1-100: above 101 the DDS port numbers overflow on Linux) that no
+    participant on this host uses now: test runs beside each other on one machine met in one domain, and a probe
+    counted two bridges' /low_state (2777 messages for 1777 states read)."""
+    used = dds_domains_in_use()
+    return random.choice([d for d in range(1, 101) if d not in used] or range(1, 101))
 
 
 def is_damping(cmd: p.MotorCommands) -> bool:
@@ -229,12 +245,13 @@ def descends_the_stop_ladder(fake: FakeGo1, t_kill: float, held_kp: float) -> tu
     return t_crouch, t_damp
 
 
-# The robot-state watchdog's 50 ms is tested in test_supervisor.py and by the robot going quiet; here it is 0.25 s.
-# On this machine kind every thread of a process stops now and then, SCHED_FIFO ones too: a Python thread's 1 ms
-# wake-ups came up to 46 ms late beside a load average of 13 (16 ms at 3; benchmarks/stall.json), issue 25 saw a
-# 104 ms stall in `make test`, and the flood benchmark at SCHED_FIFO lost the emulator's state past 50 ms twice in
-# 5 s at a load average of 18. At 50 ms these tests would damp on the machine, which is not what they are about;
-# 0.25 s is twice the longest stall seen.
+# The robot-state watchdog's 50 ms is tested in test_supervisor.py and at the node by the robot going quiet
+# (test_hw_bridge_node: test_the_state_watchdog_damps_at_the_robots_50_ms); the other bridge tests run at 0.25 s.
+# On this machine kind every thread of a process stops now and then, SCHED_FIFO ones too: a thread's 1 ms wake-ups
+# came 109-111 ms late 6 times in 180 s at SCHED_FIFO beside the load of other sessions (134 ms at normal priority;
+# benchmarks/stall.json), issue 25 saw a 104 ms stall in `make test`. A bridge stalled that long reads no state
+# for as long, and at 50 ms a test of 20 s would damp about every other run, which is not what the tests are about;
+# 0.25 s is more than twice the longest stall measured.
 LOADED_MACHINE_STATE_TIMEOUT = "supervisor.state_timeout:=0.25"
 
 

@@ -7,11 +7,13 @@ protection. The CAN transport runs the same node in-process over python-can's vi
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import signal
 import threading
 import time
+from pathlib import Path
 
 import can
 import numpy as np
@@ -39,10 +41,12 @@ from hw_bridge_rig import (
 )
 from impaired_loco import robot_spec as spec
 from impaired_loco.faults import FaultMode
+from impaired_loco.threads import for_each_thread
 
 from go1_hw_bridge import settings
 from go1_hw_bridge.hw_bridge_node import JITTER_TARGET
 from go1_hw_bridge.can_motor_emulator import MitMotorEmulator
+from go1_hw_bridge.supervisor import SupervisorConfig
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 N = spec.NUM_JOINTS
@@ -112,19 +116,75 @@ def follow(probe, fake) -> None:
 
 
 # The rate test's window (s) and floors. The loop's requirement is 500 Hz (benchmarks/hw_bridge.json measures it).
-# The bridge runs SCHED_FIFO as on the robot where this user may (RT): there the floors are 400 Hz over 3 s and 0.7
-# of the cycles reading a state (measured at SCHED_FIFO beside a load average of 26: 500 Hz, 0.99 of the cycles), which
-# fail a loop that skips one cycle in five. Without the permission it runs at normal priority on two cores that
-# other jobs keep busy, and they take cycles from it (counted as skipped; measured: 410-495 Hz over 5 s next to a
-# training run, 398 Hz in a whole `make test` next to two busy loops, once 293 Hz in a clean-clone `make test`;
-# 0.92-0.93 of the cycles read a state next to a training run, 0.85-0.87 next to two busy loops, 0.67 when the fake
-# was a thread of this process): there 300 Hz and 0.6, which still fail a loop at 250 Hz or one that reads only
-# every other state. ROS_PYTHON_CHECK_FIELDS costs the loop little: 4.5 us per LowState, 0.2 % of a core.
+# Floors of 400 Hz over 3 s and 0.7 of the cycles reading a state fail a loop that skips one cycle in five, or one
+# that reads only every other state (measured: 0.85-0.93 of the cycles read a state next to a training run or two
+# busy loops at normal priority, 0.99 at SCHED_FIFO beside a load average of 26). The bridge runs SCHED_FIFO as on
+# the robot where this user may (RT); without that permission the other jobs on these two cores take cycles from
+# it (398 Hz in a whole `make test` next to two busy loops, once 293 Hz in a clean-clone run). What they take is
+# measured, not allowed for by a lower floor: the kernel counts the time the loop thread waited for a CPU while
+# runnable (LoopThreadWaits), and the rate floor holds over the time it was not kept waiting.
+# ROS_PYTHON_CHECK_FIELDS costs the loop little: 4.5 us per LowState, 0.2 % of a core.
 RATE_WINDOW = 3.0
-LOOP_RATE_FLOOR = 400.0 if RT else 300.0  # Hz
-STATE_FRACTION_FLOOR = 0.7 if RT else 0.6  # of the loop's cycles that read and publish a state
+LOOP_RATE_FLOOR = 400.0  # Hz, over the time the loop thread was not waiting for a CPU
+STATE_FRACTION_FLOOR = 0.7  # of the loop's cycles that read and publish a state
+FLOOD_RATE_MIN = 495.0  # Hz: issue 25's target for the loop under a command flood
+FLOOD_GAP_MAX = 0.005  # s: and the longest time between two LowCmds
 STATE_TOPICS = ("/joint_states", "/imu/data", "/foot_contacts")  # for tools, at loop.state_topics_rate
 TOOLS_RATE = settings.HwBridgeConfig().loop.state_topics_rate
+
+
+class LoopThreadWaits:
+    """How long the bridge's threads waited for a CPU while runnable: the kernel's run-queue time of each
+    (/proc/PID/task/TID/schedstat: ns on a CPU, ns waiting for one, timeslices), sampled every 5 ms on both the
+    system clock that stamps the bridge's diagnostics and the monotonic one of the fake Go1's arrival times; for
+    the loop thread alone (the one that runs most often: 500 times a second, the executor and DDS threads wake for
+    messages only) and for all of them (the loop also waits for a thread that holds the GIL or its cycle lock)."""
+
+    PERIOD = 0.005  # s between samples
+
+    def __init__(self, pid: int) -> None:
+        tasks = Path(f"/proc/{pid}/task")
+        slices = {t.name: int((t / "schedstat").read_text().split()[2]) for t in tasks.iterdir()}
+        self._files = [tasks / name / "schedstat" for name in slices]
+        self._loop = self._files.index(tasks / max(slices, key=slices.get) / "schedstat")
+        self._samples: list[tuple[float, float, float, float]] = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._sample, daemon=True)
+        self._thread.start()
+
+    def _sample(self) -> None:
+        while not self._stop.wait(self.PERIOD):
+            try:
+                waits = [int(f.read_text().split()[1]) * 1e-9 for f in self._files]
+            except OSError:
+                return  # the bridge has exited (or one of its threads: the window is over by then)
+            self._samples.append((time.monotonic(), time.time(), waits[self._loop], sum(waits)))
+
+    def waited(self, t0: float, t1: float, clock: int = 1, threads: str = "loop") -> float:
+        """s the loop thread (`threads` "loop") or all of them together ("all") waited for a CPU between times t0
+        and t1 of the system clock (`clock` 1) or the monotonic one (0), interpolated between samples."""
+        columns = list(zip(*list(self._samples)))
+        times, waits = np.array(columns[clock]), np.array(columns[2 if threads == "loop" else 3])
+        assert times[0] <= t0 and t1 <= times[-1], "the sampler does not cover the window"
+        return float(np.interp(t1, times, waits) - np.interp(t0, times, waits))
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(1.0)
+
+
+@contextlib.contextmanager
+def probe_at_realtime_priority():
+    """This test process, the probe's DDS threads with it, at the rig's SCHED_FIFO while it counts what the bridge
+    publishes: at normal priority next to a load average of 10 it received 941 of the 1980 /low_state messages the
+    bridge published in 4 s (the middleware's receive threads were not run in time and the transport dropped the
+    rest), and the test measured itself instead of the bridge."""
+    if RT:
+        for_each_thread(lambda tid: os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(RT)))
+    try:
+        yield
+    finally:
+        for_each_thread(lambda tid: os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0)))
 
 
 def test_publishes_the_robot_state_and_starts_in_damping(rig):
@@ -133,7 +193,8 @@ def test_publishes_the_robot_state_and_starts_in_damping(rig):
     probe.count(JointState, "/joint_states")
     probe.count(Imu, "/imu/data")
     probe.count(FootContacts, "/foot_contacts")
-    launch(f"loop.realtime_priority:={RT}")
+    bridge = launch(f"loop.realtime_priority:={RT}")
+    waits = LoopThreadWaits(bridge.pid)
     deadline = time.monotonic() + 20.0
     while not all(probe.counts[topic] for topic in ("/low_state", *STATE_TOPICS)):  # discovery
         assert time.monotonic() < deadline, f"no state topics: {dict(probe.counts)}"
@@ -141,18 +202,22 @@ def test_publishes_the_robot_state_and_starts_in_damping(rig):
     # One window between two of the bridge's diagnostics (1 Hz), RATE_WINDOW s or more apart, for the loop's own
     # cycle count and the messages stamped in it: what the bridge did, not what this loaded test process saw in
     # a fixed sleep (a 1 s sleep here once counted 250 messages).
-    mark, deadline = probe.diagnostics_seen(), time.monotonic() + 20.0
-    while True:
-        statuses = probe.bridge_statuses(mark)
-        later = [st for st in statuses if st[0] >= statuses[0][0] + RATE_WINDOW] if statuses else []
-        if later:
-            break
-        assert time.monotonic() < deadline, f"{len(statuses)} hw_bridge statuses in 20 s"
-        time.sleep(0.1)
-    (t0, _, _, first), (t1, level, message, values) = statuses[0], later[0]
-    for topic in ("/low_state", *STATE_TOPICS):  # messages stamped before t1 may still be on their way here
-        probe.wait_for_stamp(topic, t1)
+    with probe_at_realtime_priority():
+        mark, deadline = probe.diagnostics_seen(), time.monotonic() + 20.0
+        while True:
+            statuses = probe.bridge_statuses(mark)
+            later = [st for st in statuses if st[0] >= statuses[0][0] + RATE_WINDOW] if statuses else []
+            if later:
+                break
+            assert time.monotonic() < deadline, f"{len(statuses)} hw_bridge statuses in 20 s"
+            time.sleep(0.1)
+        (t0, _, _, first), (t1, level, message, values) = statuses[0], later[0]
+        for topic in ("/low_state", *STATE_TOPICS):  # messages stamped before t1 may still be on their way here
+            probe.wait_for_stamp(topic, t1)
     window = t1 - t0
+    time.sleep(0.05)  # a sample past t1
+    waited = waits.waited(t0, t1)
+    waits.close()
 
     def grew(key: str) -> int:
         return round(float(values.get(key, 0)) - float(first.get(key, 0)))
@@ -161,12 +226,16 @@ def test_publishes_the_robot_state_and_starts_in_damping(rig):
     read = cycles - grew("cycles_without_state")  # deadline cycles that read a LowState (all valid here)
     low = probe.stamped_between("/low_state", t0, t1)
     published = {topic: probe.stamped_between(topic, t0, t1) for topic in STATE_TOPICS}
-    report = (f"over {window:.2f} s: loop {cycles / window:.0f} Hz ({grew('skipped_cycles')} cycles skipped), "
-              f"{read} states read, /low_state {low}, published {published}")
+    report = (f"over {window:.2f} s: loop {cycles / window:.0f} Hz ({grew('skipped_cycles')} cycles skipped; "
+              f"the loop thread waited {waited * 1e3:.0f} ms for a CPU: {cycles / (window - waited):.0f} Hz over "
+              f"the rest; realtime {values['realtime']}), {read} states read, /low_state {low}, published {published}")
     print(report)
-    # The loop, by its own count: 500 Hz less what the loaded machine takes from it.
-    assert cycles / window >= LOOP_RATE_FLOOR, report
-    assert float(values["rate_hz"]) >= LOOP_RATE_FLOOR, values["rate_hz"]  # its 5 s period statistics agree
+    # The loop, by its own count, over the time the machine let it run: 500 Hz less what it loses by itself.
+    assert cycles / (window - waited) >= LOOP_RATE_FLOOR, report
+    # Every deadline of the window either run or counted as skipped (the schedule is kept, nothing silently lost).
+    assert abs(cycles + grew("skipped_cycles") - window / spec.LOWLEVEL_DT) <= 0.01 * window / spec.LOWLEVEL_DT, report
+    if RT:  # its own period statistics (the last 5 s) at SCHED_FIFO, where the machine takes next to nothing
+        assert float(values["rate_hz"]) >= LOOP_RATE_FLOOR, (values["rate_hz"], report)
     # Each state read is published once on /low_state. Not exactly: the diagnostics read the counters and take
     # their stamp a few Python statements apart, while the loop thread runs on (more under load).
     assert abs(low - read) <= max(5, 0.03 * read), report
@@ -213,12 +282,14 @@ def test_a_flood_of_commands_from_the_followed_publisher_costs_the_loop_nothing(
     """Issue 25: ~4.5 kHz of valid /joint_commands stopped the LowCmd stream for 26-53 ms and once damped it. The
     bridge takes one command per loop period (COMMAND_TAKE_GAP) and lets DDS drop the rest."""
     fake, probe, launch, publisher = rig
-    launch(f"loop.realtime_priority:={RT}")  # as on the robot
+    bridge = launch(f"loop.realtime_priority:={RT}")  # as on the robot
     stand_up(probe)
     # Bursts of 50 back to back every 10 ms: a flood at 5 kHz that a loaded machine cannot thin out by waking the
     # publisher late (at one message per tick, a load average of 15 let it send 23-116 a second).
     publisher("--rate", "100", "--burst", "50")
     enable(probe)
+    waits = LoopThreadWaits(bridge.pid)
+    time.sleep(0.05)
     # Two of the bridge's 1 Hz statuses 3 s or more apart: its own counts over that window.
     mark, m0, deadline = probe.diagnostics_seen(), time.monotonic(), time.monotonic() + 20.0
     while True:
@@ -236,16 +307,27 @@ def test_a_flood_of_commands_from_the_followed_publisher_costs_the_loop_nothing(
         return round(float(values.get(key, 0)) - float(first.get(key, 0)))
 
     fake.wait_until(m1)  # the LowCmds (their arrival on this clock) over about the same window
+    time.sleep(0.02)  # a sample past m1 and t1
+    waited = waits.waited(t0, t1)
     arrivals = np.array([t for t, _ in fake.since(m0) if t <= m1])
-    gap = float(np.diff(arrivals).max())
-    report = (f"over {window:.1f} s: loop {grew('cycles') / window:.0f} Hz, "
-              f"{grew('commands_received')} commands taken, {grew('commands_throttled')} waited for, longest LowCmd gap {gap * 1e3:.1f} ms "
-              f"(bridge: {values.get('send_gap_max_ms')} ms), mode {values['mode']}: {message}")
+    gaps = np.diff(arrivals)
+    # A LowCmd gap over the target is the bridge's unless its threads were kept waiting for a CPU for the excess
+    # (measured from a sample before the gap to one after it; the loop waits for the GIL's or its lock's holder).
+    long_gaps = [(float(a), float(g), waits.waited(a - waits.PERIOD, a + g + waits.PERIOD, clock=0, threads="all"))
+                 for a, g in zip(arrivals[:-1], gaps) if g > FLOOD_GAP_MAX]
+    unexplained = [(round(g * 1e3, 1), round(w * 1e3, 1)) for _, g, w in long_gaps if w < g - FLOOD_GAP_MAX]
+    rate = grew("cycles") / (window - waited)
+    report = (f"over {window:.1f} s: loop {grew('cycles') / window:.0f} Hz ({rate:.0f} Hz over the time its thread "
+              f"did not wait {waited * 1e3:.0f} ms for a CPU), {grew('commands_received')} commands taken, "
+              f"{grew('commands_throttled')} waited for, longest LowCmd gap {gaps.max() * 1e3:.1f} ms (bridge: "
+              f"{values.get('send_gap_max_ms')} ms), {len(long_gaps)} over {FLOOD_GAP_MAX * 1e3:g} ms, "
+              f"unexplained (gap, waited ms): {unexplained}; mode {values['mode']}: {message}")
     print(report)
     assert grew("commands_throttled") > 0, report  # it was a flood
     assert grew("commands_received") <= window / spec.LOWLEVEL_DT * 1.05 + 5, report  # one per period
     assert values["mode"] == "command" and grew("command_timeouts") == 0 and grew("state_timeouts") == 0, report
-    assert grew("cycles") / window >= LOOP_RATE_FLOOR, report
+    # Issue 25's targets for the loop under a flood, the machine's share measured and taken out.
+    assert rate >= FLOOD_RATE_MIN and not unexplained, report
 
 
 def test_a_second_publisher_is_never_followed_and_stale_stamps_are_refused(rig):
@@ -376,6 +458,29 @@ def test_bad_and_missing_low_states_are_counted_and_end_in_damping(rig):
     level, message, values = probe.wait_bridge_status(lambda level, *_: level != DiagnosticStatus.ERROR, after=mark)
     assert values["mode"] == "damping"  # the state is back; nothing re-enables itself
     assert probe.call("/hw_bridge/stand_up").success
+
+
+def test_the_state_watchdog_damps_at_the_robots_50_ms(rig):
+    """The other tests run at the rig's state timeout (hw_bridge_rig.LOADED_MACHINE_STATE_TIMEOUT); this one at the
+    robot's 50 ms: the robot goes quiet and the first damping LowCmd reaches it 50 ms after the last state, give or
+    take a cycle, plus what the loop thread measurably waited for a CPU meanwhile."""
+    fake, probe, launch, _ = rig
+    bridge = launch(f"supervisor.state_timeout:={SupervisorConfig().state_timeout}", f"loop.realtime_priority:={RT}")
+    stand_up(probe, attempts=3)  # a stall of this machine past 50 ms damps the stand-up, by design: again
+    waits = LoopThreadWaits(bridge.pid)
+    time.sleep(0.05)
+    t_quiet = time.monotonic()
+    fake.replying = False
+    t_damp = fake.first_since(t_quiet, is_damping, timeout=10.0)
+    time.sleep(0.05)  # a sample past t_damp
+    delay, waited = t_damp - t_quiet, waits.waited(t_quiet, t_damp, clock=0)
+    waits.close()
+    print(f"robot quiet: damping reached it after {delay * 1e3:.1f} ms (the loop thread waited {waited * 1e3:.1f} ms)")
+    timeout = SupervisorConfig().state_timeout
+    assert timeout - 2 * spec.LOWLEVEL_DT <= delay <= timeout + 2 * spec.LOWLEVEL_DT + 0.005 + waited, delay
+    assert not any(is_damping(c) for t, c in fake.since(t_quiet) if t < t_damp)
+    _, message, values = probe.wait_bridge_status(lambda level, *_: level == DiagnosticStatus.ERROR)
+    assert "no robot state" in message and values["mode"] == "damping", message
 
 
 def test_faults_from_the_topic_are_enforced(rig):
