@@ -88,15 +88,23 @@ class Limits:
             out.append("the position range is empty for some joint")
         if not (np.all(np.isfinite(self.torque_limit)) and np.all(self.torque_limit > 0.0)):
             out.append("torque limits must be positive")
-        for name in ("kp_max", "kd_max"):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0.0):
-                out.append(f"{name} must be > 0, got {value}")
-        for name in ("position_error", "velocity_error", "state_age"):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value >= 0.0):
-                out.append(f"{name} must be >= 0, got {value}")
-        return out
+        return out + gain_and_error_problems(self)
+
+
+def gain_and_error_problems(config: object) -> list[str]:
+    """What is wrong with `config`'s kp_max, kd_max (> 0) and plausible state error (position_error,
+    velocity_error, state_age: >= 0), by those attribute names: Limits' rules, which a config that holds the same
+    fields (the hardware bridge's SafetyConfig) checks with too."""
+    out = []
+    for name in ("kp_max", "kd_max"):
+        value = getattr(config, name)
+        if not (math.isfinite(value) and value > 0.0):
+            out.append(f"{name} must be > 0, got {value}")
+    for name in ("position_error", "velocity_error", "state_age"):
+        value = getattr(config, name)
+        if not (math.isfinite(value) and value >= 0.0):
+            out.append(f"{name} must be >= 0, got {value}")
+    return out
 
 
 def motor_torque(t: JointTargets, q: np.ndarray, dq: np.ndarray) -> np.ndarray:

@@ -55,16 +55,21 @@ class RemoteState:
     head: bytes = b"\x00\x00"
 
 
+def _unpack(raw: bytes | bytearray | list[int]) -> tuple:
+    """(head, btn, lx, rx, ry, L2, ly, idle) of the 40 bytes; RemoteError for any other length."""
+    data = bytes(raw)
+    if len(data) != REMOTE_LENGTH:
+        raise RemoteError(f"wirelessRemote has {len(data)} bytes, expected {REMOTE_LENGTH}")
+    return _LAYOUT.unpack(data)
+
+
 def decode(raw: bytes | bytearray | list[int]) -> RemoteState:
     """Decode the 40 wirelessRemote bytes. Non-finite floats (a corrupt frame) read as 0: a stick never jumps.
 
     Raises:
         RemoteError: when `raw` is not 40 bytes.
     """
-    data = bytes(raw)
-    if len(data) != REMOTE_LENGTH:
-        raise RemoteError(f"wirelessRemote has {len(data)} bytes, expected {REMOTE_LENGTH}")
-    head, btn, lx, rx, ry, l2, ly, _idle = _LAYOUT.unpack(data)
+    head, btn, lx, rx, ry, l2, ly, _idle = _unpack(raw)
     pressed = frozenset(name for bit, name in enumerate(BUTTON_NAMES) if btn >> bit & 1)
 
     def clean(value: float, low: float) -> float:
@@ -80,10 +85,7 @@ def frame_problem(raw: bytes | bytearray | list[int]) -> str | None:
     Raises:
         RemoteError: when `raw` is not 40 bytes.
     """
-    data = bytes(raw)
-    if len(data) != REMOTE_LENGTH:
-        raise RemoteError(f"wirelessRemote has {len(data)} bytes, expected {REMOTE_LENGTH}")
-    _head, btn, lx, rx, ry, l2, ly, _idle = _LAYOUT.unpack(data)
+    _head, btn, lx, rx, ry, l2, ly, _idle = _unpack(raw)
     for name, value, low in (("lx", lx, -1.0), ("ly", ly, -1.0), ("rx", rx, -1.0), ("ry", ry, -1.0), ("L2", l2, 0.0)):
         if not (math.isfinite(value) and low - AXIS_TOLERANCE <= value <= 1.0 + AXIS_TOLERANCE):
             return f"{name} {value:.3g} outside {low:g}..1"

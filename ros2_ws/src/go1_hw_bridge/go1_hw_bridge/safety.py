@@ -31,7 +31,8 @@ import numpy as np
 from impaired_loco import robot_spec as spec
 from impaired_loco.command import JointTargets
 from impaired_loco.safety import (
-    POSITION_ERROR, STATE_AGE, VELOCITY_ERROR, Limits, WireImage, caps_changed, limit_targets, static_caps,
+    POSITION_ERROR, STATE_AGE, VELOCITY_ERROR, Limits, WireImage, caps_changed, gain_and_error_problems, limit_targets,
+    static_caps,
 )
 
 from go1_hw_bridge.signals import RobotState
@@ -62,19 +63,11 @@ class SafetyConfig:
             out.append(f"position_margin must be >= 0 and leave a range for every joint, got {self.position_margin}")
         if not (math.isfinite(self.torque_limit_scale) and 0.0 < self.torque_limit_scale <= 1.0):
             out.append(f"torque_limit_scale must be in (0, 1], got {self.torque_limit_scale}")
-        for name in ("kp_max", "kd_max"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                out.append(f"{name} must be > 0, got {value}")
         if not 0 <= self.power_protect_factor <= 10:
             out.append(f"power_protect_factor must be 0 (off) or 1..10, got {self.power_protect_factor}")
         if not (math.isfinite(self.tilt_limit_deg) and 0.0 <= self.tilt_limit_deg <= 180.0):
             out.append(f"tilt_limit_deg must be in [0, 180] (0 = off), got {self.tilt_limit_deg}")
-        for name in ("position_error", "velocity_error", "state_age"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0.0):
-                out.append(f"{name} must be >= 0, got {value}")
-        return out
+        return out + gain_and_error_problems(self)
 
     @property
     def limits(self) -> Limits:
