@@ -28,6 +28,7 @@ REPO = Path(__file__).resolve().parent.parent
 ROS2CLI = REPO.parent / "shared" / "ros2cli"
 BUILD = REPO / "ros2_ws" / "build" / "ros2cli"
 WALK_TIMEOUT = 90.0  # s from `ros2 launch` to walking on a loaded 2-core machine
+POLICY_STATUS = "policy_node: control loop"  # the policy node's DiagnosticStatus name
 
 
 @pytest.fixture(scope="module")
@@ -98,7 +99,10 @@ def wait_for_walk(env: dict[str, str], launch: Ros2Process) -> None:
     deadline = time.monotonic() + WALK_TIMEOUT
     while time.monotonic() < deadline:
         assert launch.proc.poll() is None, launch.text()[-4000:]
-        done = subprocess.run(["ros2", "topic", "echo", "--once", "--field", "status", "/diagnostics",
+        # The policy node's array only: five nodes publish /diagnostics, and the first array of any of them (one
+        # echo every few seconds on a loaded machine) missed the policy node's walk for 90 s in one run.
+        done = subprocess.run(["ros2", "topic", "echo", "--once", "--timeout", "20", "--field", "status",
+                               "--filter", f"any(s.name == '{POLICY_STATUS}' for s in m)", "/diagnostics",
                                "diagnostic_msgs/msg/DiagnosticArray"], env=env, cwd=REPO, capture_output=True,
                               text=True, timeout=60)
         if "key='state', value='walk'" in done.stdout:
