@@ -41,6 +41,7 @@ from impaired_loco.policy_bundle import POLICIES_DIR
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 TRAINED = POLICIES_DIR / "go1_fault_aware"
 WALK_SPEED = 0.5  # m/s asked on /cmd_vel
+TRAINED_SPEED = 1.0  # m/s asked of the trained bundle: a fast walk, the torque bound's hardest normal case
 WALK_TIME = 8.0  # s
 # The walking stack runs as on the robot (docs/real_go1.md): emulator, bridge and policy node at the rig's RT. At
 # normal priority, next to CPU burners or a training, the policy node stalled past the bridge's 100 ms command
@@ -97,7 +98,7 @@ def drive(probe: Probe) -> None:
     wait_for(probe, "/policy_node/walk", timeout=30.0)
 
 
-def run_stack(bundle: Path, udp_ports, tmp_path: Path) -> tuple[dict, dict[str, str], list[str]]:
+def run_stack(bundle: Path, udp_ports, tmp_path: Path, speed: float = WALK_SPEED) -> tuple[dict, dict[str, str], list[str]]:
     robot_port, local_port = udp_ports
     domain = random_domain()
     summary = tmp_path / "emulator.json"
@@ -114,7 +115,7 @@ def run_stack(bundle: Path, udp_ports, tmp_path: Path) -> tuple[dict, dict[str, 
         cmd_vel = probe.node.create_publisher(Twist, "/cmd_vel", RELIABLE_QOS)
         drive(probe)
         twist = Twist()
-        twist.linear.x = WALK_SPEED
+        twist.linear.x = speed
         start = time.monotonic()
         while time.monotonic() - start < WALK_TIME:
             cmd_vel.publish(twist)
@@ -158,11 +159,17 @@ def test_plumbing_with_a_random_bundle(random_bundle, udp_ports, tmp_path):
 @pytest.mark.skipif(not (TRAINED / "metadata.json").is_file(),
                     reason=f"no trained bundle at {TRAINED}: walking is checked only with the trained policy")
 def test_trained_policy_walks_on_the_emulator(udp_ports, tmp_path):
-    result, values, _ = run_stack(TRAINED, udp_ports, tmp_path)
+    result, values, _ = run_stack(TRAINED, udp_ports, tmp_path, TRAINED_SPEED)
+    limited = int(values.get("safety_torque_limited", 0))
+    print(f"trained walk at {TRAINED_SPEED} m/s: {result['displacement_xy']:.2f} m, max tilt "
+          f"{result['max_tilt_deg']:.1f} deg; the torque bound acted in {limited} of {values.get('cycles')} cycles")
     assert values["mode"] == "command", values["last_event"]
     assert result["max_tilt_deg"] < 45.0 and result["end_height"] > spec.FALL_HEIGHT
-    # Asked 0.5 m/s for 8 s: at least a third of it, allowing for the turn-in and the sim-to-"real" gap.
-    assert result["displacement_xy"] > WALK_SPEED * WALK_TIME / 3, result
+    # Asked 1 m/s for 8 s: at least a third of it, allowing for the turn-in and the sim-to-"real" gap.
+    assert result["displacement_xy"] > TRAINED_SPEED * WALK_TIME / 3, result
+    # A normal fast walk keeps its gains: the bound for any velocity within the state's error (issue 25) never
+    # scaled them, nor moved a target (test_torque_bound_walking: 76 % of the limit at most, in the simulator).
+    assert limited == 0, values
 
 
 def test_sigkill_of_the_policy_node_descends_the_stop_ladder(random_bundle, udp_ports):
