@@ -15,9 +15,9 @@ import pytest
 from mcap_ros2.reader import read_ros2_messages
 
 from impaired_loco import robot_spec as spec
+from impaired_loco.attitude import tilt
 from impaired_loco.policy_bundle import POLICIES_DIR
 from impaired_loco_bringup import demo
-from impaired_loco_recording.trial_report import tilt
 
 pytestmark = pytest.mark.integration
 

@@ -32,9 +32,10 @@ from typing import Protocol
 
 import numpy as np
 
+from impaired_loco import attitude
 from impaired_loco import robot_spec as spec
 from impaired_loco.command import JointTargets
-from impaired_loco.observation import OBS_DIM, ObservationPipeline, action_to_target, projected_gravity
+from impaired_loco.observation import OBS_DIM, ObservationPipeline, action_to_target
 from impaired_loco.policy_bundle import BACKENDS
 
 
@@ -541,8 +542,7 @@ class Controller:
         q, dq = sensors.joints.value
         quat, gyro = sensors.imu.value
         (force,) = sensors.feet.value
-        gravity = projected_gravity(quat[None])[0]
-        tilt = math.acos(min(1.0, max(-1.0, -float(gravity[2]))))
+        tilt = float(attitude.tilt(quat))
         if tilt > spec.FALL_TILT:
             self._force_damping(now, sensors, f"trunk tilted {math.degrees(tilt):.0f} deg "
                                 f"(> {math.degrees(spec.FALL_TILT):.0f}): fallen")

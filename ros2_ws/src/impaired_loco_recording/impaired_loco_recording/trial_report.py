@@ -30,6 +30,7 @@ import numpy as np
 from rosbags.rosbag2 import Reader, ReaderError
 
 from impaired_loco import robot_spec as spec
+from impaired_loco.attitude import tilt
 from impaired_loco.faults import FaultMode
 from impaired_loco_recording.bag_reindex import is_indexed
 from impaired_loco_recording.recorder import describe_os_error, read_dropped
@@ -60,12 +61,6 @@ class TrialData:
     status_t: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (K,)
     status: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))  # (K,) 0 = normal, k = joint k-1
     dropped: dict[str, int] = field(default_factory=dict)  # topic -> messages the recorder missed
-
-
-def tilt(quat_wxyz: np.ndarray) -> np.ndarray:
-    """Angle (rad) between the trunk's up axis and the world's: cos = 1 - 2 (x^2 + y^2)."""
-    x, y = quat_wxyz[:, 1], quat_wxyz[:, 2]
-    return np.arccos(np.clip(1.0 - 2.0 * (x * x + y * y), -1.0, 1.0))
 
 
 def held_command(data: TrialData) -> tuple[np.ndarray, np.ndarray]:

@@ -13,7 +13,6 @@ from impaired_loco_recording.trial_report import (
     format_summary,
     plot,
     summarize,
-    tilt,
 )
 
 FL_CALF = spec.resolve_joint("FL_calf").index
@@ -66,10 +65,13 @@ def test_a_fall_counts_once_and_lying_at_the_start_does_not():
     assert summary["started_down"] and summary["first_up_s"] == pytest.approx(0.5)
 
 
-def test_tilt():
+def test_a_trunk_rolled_past_fall_tilt_is_a_fall_at_full_height():
+    data = _trial()
     half = np.deg2rad(70.0) / 2
-    np.testing.assert_allclose(tilt(np.array([[np.cos(half), np.sin(half), 0.0, 0.0]])), np.deg2rad(70.0))
     assert np.deg2rad(70.0) > spec.FALL_TILT
+    data.quat_wxyz[300:] = [np.cos(half), np.sin(half), 0.0, 0.0]  # rolled 70 deg from 3 s, trunk still at 0.28 m
+    summary = summarize(data)
+    assert summary["falls"] == 1 and summary["first_fall_s"] == pytest.approx(3.0)
 
 
 def test_no_command_no_faults():
