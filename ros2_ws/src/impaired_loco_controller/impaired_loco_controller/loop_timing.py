@@ -1,4 +1,4 @@
-"""Timing of the 50 Hz control loop, free of ROS: absolute-deadline scheduler, phase alignment, statistics.
+"""Timing of the 50 Hz control loop, free of ROS: absolute-deadline scheduler, phase alignment, rate meter.
 
 Deadlines are absolute (start + k * period), so a late wake-up or a slow step never shifts the steps after
 it; a relative `sleep(period)` after each step drifts by the step's own duration every tick.
@@ -119,26 +119,6 @@ class PhaseAligner:
             return 0.0
         outside = error - math.copysign(self.deadband, error)
         return float(np.clip(-self.gain * outside, -self.max_shift, self.max_shift))
-
-
-class RollingStats:
-    """The last `size` samples of one quantity, with percentiles for diagnostics and benchmarks."""
-
-    def __init__(self, size: int) -> None:
-        self._values: deque[float] = deque(maxlen=size)
-
-    def add(self, value: float) -> None:
-        self._values.append(value)
-
-    def __len__(self) -> int:
-        return len(self._values)
-
-    def percentile(self, q: float) -> float:
-        """The q-th percentile (0..100); NaN before the first sample."""
-        return float(np.percentile(self._values, q)) if self._values else math.nan
-
-    def values(self) -> np.ndarray:
-        return np.array(self._values)
 
 
 class RateMeter:

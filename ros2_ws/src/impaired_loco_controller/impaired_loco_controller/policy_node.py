@@ -32,6 +32,7 @@ from std_srvs.srv import Trigger
 from impaired_loco import robot_spec as spec
 from impaired_loco.diagnosis import DiagnosisConfig, DiagnosisFilter
 from impaired_loco.policy_bundle import BundleError, PolicyBundle
+from impaired_loco.rolling_stats import RollingStats
 from impaired_loco.threads import for_each_thread
 from impaired_loco_controller.controller import (
     REQUESTS,
@@ -44,7 +45,7 @@ from impaired_loco_controller.controller import (
     low_state_sensors,
     warm_up,
 )
-from impaired_loco_controller.loop_timing import DeadlineLoop, PhaseAligner, RateMeter, RollingStats
+from impaired_loco_controller.loop_timing import DeadlineLoop, PhaseAligner, RateMeter
 from impaired_loco_ros.node_main import StartupError, run_node
 from impaired_loco_ros.parameters import declare_read_only
 from impaired_loco_ros.polled_topic import PolledTopic

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from impaired_loco_controller.loop_timing import DeadlineLoop, PhaseAligner, RateMeter, RollingStats
+from impaired_loco_controller.loop_timing import DeadlineLoop, PhaseAligner, RateMeter
 
 PERIOD = 0.02
 
@@ -112,16 +112,6 @@ def test_phase_aligner_ignores_a_single_late_message():
 
 def test_phase_aligner_ignores_a_missing_age():
     assert PhaseAligner().correction(math.nan) == 0.0
-
-
-def test_rolling_stats_keep_the_last_samples():
-    stats = RollingStats(100)
-    assert math.isnan(stats.percentile(50))
-    for v in range(1000):
-        stats.add(float(v))
-    assert len(stats) == 100
-    assert stats.percentile(0) == 900.0 and stats.percentile(100) == 999.0
-    assert stats.percentile(50) == pytest.approx(949.5)
 
 
 def test_rate_meter_counts_per_window():
