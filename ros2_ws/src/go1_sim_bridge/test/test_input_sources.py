@@ -2,14 +2,13 @@
 
 Issue 25 found the hardware bridge applying /faults from any publisher (a rogue held a joint at kp 300, then made
 all 12 limp); the issue asks for one source per input at every bridge. The bridge runs in this process on its own
-context; the publishers are nodes on other contexts (other DDS participants) on the same private domain, as
-other processes would be. What the bridge takes is read where it hands it to the physics (loop.submit,
-sim.set_faults).
+context; the publishers are nodes on other contexts (other DDS participants) on the same private domain, as other
+processes would be (the `graph` fixture's: a domain no other test run on this host uses). What the bridge takes
+is read where it hands it to the physics (loop.submit, sim.faults).
 """
 
 from __future__ import annotations
 
-import random
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -33,8 +32,8 @@ FL_CALF = spec.resolve_joint("FL_calf").index
 class Graph:
     """Nodes on their own contexts, one domain, spun together from this thread."""
 
-    def __init__(self) -> None:
-        self.domain = random.randint(1, 100)
+    def __init__(self, domain: int) -> None:
+        self.domain = domain
         self.contexts: list[Context] = []
         self.executors: list[SingleThreadedExecutor] = []
         self.nodes: list[Node] = []
@@ -70,8 +69,8 @@ class Graph:
 
 
 @contextmanager
-def bridge_graph() -> Iterator[tuple[Graph, SimBridgeNode, list[np.ndarray]]]:
-    graph = Graph()
+def bridge_graph(domain: int) -> Iterator[tuple[Graph, SimBridgeNode, list[np.ndarray]]]:
+    graph = Graph(domain)
     try:
         bridge = graph.add(lambda context: SimBridgeNode(context=context))
         taken: list[np.ndarray] = []  # the tau of every command handed to the physics
@@ -120,59 +119,59 @@ def matched(graph: Graph, *nodes: Node) -> bool:
     return graph.spin(10.0, lambda: all(n.pub.get_subscription_count() > 0 for n in nodes))
 
 
-def test_a_rogue_beside_the_followed_publisher_drives_nothing():
-    with bridge_graph() as (graph, bridge, taken):
-        policy = graph.add(publisher_node("policy_node", JointCommand, "/joint_commands", SENSOR_QOS))
-        assert matched(graph, policy)
-        publish_for(graph, 1.0, (policy, command(1.0)))
+def test_a_rogue_beside_the_followed_publisher_drives_nothing(graph):
+    with bridge_graph(graph.domain_id) as (net, bridge, taken):
+        policy = net.add(publisher_node("policy_node", JointCommand, "/joint_commands", SENSOR_QOS))
+        assert matched(net, policy)
+        publish_for(net, 1.0, (policy, command(1.0)))
         assert taken and np.allclose(taken[-1], 1.0), "the first node publishing alone is followed"
 
-        rogue = graph.add(publisher_node("rogue", JointCommand, "/joint_commands", SENSOR_QOS))
-        assert matched(graph, rogue)
+        rogue = net.add(publisher_node("rogue", JointCommand, "/joint_commands", SENSOR_QOS))
+        assert matched(net, rogue)
         taken.clear()
-        publish_for(graph, 1.0, (policy, command(1.0)), (rogue, command(-9.0)))
+        publish_for(net, 1.0, (policy, command(1.0)), (rogue, command(-9.0)))
         # Their messages cannot be told apart while both publish: none is taken, the rogue's never.
         assert not any(np.allclose(t, -9.0) for t in taken), "a rogue's command reached the physics"
         totals = bridge._refusals.totals
         assert totals["several_publishers"] > 10, totals
 
         policy.destroy_publisher(policy.pub)  # only the rogue publishes now: still not followed
-        assert graph.spin(5.0, lambda: bridge.count_publishers("/joint_commands") == 1)
-        publish_for(graph, 0.5, (rogue, command(-9.0)))
+        assert net.spin(5.0, lambda: bridge.count_publishers("/joint_commands") == 1)
+        publish_for(net, 0.5, (rogue, command(-9.0)))
         assert not any(np.allclose(t, -9.0) for t in taken)
         assert bridge._refusals.totals["foreign_publisher"] > 5, bridge._refusals.totals
         assert bridge._command_source.gate.expected == "/policy_node"
 
 
-def test_faults_from_any_node_but_the_fault_manager_are_refused():
-    with bridge_graph() as (graph, bridge, _):
-        rogue = graph.add(publisher_node("rogue", FaultState, "/faults", FAULTS_QOS))
-        assert matched(graph, rogue)
-        publish_for(graph, 1.0, (rogue, faults(FaultState.ZERO_TORQUE)))
+def test_faults_from_any_node_but_the_fault_manager_are_refused(graph):
+    with bridge_graph(graph.domain_id) as (net, bridge, _):
+        rogue = net.add(publisher_node("rogue", FaultState, "/faults", FAULTS_QOS))
+        assert matched(net, rogue)
+        publish_for(net, 1.0, (rogue, faults(FaultState.ZERO_TORQUE)))
         assert not np.any(bridge.sim.faults[0]), "a rogue's /faults reached the motors"
         assert bridge._fault_refusals.totals["foreign_publisher"] > 0, bridge._fault_refusals.totals
 
         rogue.destroy_publisher(rogue.pub)
-        manager = graph.add(publisher_node("fault_manager", FaultState, "/faults", FAULTS_QOS))
-        assert matched(graph, manager)
-        assert graph.spin(5.0, lambda: bridge.count_publishers("/faults") == 1)
-        publish_for(graph, 0.5, (manager, faults(FaultState.ZERO_TORQUE)))
+        manager = net.add(publisher_node("fault_manager", FaultState, "/faults", FAULTS_QOS))
+        assert matched(net, manager)
+        assert net.spin(5.0, lambda: bridge.count_publishers("/faults") == 1)
+        publish_for(net, 0.5, (manager, faults(FaultState.ZERO_TORQUE)))
         assert bridge.sim.faults[0][FL_CALF] == FaultState.ZERO_TORQUE, "the fault manager's fault was not taken"
 
 
 @pytest.mark.parametrize("restarted_first", [False, True])
-def test_a_restarted_fault_manager_is_the_same_source(restarted_first):
+def test_a_restarted_fault_manager_is_the_same_source(graph, restarted_first):
     """A SIGKILLed fault manager's endpoint stays on the graph for its DDS lease (~20 s): the restart, under the
     same name, publishing beside that silent endpoint, is taken at once."""
-    with bridge_graph() as (graph, bridge, _):
-        dead = graph.add(publisher_node("fault_manager", FaultState, "/faults", FAULTS_QOS))
-        assert matched(graph, dead)
+    with bridge_graph(graph.domain_id) as (net, bridge, _):
+        dead = net.add(publisher_node("fault_manager", FaultState, "/faults", FAULTS_QOS))
+        assert matched(net, dead)
         if not restarted_first:  # the old one's fault is in force when it dies
-            publish_for(graph, 0.5, (dead, faults(FaultState.ZERO_TORQUE)))
+            publish_for(net, 0.5, (dead, faults(FaultState.ZERO_TORQUE)))
             assert bridge.sim.faults[0][FL_CALF] == FaultState.ZERO_TORQUE
-        restarted = graph.add(publisher_node("fault_manager", FaultState, "/faults", FAULTS_QOS))
-        assert matched(graph, restarted)
-        assert graph.spin(5.0, lambda: bridge.count_publishers("/faults") == 2)
+        restarted = net.add(publisher_node("fault_manager", FaultState, "/faults", FAULTS_QOS))
+        assert matched(net, restarted)
+        assert net.spin(5.0, lambda: bridge.count_publishers("/faults") == 2)
         wanted = FaultState.ZERO_TORQUE if restarted_first else 0
-        publish_for(graph, 1.0, (restarted, faults(wanted)))  # the fault manager repeats /faults at 2 Hz
+        publish_for(net, 1.0, (restarted, faults(wanted)))  # the fault manager repeats /faults at 2 Hz
         assert bridge.sim.faults[0][FL_CALF] == wanted, bridge._fault_refusals.totals
