@@ -278,6 +278,35 @@ def test_stand_up_then_follow_commands_and_sigkill_of_the_publisher_descends_the
     assert values["mode"] == "damping" and int(values["command_timeouts"]) == 1, message
 
 
+def test_a_late_publisher_is_held_then_followed_again(rig):
+    """The stop ladder's hold rung at the node: the followed publisher stopped (SIGSTOP) for 155 ms, the longest
+    stall this machine's processes were measured to have (benchmarks/stall.json: 134 ms) and some of a period, then
+    let go on: a gap of 155-175 ms, past the 150 ms the 0.05 s hold allowed. The bridge held its last command past
+    the 100 ms timeout and followed it again, with no crouch sent in between."""
+    fake, probe, launch, publisher = rig
+    launch(f"loop.realtime_priority:={RT}")
+    stand_up(probe)
+    pub = publisher("--rate", "50")
+    if RT:  # its own stall is the test's 130 ms, not what the load adds to it
+        for task in Path(f"/proc/{pub.pid}/task").iterdir():
+            os.sched_setscheduler(int(task.name), os.SCHED_FIFO, os.sched_param(RT))
+    follow(probe, fake)
+    before = probe.bridge_status()[2]
+    t_stop = time.monotonic()
+    os.kill(pub.pid, signal.SIGSTOP)
+    time.sleep(0.155)
+    os.kill(pub.pid, signal.SIGCONT)
+    _, message, values = probe.wait_bridge_status(
+        lambda _l, _m, v: int(v.get("late_commands_resumed", 0)) > int(before.get("late_commands_resumed", 0))
+        or v["mode"] != "command", timeout=10.0)
+    assert values["mode"] == "command" and "back after" in values["last_event"], message
+    assert int(values["command_timeouts"]) == int(before.get("command_timeouts", 0)) + 1, message
+    fake.wait_until(time.monotonic())
+    assert all(c.kp[0] == spec.POLICY_KP and not is_damping(c) for _, c in fake.since(t_stop)), \
+        "a crouch or damping was sent while the publisher was late"
+    print(f"late publisher: {values['last_event']}")
+
+
 def test_a_flood_of_commands_from_the_followed_publisher_costs_the_loop_nothing(rig):
     """Issue 25: ~4.5 kHz of valid /joint_commands stopped the LowCmd stream for 26-53 ms and once damped it. The
     bridge takes one command per loop period (COMMAND_TAKE_GAP) and lets DDS drop the rest."""
