@@ -7,7 +7,8 @@ On /joy (what hw_bridge_node publishes, and config/joy/go1_remote.yaml of joy_te
 ROS joystick convention of the `joy` package, so that one mapping style serves every controller:
   axes    (JOY_AXES)    0 left stick x, 1 left stick y, 2 right stick x, 3 right stick y, 4 L2 (analog, 0..1);
                         sticks -1..1, +x = stick pushed LEFT, +y = stick pushed UP (the remote's x is + right:
-                        negated here), with a dead zone (`apply_dead_zone`).
+                        negated here), as read: joy_teleop's mapping applies the dead zone, as for every
+                        controller (once: the remote's sticks got two when the bridge applied one too).
   buttons (JOY_BUTTONS) 0..15 in the bit order of the field: R1, L1, start, select, R2, L2, F1, F2, A, B, X, Y,
                         up, right, down, left; 1 pressed, 0 released.
 
@@ -33,7 +34,6 @@ BUTTON_NAMES: tuple[str, ...] = (
 )
 JOY_AXES: tuple[str, ...] = ("left_x", "left_y", "right_x", "right_y", "L2")
 JOY_BUTTONS: tuple[str, ...] = BUTTON_NAMES
-DEFAULT_DEAD_ZONE: float = 0.05  # of full stick travel: Go1 remote sticks rest within a few percent of centre
 CHORD_GAP: float = 0.1  # s between two frames beyond which a held chord counts again from the start
 _LAYOUT = struct.Struct("<2sH5f16s")  # head, btn, lx, rx, ry, L2, ly, idle
 
@@ -167,20 +167,9 @@ def encode(state: RemoteState) -> bytes:
     return _LAYOUT.pack(state.head, btn, state.lx, state.rx, state.ry, state.l2, state.ly, bytes(16))
 
 
-def apply_dead_zone(value: float, dead_zone: float) -> float:
-    """0 inside +-dead_zone, then rescaled so that the output still spans -1..1 without a step."""
-    magnitude = abs(value)
-    if magnitude <= dead_zone:
-        return 0.0
-    return math.copysign(min((magnitude - dead_zone) / (1.0 - dead_zone), 1.0), value)
-
-
-def to_joy(state: RemoteState, dead_zone: float = DEFAULT_DEAD_ZONE) -> tuple[list[float], list[int]]:
+def to_joy(state: RemoteState) -> tuple[list[float], list[int]]:
     """(axes, buttons) of sensor_msgs/Joy in the JOY_AXES / JOY_BUTTONS order of the module docstring."""
-    axes = [
-        -apply_dead_zone(state.lx, dead_zone), apply_dead_zone(state.ly, dead_zone),
-        -apply_dead_zone(state.rx, dead_zone), apply_dead_zone(state.ry, dead_zone), state.l2,
-    ]
+    axes = [-state.lx, state.ly, -state.rx, state.ry, state.l2]
     return [a + 0.0 for a in axes], [int(name in state.buttons) for name in JOY_BUTTONS]  # + 0.0: no -0.0
 
 

@@ -1,4 +1,4 @@
-"""The Go1 remote in wirelessRemote: byte layout by hand, round trips, dead zone, and the emulator's scripted remote
+"""The Go1 remote in wirelessRemote: byte layout by hand, round trips, and the emulator's scripted remote
 read back through the official SDK binding (the bridge's own transport)."""
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ def test_layout_by_hand():
     state = remote.decode(raw)
     assert state.buttons == {"L2", "B"}
     assert (state.lx, state.ly, state.l2) == (0.5, 1.0, pytest.approx(0.8))
-    axes, buttons = remote.to_joy(state, dead_zone=0.0)
+    axes, buttons = remote.to_joy(state)
     assert axes[:2] == [-0.5, 1.0], "joy convention: + left, + up"
     assert buttons[remote.JOY_BUTTONS.index("L2")] == 1 and buttons[remote.JOY_BUTTONS.index("B")] == 1
     assert sum(buttons) == 2 and len(axes) == len(remote.JOY_AXES) and len(buttons) == 16
@@ -47,14 +47,6 @@ def test_round_trip(state):
 def test_any_40_bytes_decode_to_bounded_values(raw):
     axes, buttons = remote.to_joy(remote.decode(raw))
     assert all(math.isfinite(a) and -1.0 <= a <= 1.0 for a in axes) and set(buttons) <= {0, 1}
-
-
-@given(st.floats(-1, 1), st.floats(0, 0.5))
-def test_dead_zone_is_continuous_and_keeps_full_range(value, dead_zone):
-    out = remote.apply_dead_zone(value, dead_zone)
-    assert abs(out) <= 1.0 and (out == 0.0) == (abs(value) <= dead_zone)
-    assert remote.apply_dead_zone(1.0, dead_zone) == 1.0 and remote.apply_dead_zone(-1.0, dead_zone) == -1.0
-    assert abs(out) <= abs(value) + 1e-12 or abs(value) > dead_zone
 
 
 def test_wrong_length_and_bad_script_are_clear_errors():
@@ -101,8 +93,7 @@ def test_scripted_remote_reaches_the_sdk_transport(udp_ports):
                 break
         assert state is not None, "no LowState from the emulator"
         axes, buttons = remote.to_joy(remote.decode(transport.wireless_remote()))
-        np.testing.assert_allclose(axes[:3], [0.0, remote.apply_dead_zone(0.6, remote.DEFAULT_DEAD_ZONE),
-                                             remote.apply_dead_zone(0.4, remote.DEFAULT_DEAD_ZONE)], atol=1e-6)
+        np.testing.assert_allclose(axes[:3], [0.0, 0.6, 0.4], atol=1e-6)  # as read: joy_teleop applies the dead zone
         assert buttons == [int(name == "L1") for name in remote.JOY_BUTTONS]
     finally:
         stop.set()

@@ -58,7 +58,7 @@ def test_remote_drives_joy_teleop_and_l2_b_latches_the_estop(udp_ports, tmp_path
             return m is not None and m.buttons[remote.JOY_BUTTONS.index("L1")] == 1
         assert wait_until(stick_up, STICK_FROM + 60.0), "the scripted deadman never showed on /joy"
         m = joy.latest()
-        assert m.axes[1] == pytest.approx(remote.apply_dead_zone(0.8, remote.DEFAULT_DEAD_ZONE), abs=1e-6)
+        assert m.axes[1] == pytest.approx(0.8, abs=1e-6)  # as read: joy_teleop's mapping applies the dead zone
         assert len(m.axes) == len(remote.JOY_AXES) and len(m.buttons) == len(remote.JOY_BUTTONS)
         assert wait_until(lambda: cmd.latest() is not None and cmd.latest().linear.x > 0.5, 10.0), "no /cmd_vel"
 

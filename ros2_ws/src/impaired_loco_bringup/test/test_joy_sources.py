@@ -17,9 +17,10 @@ from hypothesis import strategies as st
 from impaired_loco_ros.qos import RELIABLE_QOS
 from sensor_msgs.msg import Joy
 
+from impaired_loco.joystick import MAX_BUTTONS
 from impaired_loco.policy_bundle import POLICIES_DIR
 from impaired_loco_bringup.graph_client import GraphClient, wait_until
-from impaired_loco_teleop.joy_teleop import MAX_BUTTONS, JoyTeleop, load_mapping
+from impaired_loco_teleop.joy_teleop import JoyTeleop, load_mapping
 from impaired_loco_bringup.processes import isolated_env
 
 RANGES = np.array([[-1.0, 1.5], [-0.3, 0.3], [-0.5, 0.5]])

@@ -9,7 +9,8 @@ stick axes for vx, vy and yaw rate, the deadman buttons and the chords. Per Joy 
     pressed"), whatever else is held: stopping is never delayed. Every other chord needs its buttons pressed
     alone (no other button or trigger) in `chord_frames` messages in a row, and fires once; holding it does not
     repeat. No chord may contain the damp chord.
-  * a message no controller in a hand can send is refused whole (`frame_problem`): a non-finite axis or one
+  * a message no controller in a hand can send is refused whole (`frame_problem`, on impaired_loco.joystick's
+    limits, which the hardware bridge checks the Go1 remote's frames against too): a non-finite axis or one
     beyond full travel (|x| > 1 + AXIS_TOLERANCE), a button value other than 0/1, more than MAX_BUTTONS pressed
     at once, both ends of the d-pad. The command goes to zero and no chord fires (a corrupt frame of all 16 remote
     buttons fired damp, stand, walk and estop_reset at once).
@@ -28,6 +29,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from impaired_loco.joystick import AXIS_TOLERANCE, CONTRADICTORY, MAX_BUTTONS
+
 ACTIONS: tuple[str, ...] = ("stand", "walk", "damp", "estop_reset")
 # Services each action calls, in order; one that is not on the graph is skipped (the sim has no /estop).
 ACTION_SERVICES: dict[str, tuple[str, ...]] = {
@@ -37,9 +40,6 @@ ACTION_SERVICES: dict[str, tuple[str, ...]] = {
     "estop_reset": ("/estop_reset",),
 }
 COMMAND_AXES: tuple[str, ...] = ("vx", "vy", "yaw")
-AXIS_TOLERANCE: float = 0.05  # beyond full travel an axis may read (calibration) before the message is refused
-MAX_BUTTONS: int = 4  # pressed at once (buttons and triggers): a deadman and a chord of three at most
-CONTRADICTORY: tuple[tuple[str, str], ...] = (("up", "down"), ("left", "right"))  # one d-pad rocker each
 PACKAGE: str = "impaired_loco_teleop"
 SOURCE_MAPPING_DIR: Path = Path(__file__).resolve().parent.parent / "config" / "joy"
 

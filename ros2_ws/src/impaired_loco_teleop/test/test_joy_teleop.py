@@ -17,6 +17,7 @@ from impaired_loco_teleop.joy_teleop import (
     JoyTeleopConfig,
     MappingError,
     bundle_command_ranges,
+    dead_zone,
     load_mapping,
 )
 
@@ -44,6 +45,14 @@ def test_every_shipped_mapping_loads_and_binds_every_action(controller):
     # The Go1 remote's e-stop release is the hardware bridge's own chord, read from LowState, not a service call.
     expected = set(ACTIONS) - ({"estop_reset"} if controller == "go1_remote" else set())
     assert mapping.controller == controller and set(mapping.chords) == expected
+
+
+@given(st.floats(-1, 1), st.floats(0, 0.5))
+def test_dead_zone_is_continuous_and_keeps_full_range(value, zone):
+    out = dead_zone(value, zone)
+    assert abs(out) <= 1.0 and (out == 0.0) == (abs(value) <= zone)
+    assert dead_zone(1.0, zone) == 1.0 and dead_zone(-1.0, zone) == -1.0
+    assert abs(out) <= abs(value) + 1e-12 or abs(value) > zone
 
 
 @pytest.mark.parametrize("controller", CONTROLLERS)

@@ -10,8 +10,9 @@ axes:
   vx: {axis: 1}
   vy: {axis: 0}
   yaw: {axis: 2}
-# The bridge already applies a 0.05 dead zone; this one is on top of it (sticks drift).
-dead_zone: 0.05
+# The bridge publishes the sticks as read; the sticks rest within a few percent of centre and drift. (Until the
+# bridge's own 0.05 went, two dead zones of 0.05 made one of 0.0975.)
+dead_zone: 0.1
 deadman: [L1]
 chords:
   damp: [L2, B]  # as on the Go1's own firmware; also latches the hardware bridge's /estop
