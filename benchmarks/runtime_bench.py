@@ -34,7 +34,6 @@ import csv
 import json
 import os
 import platform
-import subprocess
 import sys
 import tempfile
 import time
@@ -65,7 +64,8 @@ from impaired_loco_bringup.processes import (
 )
 from impaired_loco_ros.interrupts import interrupt_on_signals
 from impaired_loco_ros.qos import RELIABLE_QOS
-from stress import STARTED as LOAD_STARTED  # this script's own directory
+from host import busiest_processes, cpu_seconds  # this script's own directory
+from stress import STARTED as LOAD_STARTED
 
 OUT = Path(__file__).resolve().parent / "runtime.json"
 TARGETS = {"inference_p99_ms": 1.0, "jitter_p99_ms": 0.5, "latency_p99_ms": 2.0, "rtf": 0.99}
@@ -108,12 +108,6 @@ def timing_summary(csv_path: Path) -> dict:
         "missed_deadlines": int(col("missed").sum()),
         "held_steps": int(col("held").sum()) if "held" in rows[0] else None,  # None: a node from before holds
     }
-
-
-def cpu_seconds(pid: int) -> float:
-    """User + system CPU time of a process (all its threads) so far, from /proc."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def log_counts(log: str) -> dict:
@@ -228,12 +222,6 @@ def run_stack(name: str, rt: int, policy: Path, seconds: float, work: Path, back
     result["meets"] = {k: (None if k not in result else result[k] >= v if k == "rtf" else result[k] <= v)
                        for k, v in TARGETS.items()}
     return result
-
-
-def busiest_processes(count: int = 6) -> list[str]:
-    """What else is using the CPU (`ps`, %CPU and command line), to read the numbers against."""
-    out = subprocess.run(["ps", "-eo", "pcpu,args", "--sort=-pcpu"], capture_output=True, text=True).stdout
-    return [line.strip()[:140] for line in out.splitlines()[1:count + 1]]
 
 
 def table(results: list[dict]) -> str:

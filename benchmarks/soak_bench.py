@@ -24,7 +24,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from runtime_bench import busiest_processes, run_stack, table  # noqa: E402
+from host import busiest_processes  # noqa: E402
+from runtime_bench import run_stack, table  # noqa: E402
 
 from impaired_loco.policy_bundle import BACKENDS, POLICIES_DIR  # noqa: E402
 from impaired_loco_bringup.processes import REALTIME_PRIORITY, realtime_available  # noqa: E402

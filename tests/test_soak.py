@@ -16,7 +16,8 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
-from runtime_bench import SCENARIOS, busiest_processes, run_stack  # noqa: E402
+from host import busiest_processes  # noqa: E402
+from runtime_bench import SCENARIOS, run_stack  # noqa: E402
 from soak_bench import soak  # noqa: E402
 
 from impaired_loco.policy_bundle import POLICIES_DIR  # noqa: E402
