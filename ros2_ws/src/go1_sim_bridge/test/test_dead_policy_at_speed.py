@@ -16,6 +16,7 @@ import pytest
 from go1_sim_bridge.simulator import Go1Simulator
 from impaired_loco import policy_bundle
 from impaired_loco import robot_spec as spec
+from impaired_loco.attitude import tilt
 from impaired_loco.command import JointTargets
 from impaired_loco.observation import ObservationPipeline, action_to_target
 from impaired_loco.stop_ladder import Rung
@@ -34,12 +35,6 @@ def bundle():
         return policy_bundle.PolicyBundle.load("go1_fault_aware", backend="onnxruntime")
     except policy_bundle.BundleError as exc:
         pytest.skip(f"no trained bundle: {exc}")
-
-
-def tilt(quat_wxyz: np.ndarray) -> float:
-    """The trunk's angle to the vertical (rad)."""
-    w, x, y, z = quat_wxyz
-    return math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (x * x + y * y))))
 
 
 def walk(bundle, sim: Go1Simulator, steps: int) -> float:
@@ -72,7 +67,7 @@ def test_a_dead_policy_at_1_m_s_stops_the_robot_on_its_feet_then_lies_it_down(bu
         s, event = sim.step()
         if event is not None:
             events.append(event)
-        worst = max(worst, tilt(s.quat_wxyz))
+        worst = max(worst, float(tilt(s.quat_wxyz)))
         if sim.ladder.rung is not Rung.LIE_DOWN and not s.damping:
             lowest = min(lowest, float(s.base_pos[2]))
         elif speed_at_lie_down is None:
