@@ -34,7 +34,7 @@
   <test_depend>python3-numpy</test_depend>
   <test_depend>python3-yaml</test_depend>
   <test_depend>python3-evdev</test_depend>
-  <!-- pip-only (tests): rosbags mcap-ros2-support mujoco -->
+  <!-- pip-only (tests): rosbags mcap mcap-ros2-support mujoco -->
 
   <export>
     <build_type>ament_python</build_type>

@@ -17,6 +17,7 @@
        This repository's core package (pip install -e .): the robot spec the state topics are built from. -->
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
+  <test_depend>geometry_msgs</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

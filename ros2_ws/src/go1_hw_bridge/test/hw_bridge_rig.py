@@ -8,7 +8,6 @@ process got round to looking (kernel receive timestamps, diagnostics scanned in 
 from __future__ import annotations
 
 import os
-import random
 import signal
 import subprocess
 import sys
@@ -23,6 +22,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from fake_go1 import FakeGo1
 from impaired_loco_bringup.processes import REALTIME_PRIORITY, isolated_env, realtime_available
+from impaired_loco_bringup.processes import free_domain_id as random_domain  # the tests' name for it
 from impaired_loco_ros.qos import RELIABLE_QOS
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -45,26 +45,6 @@ RT = REALTIME_PRIORITY if realtime_available() else 0
 def ros_env(domain: int) -> dict[str, str]:
     """The stack's private-graph environment (`isolated_env`), with the children's output unbuffered for the log."""
     return {**isolated_env(domain), "PYTHONUNBUFFERED": "1"}
-
-
-def dds_domains_in_use() -> set[int]:
-    """ROS domains some participant on this host has bound a UDP port of (RTPS: 7400 + 250 domain + offset)."""
-    ports = set()
-    for table in ("/proc/net/udp", "/proc/net/udp6"):
-        try:
-            lines = Path(table).read_text().splitlines()[1:]
-        except OSError:
-            continue
-        ports.update(int(line.split()[1].rsplit(":", 1)[1], 16) for line in lines)
-    return {(port - 7400) // 250 for port in ports if port >= 7400}
-
-
-def random_domain() -> int:
-    """A random domain in isolated_env's range (1-100: above 101 the DDS port numbers overflow on Linux) that no
-    participant on this host uses now: test runs beside each other on one machine met in one domain, and a probe
-    counted two bridges' /low_state (2777 messages for 1777 states read)."""
-    used = dds_domains_in_use()
-    return random.choice([d for d in range(1, 101) if d not in used] or range(1, 101))
 
 
 def is_damping(cmd: p.MotorCommands) -> bool:

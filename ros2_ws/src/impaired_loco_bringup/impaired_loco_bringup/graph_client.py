@@ -117,10 +117,10 @@ class GraphClient:
         two of them can meet, and then one run's nodes answer the other's. Checking the graph first makes
         that unlikely (it does not make it impossible: the other run may start right after the check).
         """
-        import random
+        from impaired_loco_bringup.processes import free_domain_id
 
         for _ in range(attempts):
-            client = cls(name, domain_id=random.randint(1, 100))
+            client = cls(name, domain_id=free_domain_id())
             if not client.other_nodes():
                 return client
             client.close()

@@ -119,11 +119,30 @@ def localhost_discovery(env: Mapping[str, str]) -> dict[str, str]:
             "FASTRTPS_DEFAULT_PROFILES_FILE": str(config_path(*LOCALHOST_UDP_PROFILE))}
 
 
+def domains_in_use() -> set[int]:
+    """ROS domains some DDS participant on this host has bound a UDP port of (RTPS: 7400 + 250 domain + offset)."""
+    ports = set()
+    for table in ("/proc/net/udp", "/proc/net/udp6"):
+        try:
+            lines = Path(table).read_text().splitlines()[1:]
+        except OSError:
+            continue
+        ports.update(int(line.split()[1].rsplit(":", 1)[1], 16) for line in lines)
+    return {(port - 7400) // 250 for port in ports if port >= 7400}
+
+
+def free_domain_id() -> int:
+    """A random ROS_DOMAIN_ID in 1..100 (0 is everybody's default, and above 101 the DDS port numbers overflow on
+    Linux) that no participant on this host uses now: test runs and demos beside each other on one machine met in
+    one domain, and a probe counted two bridges' /low_state. It may still be taken right after the check."""
+    used = domains_in_use()
+    return random.choice([d for d in range(1, 101) if d not in used] or range(1, 101))
+
+
 def isolated_env(domain_id: int | None = None, base: Mapping[str, str] | None = None) -> dict[str, str]:
-    """The environment for a private ROS graph: a random ROS_DOMAIN_ID and discovery on this host only."""
+    """The environment for a private ROS graph: a free ROS_DOMAIN_ID and discovery on this host only."""
     env = dict(os.environ if base is None else base)
-    # Domain ids 1..100: 0 is everybody's default, and above 101 the DDS port numbers overflow on Linux.
-    env["ROS_DOMAIN_ID"] = str(random.randint(1, 100) if domain_id is None else domain_id)
+    env["ROS_DOMAIN_ID"] = str(free_domain_id() if domain_id is None else domain_id)
     env.update(localhost_discovery(env))
     env["ROS_PYTHON_CHECK_FIELDS"] = "1"  # a wrong-length array is refused at publish (rclpy skips the check by default)
     return env

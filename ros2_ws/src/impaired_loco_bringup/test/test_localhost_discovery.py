@@ -23,7 +23,7 @@ import yaml
 
 from impaired_loco_bringup.processes import isolated_env
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[4]  # the repository
 
 pytestmark = pytest.mark.integration
 

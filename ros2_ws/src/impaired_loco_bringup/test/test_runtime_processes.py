@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import math
-import random
 import signal
 import subprocess
 import sys
@@ -42,7 +41,7 @@ from sensor_msgs.msg import Imu, JointState  # noqa: E402
 
 from impaired_loco import robot_spec as spec  # noqa: E402
 from impaired_loco.stop_ladder import LadderConfig  # noqa: E402
-from impaired_loco_bringup.processes import REALTIME_PRIORITY, realtime_available  # noqa: E402
+from impaired_loco_bringup.processes import REALTIME_PRIORITY, free_domain_id, realtime_available  # noqa: E402
 
 pytestmark = pytest.mark.integration
 
@@ -51,7 +50,7 @@ def executable(package: str, name: str) -> str:
     return str(Path(get_package_prefix(package)) / "lib" / package / name)
 
 
-class Graph:
+class Stack:
     """This test's ROS side: one node on the test's domain, and the processes it started."""
 
     def __init__(self, domain: int) -> None:
@@ -110,12 +109,12 @@ class Graph:
 
 
 @pytest.fixture
-def graph(monkeypatch):
-    domain = random.randint(1, 200)
+def stack(monkeypatch):
+    domain = free_domain_id()
     # Children inherit these; this process's own participant reads the discovery range at init.
     monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    g = Graph(domain)
+    g = Stack(domain)
     yield g
     g.close()
 
@@ -125,10 +124,10 @@ def _diagnostics(values: list) -> dict[str, dict[str, str]]:
 
 
 # --- sim bridge ------------------------------------------------------------------------------------------------
-def test_sim_bridge_publishes_low_state_at_250_hz_and_the_standard_topics_at_their_rate(graph, tmp_path):
+def test_sim_bridge_publishes_low_state_at_250_hz_and_the_standard_topics_at_their_rate(stack, tmp_path):
     low, joints = [], []
     got = {"/imu/data": 0, "/foot_contacts": 0, "/odom": 0}
-    node = graph.node
+    node = stack.node
     node.create_subscription(LowState, "/low_state", lambda m: low.append((time.monotonic(), m)), SENSOR_QOS)
     node.create_subscription(JointState, "/joint_states", joints.append, SENSOR_QOS)
     for topic, kind in (("/imu/data", Imu), ("/foot_contacts", FootContacts), ("/odom", Odometry)):
@@ -136,13 +135,13 @@ def test_sim_bridge_publishes_low_state_at_250_hz_and_the_standard_topics_at_the
     diags = []
     node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, RELIABLE_QOS)
     # Scheduled as the stack runs it: its pace is what is measured, not how much CPU a busy machine leaves it.
-    bridge = graph.start("go1_sim_bridge", "sim_bridge_node", log=tmp_path / "sim.log", realtime=True)
-    assert graph.spin_until(lambda: len(low) > 10 and joints, 20.0), (tmp_path / "sim.log").read_text()
+    bridge = stack.start("go1_sim_bridge", "sim_bridge_node", log=tmp_path / "sim.log", realtime=True)
+    assert stack.spin_until(lambda: len(low) > 10 and joints, 20.0), (tmp_path / "sim.log").read_text()
     low.clear()
     joints.clear()
     for k in got:
         got[k] = 0
-    graph.spin_for(2.5)
+    stack.spin_for(2.5)
     stamps = [t for t, _ in low]
     rate = (len(stamps) - 1) / (stamps[-1] - stamps[0])
     print(f"/low_state: {len(stamps)} messages in {stamps[-1] - stamps[0]:.2f} s = {rate:.1f} Hz; "
@@ -171,7 +170,7 @@ def test_sim_bridge_publishes_low_state_at_250_hz_and_the_standard_topics_at_the
                  float(next(kv.value for kv in st.values if kv.key == "sim_time")))
                 for m in diags for st in m.status if st.name == "sim_bridge: physics"][1:]
 
-    assert graph.spin_until(lambda: len(physics_clock()) >= 3, 6.0)
+    assert stack.spin_until(lambda: len(physics_clock()) >= 3, 6.0)
     status = _diagnostics(diags)["sim_bridge: physics"]
     print(f"sim bridge diagnostics: {status}")
     assert status["damping"] == "true"
@@ -181,28 +180,28 @@ def test_sim_bridge_publishes_low_state_at_250_hz_and_the_standard_topics_at_the
     rtf = (sim1 - sim0) / (t1 - t0)
     print(f"real-time factor {rtf:.3f} over {t1 - t0:.1f} s (the bridge's last sample {status['rtf']})")
     assert t1 - t0 >= 1.9 and rtf > 0.9
-    assert graph.stop(bridge) == 0
+    assert stack.stop(bridge) == 0
 
 
-def test_stale_commands_fall_to_damping_within_100_ms(graph, tmp_path):
+def test_stale_commands_fall_to_damping_within_100_ms(stack, tmp_path):
     """Feed-forward 1 N m on every joint (kp = kd = 0), then silence: the effort must leave 1.0 in time."""
     states = []
-    graph.node.create_subscription(LowState, "/low_state", lambda m: states.append((time.monotonic(), m)), SENSOR_QOS)
+    stack.node.create_subscription(LowState, "/low_state", lambda m: states.append((time.monotonic(), m)), SENSOR_QOS)
     diags = []
-    graph.node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, RELIABLE_QOS)
-    pub = graph.node.create_publisher(JointCommand, "/joint_commands", SENSOR_QOS)
-    bridge = graph.start("go1_sim_bridge", "sim_bridge_node", log=tmp_path / "sim.log")
-    assert graph.spin_until(lambda: states and pub.get_subscription_count() > 0, 20.0)
+    stack.node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, RELIABLE_QOS)
+    pub = stack.node.create_publisher(JointCommand, "/joint_commands", SENSOR_QOS)
+    bridge = stack.start("go1_sim_bridge", "sim_bridge_node", log=tmp_path / "sim.log")
+    assert stack.spin_until(lambda: states and pub.get_subscription_count() > 0, 20.0)
     cmd = JointCommand()
     cmd.tau = np.ones(spec.NUM_JOINTS)
     following = lambda m: np.allclose(m.effort, 1.0)  # noqa: E731
     for _ in range(25):  # 0.5 s at 50 Hz
         pub.publish(cmd)
         last_sent = time.monotonic()
-        graph.spin_for(0.02)
+        stack.spin_for(0.02)
     assert following(states[-1][1]), "the bridge did not follow the command"
     states.clear()
-    assert graph.spin_until(lambda: any(not following(m) for _, m in states), 1.0)
+    assert stack.spin_until(lambda: any(not following(m) for _, m in states), 1.0)
     damped_at = next(t for t, m in states if not following(m))
     latency = damped_at - last_sent
     print(f"last command -> damping seen on /low_state: {1000 * latency:.1f} ms (command_timeout 100 ms)")
@@ -210,23 +209,23 @@ def test_stale_commands_fall_to_damping_within_100_ms(graph, tmp_path):
     # Then down the stop ladder (hold, crouch, lie down) into damping, bounded in time.
     diags.clear()
     ladder = LadderConfig()
-    assert graph.spin_until(lambda: diags and _diagnostics(diags)["sim_bridge: physics"]["damping"] == "true",
+    assert stack.spin_until(lambda: diags and _diagnostics(diags)["sim_bridge: physics"]["damping"] == "true",
                             0.1 + ladder.to_damping() + 2.0)  # + a 1 Hz diagnostics period, + slack
-    assert graph.stop(bridge) == 0
+    assert stack.stop(bridge) == 0
     assert "lying down done: damping" in (tmp_path / "sim.log").read_text()
 
 
 # --- fault manager ---------------------------------------------------------------------------------------------
-def test_fault_manager_rejects_bad_requests_and_changes_nothing(graph, tmp_path):
+def test_fault_manager_rejects_bad_requests_and_changes_nothing(stack, tmp_path):
     faults = []
-    graph.node.create_subscription(FaultState, "/faults", faults.append, FAULTS_QOS)
-    client = graph.node.create_client(InjectFault, "/inject_fault")
-    manager = graph.start("impaired_loco_controller", "fault_manager", log=tmp_path / "fm.log")
-    assert graph.spin_until(lambda: faults and client.service_is_ready(), 20.0)
+    stack.node.create_subscription(FaultState, "/faults", faults.append, FAULTS_QOS)
+    client = stack.node.create_client(InjectFault, "/inject_fault")
+    manager = stack.start("impaired_loco_controller", "fault_manager", log=tmp_path / "fm.log")
+    assert stack.spin_until(lambda: faults and client.service_is_ready(), 20.0)
 
     def call(**fields) -> InjectFault.Response:
         future = client.call_async(InjectFault.Request(**fields))
-        assert graph.spin_until(future.done, 5.0)
+        assert stack.spin_until(future.done, 5.0)
         return future.result()
 
     bad = [
@@ -242,27 +241,27 @@ def test_fault_manager_rejects_bad_requests_and_changes_nothing(graph, tmp_path)
         assert not response.success and expected in response.message, (request, response.message)
         assert not any(response.active_faults.mode)
     faults.clear()
-    graph.spin_for(1.2)  # periodic /faults at 2 Hz: still nothing in force
+    stack.spin_for(1.2)  # periodic /faults at 2 Hz: still nothing in force
     assert len(faults) >= 2 and not any(any(m.mode) for m in faults)
 
     response = call(joint="FL_calf", mode="locked", lock_position=-1.5, duration=0.5)
     assert response.success, response.message
     idx = spec.resolve_joint("FL_calf").index
     assert response.active_faults.mode[idx] == FaultState.LOCKED and response.active_faults.lock_position[idx] == -1.5
-    assert graph.spin_until(lambda: faults[-1].mode[idx] == FaultState.LOCKED, 2.0)
-    assert graph.spin_until(lambda: not any(faults[-1].mode), 2.0)  # the 0.5 s fault expired
-    assert graph.stop(manager) == 0
+    assert stack.spin_until(lambda: faults[-1].mode[idx] == FaultState.LOCKED, 2.0)
+    assert stack.spin_until(lambda: not any(faults[-1].mode), 2.0)  # the 0.5 s fault expired
+    assert stack.stop(manager) == 0
 
 
-def test_faults_hold_their_meaning_without_the_fault_manager(graph, tmp_path):
+def test_faults_hold_their_meaning_without_the_fault_manager(stack, tmp_path):
     """A timed fault ends on the bridge even with its fault manager killed; a restarted fault manager starts
     with no faults, and the bridge takes that clear and says so (docs/runtime_sim.md, "Fault manager restart")."""
     diags = []
-    graph.node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, RELIABLE_QOS)
-    client = graph.node.create_client(InjectFault, "/inject_fault")
-    graph.start("go1_sim_bridge", "sim_bridge_node", log=tmp_path / "sim.log")
-    manager = graph.start("impaired_loco_controller", "fault_manager", log=tmp_path / "fm.log")
-    assert graph.spin_until(client.service_is_ready, 20.0)
+    stack.node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, RELIABLE_QOS)
+    client = stack.node.create_client(InjectFault, "/inject_fault")
+    stack.start("go1_sim_bridge", "sim_bridge_node", log=tmp_path / "sim.log")
+    manager = stack.start("impaired_loco_controller", "fault_manager", log=tmp_path / "fm.log")
+    assert stack.spin_until(client.service_is_ready, 20.0)
 
     def sim_faults() -> str | None:
         status = _diagnostics(diags[-1:]).get("sim_bridge: physics") if diags else None
@@ -273,41 +272,41 @@ def test_faults_hold_their_meaning_without_the_fault_manager(graph, tmp_path):
         # ask again until the live one answers.
         for _ in range(6):
             future = client.call_async(InjectFault.Request(**fields))
-            if graph.spin_until(future.done, 5.0):
+            if stack.spin_until(future.done, 5.0):
                 assert future.result().success, future.result().message
                 return
             client.remove_pending_request(future)
         pytest.fail("no answer from /inject_fault")
 
-    assert graph.spin_until(lambda: sim_faults() == "none", 20.0)  # the bridge is up and reporting
+    assert stack.spin_until(lambda: sim_faults() == "none", 20.0)  # the bridge is up and reporting
     inject(joint="FL_calf", mode="zero_torque", duration=5.0)
-    assert graph.spin_until(lambda: sim_faults() == "FL_calf zero_torque", 4.0)
+    assert stack.spin_until(lambda: sim_faults() == "FL_calf zero_torque", 4.0)
     manager.kill()  # SIGKILL: nothing left to clear the fault when its 5 s are up
     manager.wait()
-    assert graph.spin_until(lambda: sim_faults() == "none", 15.0), (tmp_path / "sim.log").read_text()
+    assert stack.spin_until(lambda: sim_faults() == "none", 15.0), (tmp_path / "sim.log").read_text()
     assert "fault duration over" in (tmp_path / "sim.log").read_text()
 
-    manager = graph.start("impaired_loco_controller", "fault_manager", log=tmp_path / "fm2.log")
-    assert graph.spin_until(lambda: "serving /inject_fault" in (tmp_path / "fm2.log").read_text(), 20.0)
+    manager = stack.start("impaired_loco_controller", "fault_manager", log=tmp_path / "fm2.log")
+    assert stack.spin_until(lambda: "serving /inject_fault" in (tmp_path / "fm2.log").read_text(), 20.0)
     inject(joint="RR_hip", mode="zero_torque")  # until cleared
-    assert graph.spin_until(lambda: sim_faults() == "RR_hip zero_torque", 10.0)
+    assert stack.spin_until(lambda: sim_faults() == "RR_hip zero_torque", 10.0)
     manager.kill()
     manager.wait()
-    graph.start("impaired_loco_controller", "fault_manager", log=tmp_path / "fm3.log")
-    assert graph.spin_until(lambda: sim_faults() == "none", 20.0), (tmp_path / "sim.log").read_text()
+    stack.start("impaired_loco_controller", "fault_manager", log=tmp_path / "fm3.log")
+    assert stack.spin_until(lambda: sim_faults() == "none", 20.0), (tmp_path / "sim.log").read_text()
     assert "faults in force: none (were: RR_hip zero_torque; set by /faults)" in (tmp_path / "sim.log").read_text()
     # The bridge can take the clear before the new manager's log line reaches its file: wait for the line.
-    assert graph.spin_until(lambda: "earlier fault_manager" in (tmp_path / "fm3.log").read_text(), 10.0), \
+    assert stack.spin_until(lambda: "earlier fault_manager" in (tmp_path / "fm3.log").read_text(), 10.0), \
         (tmp_path / "fm3.log").read_text()
 
 
 # --- recorder and report ---------------------------------------------------------------------------------------
-def test_recorder_writes_a_complete_bag_and_the_report_reads_it(graph, tmp_path):
+def test_recorder_writes_a_complete_bag_and_the_report_reads_it(stack, tmp_path):
     bag = tmp_path / "trial"
-    recorder = graph.start(
+    recorder = stack.start(
         "impaired_loco_recording", "trial_recorder", "-p", f"output_dir:={bag}", log=tmp_path / "rec.log"
     )
-    node = graph.node
+    node = stack.node
     pubs = {
         "/joint_states": node.create_publisher(JointState, "/joint_states", SENSOR_QOS),
         "/imu/data": node.create_publisher(Imu, "/imu/data", SENSOR_QOS),
@@ -320,9 +319,9 @@ def test_recorder_writes_a_complete_bag_and_the_report_reads_it(graph, tmp_path)
         "/joint_status": node.create_publisher(JointStatusEstimate, "/joint_status", RELIABLE_QOS),
         "/diagnostics": node.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE_QOS),
     }
-    assert graph.spin_until(lambda: all(p.get_subscription_count() > 0 for p in pubs.values()), 20.0), (
+    assert stack.spin_until(lambda: all(p.get_subscription_count() > 0 for p in pubs.values()), 20.0), (
         (tmp_path / "rec.log").read_text())
-    graph.spin_for(0.5)  # let every subscription finish matching
+    stack.spin_for(0.5)  # let every subscription finish matching
 
     # 2 s of a trial at nominal rates: state 250 Hz, commands and estimates 50 Hz, /cmd_vel 10 Hz, /faults 2 Hz,
     # /diagnostics 1 Hz. Walking at 0.5 m/s as commanded; at 1 s FL_calf goes limp and the robot makes 0.3 m/s;
@@ -370,9 +369,9 @@ def test_recorder_writes_a_complete_bag_and_the_report_reads_it(graph, tmp_path)
         if k % 250 == 0:
             pubs["/diagnostics"].publish(DiagnosticArray(status=[DiagnosticStatus(name="test")]))
             sent["/diagnostics"] += 1
-        graph.executor.spin_once(timeout_sec=0)
-    graph.spin_for(0.5)  # let the last messages arrive
-    assert graph.stop(recorder) == 0
+        stack.executor.spin_once(timeout_sec=0)
+    stack.spin_for(0.5)  # let the last messages arrive
+    assert stack.stop(recorder) == 0
     log = (tmp_path / "rec.log").read_text()
     assert "bag closed" in log, log
 
@@ -406,17 +405,17 @@ def test_recorder_writes_a_complete_bag_and_the_report_reads_it(graph, tmp_path)
     assert Path(summary["plot"]).stat().st_size > 10_000
 
 
-def test_recorder_closes_the_bag_on_sigterm(graph, tmp_path):
+def test_recorder_closes_the_bag_on_sigterm(stack, tmp_path):
     bag = tmp_path / "trial"
-    recorder = graph.start(
+    recorder = stack.start(
         "impaired_loco_recording", "trial_recorder", "-p", f"output_dir:={bag}", log=tmp_path / "rec.log"
     )
-    pub = graph.node.create_publisher(Twist, "/cmd_vel", RELIABLE_QOS)
-    assert graph.spin_until(lambda: pub.get_subscription_count() > 0, 20.0)
+    pub = stack.node.create_publisher(Twist, "/cmd_vel", RELIABLE_QOS)
+    assert stack.spin_until(lambda: pub.get_subscription_count() > 0, 20.0)
     for _ in range(10):
         pub.publish(Twist())
-        graph.spin_for(0.02)
-    graph.spin_for(0.3)
+        stack.spin_for(0.02)
+    stack.spin_for(0.3)
     recorder.send_signal(signal.SIGTERM)
     assert recorder.wait(10) == 0
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
@@ -424,22 +423,22 @@ def test_recorder_closes_the_bag_on_sigterm(graph, tmp_path):
     assert "/cmd_vel 10" in (tmp_path / "rec.log").read_text()
 
 
-def test_a_sigkilled_recorder_leaves_a_bag_that_trial_reindex_makes_whole(graph, tmp_path):
+def test_a_sigkilled_recorder_leaves_a_bag_that_trial_reindex_makes_whole(stack, tmp_path):
     """SIGKILL while recording a steady stream: the bag cannot be opened as it is; trial_reindex rebuilds it and it
     holds the trial up to at most about a second before the kill (flush_period 0.5 s)."""
     bag = tmp_path / "trial"
-    recorder = graph.start(
+    recorder = stack.start(
         "impaired_loco_recording", "trial_recorder", "-p", f"output_dir:={bag}", log=tmp_path / "rec.log"
     )
-    pub = graph.node.create_publisher(JointState, "/joint_states", SENSOR_QOS)
-    assert graph.spin_until(lambda: pub.get_subscription_count() > 0, 20.0)
-    graph.spin_for(0.5)
+    pub = stack.node.create_publisher(JointState, "/joint_states", SENSOR_QOS)
+    assert stack.spin_until(lambda: pub.get_subscription_count() > 0, 20.0)
+    stack.spin_for(0.5)
     start = time.monotonic()
     k = 0
     while time.monotonic() - start < 3.0:
         pub.publish(JointState(name=list(spec.JOINT_NAMES), position=[time.monotonic() - start] * 12))
         k += 1
-        graph.spin_for(spec.PHYSICS_DT)
+        stack.spin_for(spec.PHYSICS_DT)
     killed_at = time.monotonic() - start
     recorder.kill()
     recorder.wait()
