@@ -12,6 +12,7 @@ import select
 import sys
 import termios
 import time
+from collections.abc import Callable
 
 import rclpy
 from geometry_msgs.msg import Twist
@@ -24,7 +25,12 @@ from impaired_loco_teleop.teleop import TeleopConfig, TeleopState
 from impaired_loco_ros.parameters import declare_read_only
 from impaired_loco_ros.qos import RELIABLE_QOS
 
-STOP_ACK_TIMEOUT = 1.0  # s the zero command on the way out may take to be acknowledged
+# s the zero command on the way out may take to be acknowledged by every /cmd_vel subscriber. Fast DDS acknowledges
+# a reliable sample when the writer's next heartbeat asks for it (every 3 s), not when the reader gets it: one zero
+# after 0.4 s of quiet was acknowledged 2.0-2.7 s later although it had arrived within milliseconds, and a limit of
+# 1 s warned on every quit. Past this limit a subscriber has not taken it (a stopped or unreachable policy node).
+STOP_ACK_TIMEOUT = 5.0
+ACK_QUICK = 0.1  # s after which the wait is shown, so that the terminal does not look hung
 
 
 class RawTerminal:
@@ -70,10 +76,15 @@ class TeleopNode(Node):
         msg.linear.x, msg.linear.y, msg.angular.z = (float(v) for v in self.state.command)
         self._pub.publish(msg)
 
-    def wait_for_delivery(self) -> bool:
+    def wait_for_delivery(self, on_wait: Callable[[], None] = lambda: None) -> bool:
         """Whether every subscriber acknowledged what was published, within STOP_ACK_TIMEOUT: the last (zero)
-        command must not die with this process in a send queue on a busy machine."""
-        return self._pub.wait_for_all_acked(Duration(seconds=STOP_ACK_TIMEOUT))
+        command must not die with this process in a send queue on a busy machine, nor be lost on a network
+        without the retransmission this process would have sent. `on_wait` is called once the wait outlasts
+        ACK_QUICK."""
+        if self._pub.wait_for_all_acked(Duration(seconds=ACK_QUICK)):
+            return True
+        on_wait()
+        return self._pub.wait_for_all_acked(Duration(seconds=STOP_ACK_TIMEOUT - ACK_QUICK))
 
 
 def run(node: TeleopNode, terminal: RawTerminal) -> None:
@@ -122,9 +133,14 @@ def main(args: list[str] | None = None) -> int:
         if node is not None:
             node.state.press("x")
             node.publish()  # zero on every way out: the robot stops now, not after the policy node's timeout
-            if not node.wait_for_delivery():
-                print(f"teleop_keyboard: the zero command was not acknowledged within {STOP_ACK_TIMEOUT:g} s; "
-                      "the policy node stops on its /cmd_vel timeout", file=sys.stderr)
+            def show_wait() -> None:
+                print(f"teleop_keyboard: zero command sent; waiting up to {STOP_ACK_TIMEOUT:g} s for the /cmd_vel "
+                      "subscribers to acknowledge it", flush=True)
+
+            if not node.wait_for_delivery(show_wait):
+                print(f"teleop_keyboard: the zero command was not acknowledged within {STOP_ACK_TIMEOUT:g} s by every "
+                      "/cmd_vel subscriber; a policy node that missed it stops on its /cmd_vel timeout",
+                      file=sys.stderr)
             node.destroy_node()
         rclpy.try_shutdown()
     return code
