@@ -3,8 +3,9 @@
 Run as `trial_report BAG` or `python -m impaired_loco_recording.trial_report BAG`.
 
 From a bag of trial_recorder it computes, and prints:
-  * forward-velocity tracking RMSE (odom twist linear.x, trunk frame, vs /cmd_vel linear.x held between messages)
-    before and after each fault onset (onsets from /faults);
+  * forward-velocity tracking RMSE (odom twist linear.x, trunk frame, vs /cmd_vel linear.x held between messages
+    and clamped to the bundle's vx range, as the policy node clamps it) in steady state, from SETTLE_S after each
+    change of the command, before and after each fault onset (onsets from /faults);
   * falls: the trunk going from up to below spec.FALL_HEIGHT or tilted beyond spec.FALL_TILT (ground truth odom);
   * the estimator's diagnosis of each fault: the most frequent /joint_status impaired_joint while it is in force,
     and the time to the first correct diagnosis;
@@ -14,6 +15,7 @@ and plots commanded vs measured forward velocity with the onsets marked, and the
 
 Times are seconds from the start of the bag, on the recorder's clock; fault onsets come from the FaultState
 onset field (the fault manager's clock: both are sim time, or both wall time, in one trial).
+The bundle whose ranges clamp the command is --policy, or else the one the bag's policy_node /diagnostics name.
 Messages are decoded with rclpy's own CDR codec (rosbags' codec once rejected rclpy-serialized JointState).
 """
 
@@ -32,10 +34,16 @@ from rosbags.rosbag2 import Reader, ReaderError
 from impaired_loco import robot_spec as spec
 from impaired_loco.attitude import tilt
 from impaired_loco.faults import FaultMode
+from impaired_loco.policy_bundle import BundleError, PolicyBundle
 from impaired_loco_recording.bag_reindex import is_indexed
 from impaired_loco_recording.recorder import describe_os_error, read_dropped
 
 NORMAL_LABEL = "normal"  # the estimator's "all joints normal" (status 0, impaired_joint "")
+# s after a change of the commanded vx before tracking counts: the policy node's slew limit (1 m/s^2) takes 1.5 s to
+# the bundle's largest forward command (1.5 m/s), and the gait follows its ramp within about 0.5 s (a demo's
+# 0 -> 1 m/s: error 0.05 m/s from 1.0 s on). Counting the ramp made the acceleration from standstill the "before
+# the fault" error (0.270 m/s before, 0.241 after in a demo; 0.046 before from 2 s on).
+SETTLE_S = 2.0
 
 
 @dataclass(frozen=True)
@@ -61,13 +69,31 @@ class TrialData:
     status_t: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (K,)
     status: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))  # (K,) 0 = normal, k = joint k-1
     dropped: dict[str, int] = field(default_factory=dict)  # topic -> messages the recorder missed
+    # [min, max] m/s of vx the policy node clamps /cmd_vel to (its bundle's range); None: unknown, the raw command.
+    cmd_range_vx: tuple[float, float] | None = None
+    ranges_from: str = ""  # which bundle gave cmd_range_vx, or why there is none
+
+
+def commanded_vx(data: TrialData) -> np.ndarray:
+    """Each /cmd_vel's vx as the policy node takes it: clamped to cmd_range_vx (raw where it is unknown)."""
+    return data.cmd_vx if data.cmd_range_vx is None else np.clip(data.cmd_vx, *data.cmd_range_vx)
 
 
 def held_command(data: TrialData) -> tuple[np.ndarray, np.ndarray]:
-    """(/cmd_vel vx at each odom sample, valid mask): the last command before it; invalid before the first."""
+    """(commanded vx at each odom sample, valid mask): the last command before it; invalid before the first."""
     idx = np.searchsorted(data.cmd_t, data.odom_t, side="right") - 1
     valid = idx >= 0
-    return np.where(valid, data.cmd_vx[np.maximum(idx, 0)] if data.cmd_vx.size else 0.0, np.nan), valid
+    return np.where(valid, commanded_vx(data)[np.maximum(idx, 0)] if data.cmd_vx.size else 0.0, np.nan), valid
+
+
+def steady(data: TrialData) -> np.ndarray:
+    """Mask of the odom samples at least SETTLE_S after the last change of the commanded vx (the first command
+    is one): the tracking of a command, not the ramp to it."""
+    changes = data.cmd_t[np.diff(commanded_vx(data), prepend=np.nan) != 0.0]
+    if not changes.size:
+        return np.zeros(data.odom_t.shape, dtype=bool)
+    idx = np.searchsorted(changes, data.odom_t, side="right") - 1
+    return (idx >= 0) & (data.odom_t - changes[np.maximum(idx, 0)] >= SETTLE_S)
 
 
 def _rmse(err: np.ndarray, mask: np.ndarray) -> float | None:
@@ -81,6 +107,7 @@ def _label(status: int) -> str:
 def summarize(data: TrialData) -> dict:
     """The report as a dict (JSON-ready): tracking, falls, diagnoses, distance."""
     cmd, valid = held_command(data)
+    valid &= steady(data)
     err = data.vx - cmd
     t = data.odom_t
     onsets = sorted(f.onset for f in data.faults)
@@ -119,6 +146,9 @@ def summarize(data: TrialData) -> dict:
         "duration_s": round(data.duration, 3),
         "odom_samples": int(t.size),
         "rmse_vx": _rmse(err, valid),
+        "command_range_vx": None if data.cmd_range_vx is None else [float(v) for v in data.cmd_range_vx],
+        "command_ranges_from": data.ranges_from,
+        "first_command_s": round(float(data.cmd_t[0]), 3) if data.cmd_t.size else None,
         "faults": faults,
         "falls": int(falls.size),
         "first_fall_s": round(float(t[falls[0]]), 3) if falls.size else None,
@@ -142,15 +172,17 @@ def plot(data: TrialData, summary: dict, path: Path) -> Path:
     top.plot(data.odom_t, data.vx, lw=0.8, label="measured vx (odom)")
     if data.cmd_t.size:
         end = max(data.duration, float(data.cmd_t[-1]))
-        top.step(np.append(data.cmd_t, end), np.append(data.cmd_vx, data.cmd_vx[-1]), where="post",
-                 lw=1.5, label="commanded vx (/cmd_vel)")
+        commanded = commanded_vx(data)
+        clamp = "" if data.cmd_range_vx is None else f", clamped to {list(data.cmd_range_vx)}"
+        top.step(np.append(data.cmd_t, end), np.append(commanded, commanded[-1]), where="post",
+                 lw=1.5, label=f"commanded vx (/cmd_vel{clamp})")
     for fault in data.faults:
         for ax in (top, bottom):
             ax.axvline(fault.onset, color="red", ls="--", lw=1)
         top.annotate(f"{fault.joint} {fault.mode}", (fault.onset, 1.0), xycoords=("data", "axes fraction"),
                      xytext=(3, -12), textcoords="offset points", color="red", fontsize=8)
     top.set_ylabel("forward velocity (m/s)")
-    title = f"RMSE {summary['rmse_vx']:.3f} m/s" if summary["rmse_vx"] is not None else "no /cmd_vel"
+    title = f"steady-state RMSE {summary['rmse_vx']:.3f} m/s" if summary["rmse_vx"] is not None else "no RMSE"
     top.set_title(f"{path.stem}: {title}, falls {summary['falls']}, distance {summary['distance_m']:.2f} m")
     top.legend(loc="lower right", fontsize=8)
     if data.status_t.size:
@@ -171,19 +203,23 @@ def plot(data: TrialData, summary: dict, path: Path) -> Path:
     return path
 
 
-def read_bag(bag: Path) -> TrialData:
-    """Load the series from a trial bag (needs the sourced workspace for the message types).
+def read_bag(bag: Path, policy: str | None = None) -> TrialData:
+    """Load the series from a trial bag (needs the sourced workspace for the message types). `policy`: the bundle
+    (name or path) the policy node ran, whose vx range clamps the command; None: the one the bag's policy_node
+    /diagnostics name.
 
     Raises:
         ValueError: when the bag has no /odom messages (nothing to report on).
     """
     # The ROS message types are needed here only: summarize() and plot() work without a sourced workspace.
+    from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import Twist
     from impaired_loco_interfaces.msg import FaultState, JointStatusEstimate
     from nav_msgs.msg import Odometry
     from rclpy.serialization import deserialize_message
 
-    types = {"/odom": Odometry, "/cmd_vel": Twist, "/faults": FaultState, "/joint_status": JointStatusEstimate}
+    types = {"/odom": Odometry, "/cmd_vel": Twist, "/faults": FaultState, "/joint_status": JointStatusEstimate,
+             "/diagnostics": DiagnosticArray}
     series: dict[str, list] = {topic: [] for topic in types}
     with Reader(bag) as reader:
         t0 = reader.start_time
@@ -196,6 +232,7 @@ def read_bag(bag: Path) -> TrialData:
 
     odom = series["/odom"]
     pose = [m.pose.pose for _, m in odom]
+    cmd_range_vx, ranges_from = vx_range(policy or policy_in(series["/diagnostics"]))
     return TrialData(
         duration=duration,
         odom_t=np.array([t for t, _ in odom]),
@@ -208,7 +245,31 @@ def read_bag(bag: Path) -> TrialData:
         status_t=np.array([t for t, _ in series["/joint_status"]]),
         status=np.array([int(m.status) for _, m in series["/joint_status"]], dtype=int),
         dropped=read_dropped(bag),
+        cmd_range_vx=cmd_range_vx,
+        ranges_from=ranges_from,
     )
+
+
+def policy_in(diagnostics: list) -> str | None:
+    """The bundle the policy node's /diagnostics name (its status's hardware_id), or None."""
+    for _, array in diagnostics:
+        for status in array.status:
+            if status.name.startswith("policy_node") and status.hardware_id:
+                return status.hardware_id
+    return None
+
+
+def vx_range(policy: str | None) -> tuple[tuple[float, float] | None, str]:
+    """([min, max] vx of the bundle `policy`, which bundle) or (None, why not)."""
+    if policy is None:
+        return None, "no bundle known (no policy_node /diagnostics in the bag; give --policy)"
+    try:
+        # The checked load, not a second reader of metadata.json: the node took its ranges the same way.
+        bundle = PolicyBundle.load(policy, backend="onnxruntime")
+    except BundleError as exc:
+        return None, f"bundle {policy} not readable, give --policy: {exc}"
+    low, high = bundle.command_ranges[0]
+    return (float(low), float(high)), f"bundle {bundle.name}"
 
 
 def _fault_events(messages: list, t0_ns: int) -> list[FaultEvent]:
@@ -233,10 +294,11 @@ def _fault_events(messages: list, t0_ns: int) -> list[FaultEvent]:
     return [FaultEvent(**e) for e in events.values()]
 
 
-def report(bag: Path, plot_path: Path | None = None) -> dict:
-    """Read `bag`, summarize it and write the plot (default: <bag>_report.png beside the bag directory)."""
+def report(bag: Path, plot_path: Path | None = None, policy: str | None = None) -> dict:
+    """Read `bag`, summarize it and write the plot (default: <bag>_report.png beside the bag directory); `policy`
+    as in read_bag."""
     bag = Path(bag)
-    data = read_bag(bag)
+    data = read_bag(bag, policy)
     summary = summarize(data)
     plot_path = plot_path or bag.parent / f"{bag.name}_report.png"
     summary["bag"] = str(bag)
@@ -253,6 +315,7 @@ def format_summary(summary: dict) -> str:
         f"bag {summary['bag']}: {summary['duration_s']:.1f} s, {summary['odom_samples']} odom samples",
         f"  forward velocity RMSE {num(summary['rmse_vx'], ' m/s')}, falls {summary['falls']}"
         + (f" (first at {summary['first_fall_s']:.2f} s)" if summary["falls"] else ""),
+        f"  RMSE in steady state (from {SETTLE_S:g} s after each change of the command) against {reference(summary)}",
         f"  distance {summary['distance_m']:.2f} m (displacement {summary['displacement_m']:.2f} m)",
     ]
     for f in summary["faults"]:
@@ -271,6 +334,14 @@ def format_summary(summary: dict) -> str:
     return "\n".join(lines)
 
 
+def reference(summary: dict) -> str:
+    """What the RMSE measures against, in words."""
+    if summary["command_range_vx"] is None:
+        return f"the raw /cmd_vel vx: {summary['command_ranges_from']}"
+    low, high = summary["command_range_vx"]
+    return f"/cmd_vel vx clamped to [{low:g}, {high:g}] m/s as the policy node does ({summary['command_ranges_from']})"
+
+
 def _hint_reindex(bag: Path) -> None:
     if bag.is_dir() and any(bag.glob("*.mcap")) and not is_indexed(bag):
         print(f"trial_report: {bag} has no index: its recorder did not close it (killed?). Rebuild it with\n"
@@ -283,9 +354,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("bag", type=Path, help="bag directory written by trial_recorder")
     parser.add_argument("--plot", type=Path, help="PNG to write (default: <bag>_report.png beside the bag)")
     parser.add_argument("--json", type=Path, help="also write the summary as JSON here")
+    parser.add_argument("--policy", help="bundle (name under policies/ or path) the policy node ran: its vx range "
+                        "clamps the command (default: the bundle the bag's policy_node /diagnostics name)")
     args = parser.parse_args(argv)
     try:
-        summary = report(args.bag, args.plot)
+        summary = report(args.bag, args.plot, args.policy)
     except OSError as err:
         if err.filename and Path(err.filename).suffix == ".png":  # the bag was read; its plot cannot be written
             print(f"trial_report: cannot write the plot {err.filename}: {describe_os_error(err)}; give --plot PATH "
