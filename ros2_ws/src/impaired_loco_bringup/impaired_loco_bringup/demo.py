@@ -5,7 +5,8 @@ policy_node (autostart: stand up, then walk) as separate processes on a private 
 ROS_DOMAIN_ID, discovery on this host only), waits until the robot walks, commands 1.0 m/s forward, injects
 `FL_calf zero_torque` after 5 s of walking, stops everything after 15 s of walking (SIGINT, then SIGTERM and
 SIGKILL after timeouts), and prints the trial report of the recorded bag: how it started and when it was up,
-distance, tracking RMSE before/after the fault, falls, the estimator's diagnosis, bag and plot paths.
+distance, tracking RMSE before/after the fault, falls, the estimator's diagnosis, bag and plot paths. Its times,
+like the live log's t, are seconds of walking: from the first walking command.
 
 `--scenario-only` runs just the timeline (commands and the fault) against nodes that are already running in
 this ROS_DOMAIN_ID; launch/demo.launch.py uses it on a full ROS install.
@@ -29,7 +30,7 @@ from impaired_loco_interfaces.srv import InjectFault
 from nav_msgs.msg import Odometry
 
 from impaired_loco import robot_spec as spec
-from impaired_loco.policy_bundle import BundleError, resolve_bundle_path
+from impaired_loco.policy_bundle import POLICIES_DIR, BundleError, resolve_bundle_path
 from impaired_loco_bringup.graph_client import GraphClient, GraphError, latest_diagnostics, wait_for_walk
 from impaired_loco_bringup.processes import (
     REALTIME_PRIORITY,
@@ -89,10 +90,13 @@ def run_scenario(client: GraphClient, timeline: Timeline, fault: FaultSpec | Non
     # The demo is the operator: a stand-up that a stalled state stream ended in damping is made once more.
     wait_for_walk(diagnostics, WALK_TIMEOUT, failure, on_state=lambda state: print(f"demo: policy node {state}"),
                   client=client, restands=1)
-    client.wait_for_subscribers(cmd)
+    # The demo's own run waits for the recorder too: the bag's first /cmd_vel is then the one that starts the
+    # clock below, which its summary counts from.
+    client.wait_for_subscribers(cmd, count=1 if group is None else 2)
     print(f"demo: walking; commanding {timeline.speed:.1f} m/s forward for {timeline.duration:.0f} s"
-          + (f", {fault.joint} {fault.mode} after {timeline.fault_after:.0f} s" if fault else ""))
-    start = time.monotonic()
+          + (f", {fault.joint} {fault.mode} after {timeline.fault_after:.0f} s" if fault else "")
+          + "; t: s since the first command")
+    start, start_wall = time.monotonic(), time.time()
     next_cmd, next_print, injected = start, start, False
     msg = Twist()
     msg.linear.x = timeline.speed
@@ -102,7 +106,8 @@ def run_scenario(client: GraphClient, timeline: Timeline, fault: FaultSpec | Non
         if fault is not None and not injected and elapsed >= timeline.fault_after:
             request = InjectFault.Request(joint=fault.joint, mode=fault.mode, lock_position=math.nan)
             response = client.call(InjectFault, "/inject_fault", request)
-            print(f"demo: t={elapsed:4.1f} s inject {fault.joint} {fault.mode}: {response.message}")
+            onset = onset_since(response, fault.joint, start_wall, elapsed, time.monotonic() - start)
+            print(f"demo: t={onset:4.1f} s inject {fault.joint} {fault.mode}: {response.message}")
             injected = True
         if time.monotonic() >= next_cmd:
             cmd.publish(msg)
@@ -112,6 +117,16 @@ def run_scenario(client: GraphClient, timeline: Timeline, fault: FaultSpec | Non
             next_print += 1.0
         time.sleep(0.01)
     cmd.publish(Twist())  # zero: stop before the nodes go
+
+
+def onset_since(response: InjectFault.Response, joint: str, start_wall: float, called: float,
+                answered: float) -> float:
+    """s from the first command to the onset the fault manager stamped while it served the call (the summary's
+    time of the fault; on a loaded machine the call took 0.2 s). Its clock is this wall clock unless it runs on
+    sim time: then the onset falls outside the call, and the call's start is the nearest this log can tell."""
+    stamp = response.active_faults.onset[spec.resolve_joint(joint).index]
+    onset = stamp.sec + stamp.nanosec * 1e-9 - start_wall
+    return onset if called - 0.05 <= onset <= answered + 0.05 else called
 
 
 def status_line(elapsed: float, odom: Odometry | None, estimate: JointStatusEstimate | None, diagnostics) -> str:
@@ -128,17 +143,33 @@ def status_line(elapsed: float, odom: Odometry | None, estimate: JointStatusEsti
 
 
 def short_summary(summary: dict) -> str:
-    """The demo's few lines: distance, RMSE before/after, fell or not, diagnosis, bag, plot."""
+    """The demo's few lines: distance, RMSE before/after, fell or not, diagnosis, bag, plot. Times are on the live
+    log's clock, from the first walking command (the bag's first /cmd_vel), where the report's count from the
+    start of the recording."""
+    from impaired_loco_recording.trial_report import SETTLE_S, reference
+
+    origin = summary["first_command_s"]
+    if origin is None:
+        origin, clock = 0.0, f"s from the start of the {summary['duration_s']:.1f} s recording: no command in it"
+    else:
+        clock = (f"s from the first walking command, as the log's t; the {summary['duration_s']:.1f} s recording "
+                 f"and its plot begin {origin:.1f} s before it")
+
+    def at(time_s: float) -> str:
+        return f"{time_s - origin:.1f} s"
+
     if summary["first_up_s"] is None:
         start = "down the whole time: it never stood up"
     elif summary["started_down"]:
-        start = f"lying on the floor; up from {summary['first_up_s']:.1f} s"
+        up = summary["first_up_s"]
+        start = (f"lying on the floor; up {origin - up:.1f} s before the first command" if up <= origin
+                 else f"lying on the floor; up at {at(up)}")
     else:
         start = "standing"
     falls = summary["falls"]
-    fell = f"YES, {falls} time{'s' if falls > 1 else ''}, first at {summary['first_fall_s']:.1f} s" if falls else "no"
+    fell = f"YES, {falls} time{'s' if falls > 1 else ''}, first at {at(summary['first_fall_s'])}" if falls else "no"
     lines = [
-        f"demo summary (times from the start of the {summary['duration_s']:.1f} s recording):",
+        f"demo summary (times in {clock}):",
         f"  start             {start}",
         f"  distance walked   {summary['distance_m']:.2f} m (path of the trunk over the recording)",
         f"  fell              {fell}",
@@ -148,18 +179,34 @@ def short_summary(summary: dict) -> str:
         return "n/a" if value is None else f"{value:.3f} m/s"
 
     for f in summary["faults"]:
-        lines.append(f"  {f['joint']} {f['mode']} at {f['onset_s']:.1f} s: "
+        lines.append(f"  {f['joint']} {f['mode']} at {at(f['onset_s'])}: "
                      f"RMSE before {num(f['rmse_vx_before'])}, after {num(f['rmse_vx_after'])}")
         if f["diagnosis"] is None:
             lines.append("  estimator says    nothing (no /joint_status: the bundle has no estimator)")
         else:
             verdict = "correct" if f["diagnosis_correct"] else f"wrong, the fault is {f['joint']}"
+            latency = f["detection_latency_s"]
+            first = "" if latency is None else f", first right {latency:.2f} s after the onset"
             lines.append(f"  estimator says    {f['diagnosis']} ({100 * f['diagnosis_fraction']:.0f} % of the "
-                         f"time after the onset; {verdict})")
+                         f"time after the onset{first}; {verdict})")
     if not summary["faults"]:
         lines.append(f"  RMSE              {num(summary['rmse_vx'])} (no fault injected)")
+    lines.append(f"  RMSE against      {reference(summary)}, from {SETTLE_S:g} s after each command change")
+    if dropped := summary.get("recorder_dropped"):
+        lines.append(f"  not recorded      {sum(dropped.values())} messages: "
+                     + ", ".join(f"{t} {n}" for t, n in dropped.items()))
     lines += [f"  bag               {summary['bag']}", f"  plot              {summary['plot']}"]
     return "\n".join(lines)
+
+
+def missing_bundle_hint() -> str:
+    """What to run instead of a bundle that is not there: the shipped default, or how to make one."""
+    if (POLICIES_DIR / DEFAULT_POLICY).is_dir():
+        return f"  leave --policy out for the shipped, trained {DEFAULT_POLICY}, or give one of the bundles above"
+    return (f"  the default bundle {DEFAULT_POLICY}, which the repository ships, is missing from {POLICIES_DIR}; "
+            "make train makes one. To check the plumbing, an untrained bundle:\n"
+            "    python -m impaired_loco.train.export /tmp/random_bundle\n"
+            "    make demo ARGS='--policy /tmp/random_bundle'  (it falls: the run shows the pipeline, not the walking)")
 
 
 def run_demo(args: argparse.Namespace, fault: FaultSpec | None) -> int:
@@ -168,12 +215,7 @@ def run_demo(args: argparse.Namespace, fault: FaultSpec | None) -> int:
     try:
         bundle = resolve_bundle_path(args.policy)
     except BundleError as exc:
-        print(f"demo: {exc}\n"
-              f"  The demo's bundle '{DEFAULT_POLICY}' is made by training (make train). To check the plumbing "
-              "before that, export an untrained bundle and pass it:\n"
-              "    python -m impaired_loco.train.export /tmp/random_bundle\n"
-              "    make demo ARGS='--policy /tmp/random_bundle'\n"
-              "  (an untrained policy falls: the run shows the pipeline, not the walking)", file=sys.stderr)
+        print(f"demo: {exc}\n{missing_bundle_hint()}", file=sys.stderr)
         return 2
     interrupt_on_signals()
     out = args.out / datetime.datetime.now().strftime("%Y%m%d_%H%M%S")
@@ -219,11 +261,11 @@ def run_demo(args: argparse.Namespace, fault: FaultSpec | None) -> int:
         codes.update(group.stop())
         print("demo: stopped " + ", ".join(f"{n} ({c})" for n, c in codes.items()))
     try:
-        summary = trial_report.report(bag, out / "report.png")
+        summary = trial_report.report(bag, out / "report.png", policy=str(bundle))
     except (FileNotFoundError, ValueError) as exc:
         print(f"demo: no report: {exc}", file=sys.stderr)
         return 1
-    print(trial_report.format_summary(summary))
+    # Not trial_report's own lines as well: they count from the start of the recording, a second clock.
     print(short_summary(summary))
     return 0
 

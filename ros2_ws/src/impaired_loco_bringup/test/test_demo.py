@@ -67,7 +67,11 @@ def test_the_demo_summary_is_true_for_its_bag(tmp_path, capsys, monkeypatch):
     quat = np.array([[m.pose.pose.orientation.w, m.pose.pose.orientation.x, m.pose.pose.orientation.y,
                       m.pose.pose.orientation.z] for _, m in odom])
     duration = max(s for msgs in data.values() for s, _ in msgs)
-    assert close(re.search(r"times from the start of the (\S+) s recording", out).group(1), duration)
+    # One clock with the live log: s from the first walking command, the bag's first /cmd_vel.
+    origin = data["/cmd_vel"][0][0]
+    clock = re.search(r"times in s from the first walking command, as the log's t; the (\S+) s recording and its "
+                      r"plot begin (\S+) s before it", out)
+    assert clock and close(clock.group(1), duration) and close(clock.group(2), origin), out
 
     # The bag opens with the robot in 3D: the URDF, the fixed frames and the moving ones.
     assert "<robot name=\"go1\">" in data["/robot_description"][0][1].data
@@ -80,14 +84,14 @@ def test_the_demo_summary_is_true_for_its_bag(tmp_path, capsys, monkeypatch):
     # that tips over crosses the tilt a few hundred milliseconds before its trunk is low).
     up = (pos[:, 2] >= spec.FALL_HEIGHT) & (tilt(quat) <= spec.FALL_TILT)
     first_up = t[np.argmax(up)]
-    start = re.fullmatch(r"lying on the floor; up from (\S+) s", lines["start"])
-    assert start and close(start.group(1), first_up)
+    start = re.fullmatch(r"lying on the floor; up (\S+) s before the first command", lines["start"])
+    assert start and close(start.group(1), origin - first_up)
 
     # Fell: once up, did the robot ever go down? (The trained policy keeps walking.)
     dropped = np.flatnonzero(up[:-1] & ~up[1:]) + 1
     if dropped.size:
         fell = re.search(r"first at (\S+) s", lines["fell"])
-        assert lines["fell"].startswith("YES") and fell and close(fell.group(1), t[dropped[0]])
+        assert lines["fell"].startswith("YES") and fell and close(fell.group(1), t[dropped[0]] - origin)
     else:
         assert lines["fell"] == "no"
 
@@ -102,11 +106,23 @@ def test_the_demo_summary_is_true_for_its_bag(tmp_path, capsys, monkeypatch):
     t0_ns = min(m.log_time_ns for m in read_ros2_messages(str(next(bag.glob("*.mcap")))))
     onset = (stamp.sec * 1_000_000_000 + stamp.nanosec - t0_ns) * 1e-9
     fault = re.search(rf"^  {joint} zero_torque at (\S+) s: RMSE before", out, flags=re.MULTILINE)
-    assert fault and close(fault.group(1), onset)
+    assert fault and close(fault.group(1), onset - origin)
+    # The live log's injection line on the same clock: both one-decimal roundings of the onset from the first
+    # command, the log's from the demo's first publish, the summary's from the recorder's receipt of it (0.1 s
+    # allowed for that on a loaded machine).
+    live = re.search(rf"^demo: t=\s*(\S+) s inject {joint} zero_torque", out, flags=re.MULTILINE)
+    assert live and abs(float(live.group(1)) - float(fault.group(1))) <= 0.2, out
 
     # The estimator line: the most frequent /joint_status label after the onset, and its share.
     after = [m.impaired_joint or "normal" for s, m in data["/joint_status"] if s >= onset]
     label, count = collections.Counter(after).most_common(1)[0]
     verdict = "correct" if label == joint else f"wrong, the fault is {joint}"
     share = 100 * count / len(after)
-    assert lines["estimator says"] == f"{label} ({share:.0f} % of the time after the onset; {verdict})"
+    # And how soon it was first right (trial_report's latency: first correct estimate after the onset).
+    first_right = next((s for s, m in data["/joint_status"] if s >= onset and m.impaired_joint == joint), None)
+    latency = "" if first_right is None else r", first right (\S+) s after the onset"
+    said = re.fullmatch(rf"{label} \({share:.0f} % of the time after the onset{latency}; {re.escape(verdict)}\)",
+                        lines["estimator says"])
+    assert said, lines["estimator says"]
+    if first_right is not None:
+        assert close(said.group(1), first_right - onset, 0.006)
