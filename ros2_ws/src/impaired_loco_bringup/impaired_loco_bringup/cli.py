@@ -20,7 +20,9 @@ import math
 import os
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from impaired_loco_bringup.processes import (
     REALTIME_PRIORITY,
@@ -32,8 +34,12 @@ from impaired_loco_bringup.processes import (
 )
 from impaired_loco_ros.interrupts import interrupt_on_signals
 
+if TYPE_CHECKING:  # rclpy is imported by the commands that talk to the graph only
+    from impaired_loco_bringup.graph_client import GraphClient
+
 REQUESTS = ("passive", "stand", "walk", "damp")
 CMD_RATE = 10.0  # Hz, /cmd_vel while `cmd` runs (the policy node zeroes a command older than 0.5 s)
+COMMAND_NAMES = (("vx", "m/s"), ("vy", "m/s"), ("yaw", "rad/s"))
 
 
 def bringup_specs(args: argparse.Namespace) -> list[NodeSpec]:
@@ -143,6 +149,33 @@ def cmd_clear(args: argparse.Namespace) -> int:
     return _inject(args.joint, "clear", math.nan, 0.0, args.timeout)
 
 
+def clamp_note(command: tuple[float, float, float], ranges: Sequence[Sequence[float]], bundle: str) -> str | None:
+    """One line naming what the policy node makes of each component of `command` outside `ranges` ((3, 2), the
+    bundle's command ranges), or None when it takes the command as it is."""
+    changes = []
+    for (name, unit), value, (low, high) in zip(COMMAND_NAMES, command, ranges):
+        if not math.isfinite(value):
+            return f"cmd: the policy node rejects {name} {value} (not finite) and uses a zero command"
+        if not low <= value <= high:
+            changes.append(f"{name} {value:g} to {min(max(value, low), high):g} {unit} (range [{low:g}, {high:g}])")
+    if not changes:
+        return None
+    return f"cmd: the policy node clamps {', '.join(changes)}: the command ranges of its bundle {bundle}"
+
+
+def policy_command_ranges(client: GraphClient) -> tuple[Sequence[Sequence[float]], str] | None:
+    """(command ranges, name) of the bundle the running policy node loaded, or None where it cannot be told."""
+    from impaired_loco.policy_bundle import BundleError, PolicyBundle
+    from impaired_loco_bringup.graph_client import POLICY_NODE, GraphError
+
+    try:
+        policy = client.get_parameters(POLICY_NODE, ["policy"], timeout=2.0)["policy"]
+        bundle = PolicyBundle.load(policy, backend="onnxruntime")  # the checked load the node made
+    except (GraphError, BundleError):
+        return None
+    return bundle.command_ranges, bundle.name
+
+
 def cmd_cmd(args: argparse.Namespace) -> int:
     from geometry_msgs.msg import Twist
 
@@ -154,6 +187,8 @@ def cmd_cmd(args: argparse.Namespace) -> int:
         if not client.wait_for_subscribers(pub, timeout=5.0):
             print("cmd: nobody subscribes to /cmd_vel yet (is the policy node running?); publishing anyway",
                   file=sys.stderr)
+        elif (known := policy_command_ranges(client)) and (note := clamp_note((args.vx, args.vy, args.yaw), *known)):
+            print(note, file=sys.stderr)
         until = "Ctrl-C" if args.duration <= 0 else f"{args.duration:.1f} s"
         print(f"cmd: /cmd_vel vx {args.vx} m/s, vy {args.vy} m/s, yaw {args.yaw} rad/s "
               f"at {CMD_RATE:.0f} Hz until {until}")

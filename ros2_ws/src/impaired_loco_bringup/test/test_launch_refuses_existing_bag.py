@@ -16,6 +16,7 @@ import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -98,21 +99,26 @@ class FakeNode(NodeSpec):
                 "    pass"]
 
 
-def test_cli_bringup_stop_line_lists_every_node(monkeypatch, capsys):
+@pytest.mark.parametrize("how", ["a node exits", "ctrl-c"])
+def test_cli_bringup_stop_line_lists_every_node(monkeypatch, capsys, how):
     names = ["sim_bridge_node", "fault_manager", "tf_publisher", "policy_node", "trial_recorder"]
 
     def specs(args: argparse.Namespace) -> list[NodeSpec]:
         # The tf publisher dies after a second, as a node that fails at start-up would: bringup stops the rest.
-        return [FakeNode("impaired_loco_controller", n, params={"exit_after": 1 if n == "tf_publisher" else 60})
-                for n in names]
+        dies = "tf_publisher" if how == "a node exits" else None
+        return [FakeNode("impaired_loco_controller", n, params={"exit_after": 1 if n == dies else 60}) for n in names]
 
     monkeypatch.setattr(cli, "bringup_specs", specs)
     saved = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    ctrl_c = threading.Timer(2.0, os.kill, (os.getpid(), signal.SIGINT))  # the operator's Ctrl-C, once all run
     try:
         start = time.monotonic()
-        assert cli.main(["bringup", "--no-record"]) == 1
+        if how == "ctrl-c":
+            ctrl_c.start()
+        assert cli.main(["bringup", "--no-record"]) == (0 if how == "ctrl-c" else 1)
         assert time.monotonic() - start < 30
     finally:
+        ctrl_c.cancel()
         for sig, handler in saved.items():
             signal.signal(sig, handler)
     out = capsys.readouterr().out
