@@ -110,6 +110,29 @@ def test_steps_after_a_fall_are_wrong_not_normal_walking():
     assert tr.fallen.tolist() == [True]
 
 
+def test_the_planned_status_runs_from_the_onset_to_before_the_end():
+    spec = ep.EpisodeSet.concat([ep.episodes("normal", 1), ep.episodes("fault", 1, mask=5, onset=3),
+                                 ep.episodes("ends", 1, mask=2, onset=2, end=5),
+                                 ep.episodes("at reset", 1, mask=7, onset=0)])
+    plan = ep.planned_status(spec, 7)
+    assert plan[:, 0].tolist() == [0] * 7
+    assert plan[:, 1].tolist() == [0, 0, 0, 5, 5, 5, 5]
+    assert plan[:, 2].tolist() == [0, 0, 2, 2, 2, 0, 0]
+    assert plan[:, 3].tolist() == [7] * 7
+
+
+def test_a_fault_episode_that_fell_adds_no_normal_walking():
+    # A fault from step 60 and a fall in step 120: run_episodes keeps the plan (the fault) after the fall, not the
+    # restart's fault-free start, so the episode has normal steps only before its onset, and those were right.
+    spec = ep.episodes("fault", 1, mask=5, onset=60)
+    tr = traces(ep.planned_status(spec, 300), np.zeros((300, 1), dtype=np.int64), [120])
+    assert ep.false_alarm_steps(tr) == (0, 60 - SETTLE)
+    assert tr.correct()[:60, 0].all() and not tr.correct()[60:, 0].any()
+    # A normal episode that falls stays a normal one: every step after its fall is a false alarm.
+    normal = traces(np.zeros((300, 1), dtype=np.int64), np.zeros((300, 1), dtype=np.int64), [120])
+    assert ep.false_alarm_steps(normal) == (300 - 121, 300 - SETTLE)
+
+
 def test_select_keeps_each_episodes_fall():
     truth = np.zeros((10, 3), dtype=np.int64)
     tr = traces(truth, truth.copy(), [-1, 4, 7]).select(np.array([2, 0]))
@@ -138,3 +161,20 @@ def test_a_fall_never_improves_a_metric(reported, fall):
     fa_fallen, n_fallen = ep.false_alarm_steps(fallen)
     fa_standing, n_standing = ep.false_alarm_steps(standing)
     assert n_fallen == n_standing and fa_fallen >= fa_standing
+
+
+@pytest.mark.slow
+def test_run_episodes_records_the_plan_the_env_follows_and_keeps_it_after_a_fall(tmp_path):
+    from impaired_loco import policy_bundle
+    from impaired_loco.train.export import export_random_bundle
+
+    bundle = policy_bundle.PolicyBundle.load(export_random_bundle(tmp_path / "rand"), backend="onnxruntime")
+    # Joints at 5 % of their stiffness fold within a few steps: those episodes fall after their onset, and the
+    # env's restart would show a fault-free start; the last episode stands and has its fault end.
+    spec = ep.EpisodeSet.concat([ep.episodes("falls", 2, mask=5, onset=5, end=80, kp_scale=0.05),
+                                 ep.episodes("falls normal", 1, kp_scale=0.05),
+                                 ep.episodes("stands", 1, mask=3, onset=10, end=40)])
+    tr = ep.run_episodes(bundle, spec, "training", 7, 2.0, progress=False)
+    assert (tr.fall_step[:3] > 5).all() and tr.fall_step[3] == -1
+    assert (tr.truth == ep.planned_status(spec, len(tr.truth))).all()
+    assert (tr.velocity[tr.fall_step[0] + 1:, 0] == 0).all()

@@ -116,4 +116,44 @@ def test_the_evaluation_writes_into_the_bundle_only_when_asked(tmp_path, monkeyp
     assert evaluate.main(["table", str(bundle), "--episodes", "1", "--no-progress", "--out", str(tmp_path / "o")]) == 0
     assert sorted(p.name for p in bundle.iterdir()) == before
     written = json.loads((tmp_path / "o" / bundle.name / "eval.json").read_text())
-    assert written["table"]["full"]["seed"] == 2000 and (tmp_path / "o" / "EVAL.md").is_file()
+    assert written["table"]["full"]["seed"] == 2000
+    # EVAL.md's paper column is evaluate.PAPER_TABLE_I's.
+    text = (tmp_path / "o" / "EVAL.md").read_text()
+    rows = [ln for ln in text.splitlines() if ln.startswith("| RR_thigh zero_torque |")]
+    assert len(rows) == 1 and rows[0].endswith("| 0.1959 | 1.0320 |")
+
+
+def stored(table_seed: int, grid_seeds: list[int]) -> dict:
+    return {"bundle": "b", "table": {"full": {"seed": table_seed}, "training": {"seed": table_seed}},
+            "commands": {"seed": table_seed}, "grid": {"seeds": grid_seeds}}
+
+
+def test_stored_results_on_seeds_the_selection_saw_are_left_out():
+    meta = {"name": "b", "selection_seeds": {"evaluation": [0], "grid": [0, 1, 2], "fall_screen": [21]}}
+    kept, left_out = evaluate.without_seen(meta, stored(2000, [1, 2001]))
+    assert set(kept) == {"bundle", "table", "commands"} and set(left_out) == {"grid"}
+    assert "stored grid seed(s) 1 took part in the bundle's selection" in left_out["grid"]
+    kept, left_out = evaluate.without_seen(meta, stored(0, [2001]))
+    assert set(kept) == {"bundle", "grid"} and set(left_out) == {"table", "commands"}
+    assert evaluate.without_seen({"name": "b"}, stored(0, [0])) == (stored(0, [0]), {})  # nothing recorded
+
+
+def test_eval_md_refuses_another_bundles_stored_table_on_seen_seeds_before_running_anything(tmp_path, monkeypatch,
+                                                                                            capsys):
+    monkeypatch.setattr(policy_bundle, "POLICIES_DIR", tmp_path)
+    report = seed_sets.DEFAULT_REPORT.to_dict()
+    bundle = export_random_bundle(tmp_path / "rand")
+    meta_path = bundle / policy_bundle.METADATA_FILE
+    meta_path.write_text(json.dumps({**json.loads(meta_path.read_text()), "report_seeds": report}))
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / policy_bundle.METADATA_FILE).write_text(json.dumps(
+        {"name": "other", "selection_seeds": {"evaluation": [0], "grid": [], "fall_screen": []},
+         "report_seeds": report}))
+    (other / "eval.json").write_text(json.dumps(stored(0, [2001])))
+    assert evaluate.main(["table", str(bundle), "--write-bundles", "--no-progress"]) == 2
+    captured = capsys.readouterr()
+    (line,) = captured.err.strip().splitlines()
+    assert "EVAL.md compares every bundle" in line and "stored table seed(s) 0" in line
+    assert "evaluate other on its report seeds too" in line
+    assert not (bundle / "eval.json").exists() and not (tmp_path / "EVAL.md").exists()

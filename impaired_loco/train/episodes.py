@@ -7,7 +7,8 @@ policy node runs (`impaired_loco.diagnosis`). It returns the traces the metrics 
 
 After a fall the env restarts that episode, so its later steps show a robot standing up again with the fault
 not yet re-injected: the metrics below count every step after a fall as a wrong diagnosis (never as correct,
-never as normal walking the estimator got right), and the velocity as 0.
+never as normal walking the estimator got right), the true status stays the episode's plan (`planned_status`:
+the restart's fault-free start is not this episode's, and adds no normal walking), and the velocity is 0.
 """
 
 from __future__ import annotations
@@ -73,7 +74,7 @@ class Traces:
     dt: float
     velocity: np.ndarray  # (T, N, 3): vx, vy (trunk frame), yaw rate; 0 after a fall
     fall_step: np.ndarray  # (N,) the control step whose physics the robot fell in, -1 = never
-    truth: np.ndarray  # (T, N) true status class at each step (0 normal, k = motor k-1)
+    truth: np.ndarray  # (T, N) true status class at each step (0 normal, k = motor k-1); after a fall the plan
     reported: np.ndarray  # (T, N) the filtered diagnosis the robot publishes
     raw: np.ndarray  # (T, N) the status head's per-step argmax, before the filter
     has_estimator: bool
@@ -98,6 +99,14 @@ class Traces:
                       self.raw[:, idx], self.has_estimator)
 
 
+def planned_status(spec: EpisodeSet, steps: int) -> np.ndarray:
+    """(steps, N) the status each episode's scenario gives step t: its joint from the onset (a fault at the
+    onset step is in force in that step) to before its end, else normal."""
+    t = np.arange(steps)[:, None]
+    impaired = (spec.onset >= 0) & (t >= spec.onset) & ((spec.end < 0) | (t < spec.end))
+    return np.where(impaired, spec.mask, 0)
+
+
 def run_episodes(bundle: policy_bundle.PolicyBundle, spec: EpisodeSet, variant: str, seed: int, episode_s: float,
                  progress: bool = True, desc: str = "", **env_overrides: object) -> Traces:
     """`env_overrides`: EnvConfig fields on top of the nominal evaluation config (e.g. noise off)."""
@@ -116,12 +125,13 @@ def run_episodes(bundle: policy_bundle.PolicyBundle, spec: EpisodeSet, variant: 
         truth = np.zeros((steps, n), dtype=np.int64)
         reported = np.zeros((steps, n), dtype=np.int64)
         raw = np.zeros((steps, n), dtype=np.int64)
+        plan = planned_status(spec, steps)
         fallen = np.zeros(n, dtype=bool)
         fall_step = np.full(n, -1, dtype=np.int64)
         obs = env.get_observations()
         for t in tqdm(range(steps), disable=not progress, desc=desc or bundle.name, unit="step"):
             out = bundle.act(obs["obs"].numpy(), obs["history"].numpy())
-            truth[t] = env.buf.mask
+            truth[t] = np.where(fallen, plan[t], env.buf.mask)  # after a fall: the restart is not this episode
             reported[t] = diagnosis.update(out.status_prob)
             raw[t] = np.argmax(out.status_prob, axis=1)
             obs, _, _, extras = env.step(torch.as_tensor(out.action, dtype=torch.float32))

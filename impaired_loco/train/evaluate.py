@@ -90,7 +90,10 @@ GRID_AXES: dict[str, list[float]] = {
 GRID_UNITS = {"joint_damping": "N m s/rad", "payload": "kg", "friction": "", "latency_ms": "ms", "kp_scale": "x kp"}
 GRID_CONDITIONS = ["normal", "FL_calf zero_torque", "RR_thigh zero_torque", "FR_thigh locked", "RL_hip zero_torque"]
 GRID_RMSE_LIMIT = 0.25
-# The paper's Table I ("Ours" and "Baseline"), Isaac Gym, FL and RR legs only; HR hip, HP thigh, KP calf.
+# The paper's Table I ("Ours" and "Baseline"), Isaac Gym, FL and RR legs only; HR hip, HP thigh, KP calf. Its
+# "Total Avg" row as printed is not the mean of the fault rows (ours 0.2014, baseline 0.6867 over the 12 faults);
+# EVAL.md quotes the paper's figure.
+PAPER_TOTAL_ROW = "Total Avg"
 PAPER_TABLE_I: dict[str, dict[str, float]] = {
     "normal": {"ours": 0.1699, "baseline": 0.1469},
     "FL_hip zero_torque": {"ours": 0.1507, "baseline": 0.7089},
@@ -105,17 +108,18 @@ PAPER_TABLE_I: dict[str, dict[str, float]] = {
     "RR_hip locked": {"ours": 0.2001, "baseline": 0.6966},
     "RR_thigh locked": {"ours": 0.1542, "baseline": 0.7086},
     "RR_calf locked": {"ours": 0.2298, "baseline": 0.7139},
+    PAPER_TOTAL_ROW: {"ours": 0.1951, "baseline": 0.5787},
 }
-# The paper's "Total Avg" row as printed. It is not the mean of the rows above (ours 0.2014, baseline 0.6867 over
-# the 12 faults); EVAL.md quotes the paper's figure.
-PAPER_AVERAGES = {"ours": 0.1951, "baseline": 0.5787}
+PAPER_METHODS = ("ours", "baseline")
 
 
 def paper_figures() -> dict[str, dict[str, float]]:
-    """The paper's summary figures, per method, from PAPER_TABLE_I and PAPER_AVERAGES (EVAL.md's paper column)."""
-    faults = [row for name, row in PAPER_TABLE_I.items() if name != "normal"]
-    return {method: {"normal_rmse": PAPER_TABLE_I["normal"][method], "fault_avg_rmse": PAPER_AVERAGES[method],
-                     "fault_max_rmse": max(row[method] for row in faults)} for method in PAPER_AVERAGES}
+    """The paper's summary figures per method, read from PAPER_TABLE_I (EVAL.md's paper column): its normal row,
+    its Total Avg row and its largest fault row."""
+    faults = [row for name, row in PAPER_TABLE_I.items() if name not in ("normal", PAPER_TOTAL_ROW)]
+    return {method: {"normal_rmse": PAPER_TABLE_I["normal"][method],
+                     "fault_avg_rmse": PAPER_TABLE_I[PAPER_TOTAL_ROW][method],
+                     "fault_max_rmse": max(row[method] for row in faults)} for method in PAPER_METHODS}
 
 
 def conditions() -> list[tuple[str, int, int]]:
@@ -150,16 +154,38 @@ def rounded(x: float | None, digits: int = 4) -> float | None:
 
 
 # ---------------------------------------------------------------------------------------------- Table I
-def evaluate_bundle(bundle: policy_bundle.PolicyBundle, episodes: int, seed: int, progress: bool = True,
-                    variant: str = HEADLINE_VARIANT) -> dict:
-    """Table I on one model variant, plus the estimator over time and recovery after faults that end."""
+def table_episodes(episodes: int) -> tuple[ep.EpisodeSet, ep.EpisodeSet]:
+    """Table I's episodes (`episodes` per condition, the fault at ONSET_S) and the recovery episodes (every fault,
+    RECOVERY_EPISODES each, ending at RECOVERY_END_S); `evaluate_bundle` runs them in this order."""
     conds = conditions()
     onset, end = control_steps(ONSET_S), control_steps(RECOVERY_END_S)
     table = ep.EpisodeSet.concat([ep.episodes(name, episodes, mask, mode, onset) for name, mask, mode in conds])
     recovery = ep.EpisodeSet.concat([ep.episodes(name, RECOVERY_EPISODES, mask, mode, onset, end)
                                      for name, mask, mode in conds[1:]])
+    return table, recovery
+
+
+def evaluate_bundle(bundle: policy_bundle.PolicyBundle, episodes: int, seed: int, progress: bool = True,
+                    variant: str = HEADLINE_VARIANT) -> dict:
+    """Table I on one model variant, plus the estimator over time and recovery after faults that end."""
+    table, recovery = table_episodes(episodes)
     tr = ep.run_episodes(bundle, ep.EpisodeSet.concat([table, recovery]), variant, seed, EPISODE_S, progress,
                          f"{bundle.name} table ({variant})")
+    return {
+        "bundle": bundle.name, "commit": bundle.metadata.get("commit"), "variant": variant,
+        "episodes_per_condition": episodes, "seed": seed,
+        "protocol": {"command_mps": COMMAND[0], "episode_s": EPISODE_S, "onset_s": ONSET_S,
+                     "rmse_window_s": [ONSET_S, EPISODE_S], "accuracy_from_s": ONSET_S + ACCURACY_FROM_S,
+                     "recovery_end_s": RECOVERY_END_S, "friction_range": list(ep.EVAL_FRICTION)},
+        **table_figures(tr, table, recovery),
+    }
+
+
+def table_figures(tr: ep.Traces, table: ep.EpisodeSet, recovery: ep.EpisodeSet) -> dict:
+    """Table I's rows and summary, and the estimator's figures, from the traces of `table`'s episodes followed by
+    `recovery`'s (`table_episodes`)."""
+    conds = conditions()
+    onset, end = control_steps(ONSET_S), control_steps(RECOVERY_END_S)
     window = slice(onset, control_steps(EPISODE_S))
     acc_from = onset + control_steps(ACCURACY_FROM_S)
     labels = np.array(table.label)
@@ -194,6 +220,7 @@ def evaluate_bundle(bundle: policy_bundle.PolicyBundle, episodes: int, seed: int
         rec_labels = np.array(recovery.label)
         rec_idx = np.arange(len(table), len(table) + len(recovery))
         rec = [ep.recovery_time(tr, i, onset, end) for i in rec_idx]
+        # A condition's slowest recovery; None (JSON null, EVAL.md "never") when one of its episodes never recovered.
         rec_by_cond = {name: rounded(float(np.max([rec[k] for k in np.flatnonzero(rec_labels == name)])), 3)
                        for name, _, _ in conds[1:]}
         fa, normal_steps = ep.false_alarm_steps(tr.select(np.arange(len(table))))
@@ -212,16 +239,10 @@ def evaluate_bundle(bundle: policy_bundle.PolicyBundle, episodes: int, seed: int
             "recovery_max_s": rounded(float(np.max(rec)), 3), "recovery_never": int(np.sum(~np.isfinite(rec))),
             "recovery_by_condition_max_s": rec_by_cond,
         }
-    mean_trace = {name: tr.velocity[:, np.flatnonzero(labels == name), 0].mean(axis=1).round(4).tolist() for name, _, _ in conds}
-    return {
-        "bundle": bundle.name, "commit": bundle.metadata.get("commit"), "variant": variant,
-        "episodes_per_condition": episodes, "seed": seed,
-        "protocol": {"command_mps": COMMAND[0], "episode_s": EPISODE_S, "onset_s": ONSET_S,
-                     "rmse_window_s": [ONSET_S, EPISODE_S], "accuracy_from_s": ONSET_S + ACCURACY_FROM_S,
-                     "recovery_end_s": RECOVERY_END_S, "friction_range": list(ep.EVAL_FRICTION)},
-        **summary, "estimator_accuracy": None if estimator is None else estimator["accuracy"],
-        "estimator": estimator, "rows": rows, "velocity_trace": {"dt": tr.dt, "mean_by_condition": mean_trace},
-    }
+    mean_trace = {name: tr.velocity[:, np.flatnonzero(labels == name), 0].mean(axis=1).round(4).tolist()
+                  for name, _, _ in conds}
+    return {**summary, "estimator_accuracy": None if estimator is None else estimator["accuracy"],
+            "estimator": estimator, "rows": rows, "velocity_trace": {"dt": tr.dt, "mean_by_condition": mean_trace}}
 
 
 # ---------------------------------------------------------------------------------------------- commands
@@ -493,9 +514,9 @@ def write_markdown(results: list[dict], path: Path, plots: list[Path]) -> None:
             acc = "-" if x["estimator_accuracy"] is None else f"{x['estimator_accuracy']:.2f}"
             cells.append(f"{x['rmse']:.3f} / {x['mean_velocity']:.2f} / {x['falls']} / {acc}")
             cells.append("-" if t is None else f"{t['rows'][i]['rmse']:.3f}")
-        paper = row["paper"] or {}
-        lines.append(f"| {row['condition']} | " + " | ".join(cells)
-                     + f" | {paper.get('ours', '')} | {paper.get('baseline', '')} |")
+        paper_row = PAPER_TABLE_I.get(row["condition"], {})
+        paper = [f"{paper_row[m]:.4f}" if m in paper_row else "" for m in PAPER_METHODS]
+        lines.append(f"| {row['condition']} | " + " | ".join(cells) + f" | {' | '.join(paper)} |")
     if all("commands" in r for r in results):
         lines += ["", f"## Commands beyond straight (`{HEADLINE_VARIANT}` model; RMSE vx / vy / yaw rate, mean "
                   "vx / vy / yaw, falls)", "",
@@ -595,6 +616,46 @@ def evaluate_all(bundle: policy_bundle.PolicyBundle, suites: tuple[str, ...], ep
     return res
 
 
+def stored_seeds(res: dict, suite: str) -> list[int]:
+    """The seeds a result of `evaluate_all` ran `suite` on."""
+    if suite == "table":
+        return sorted({t["seed"] for t in res["table"].values()})
+    return list(res["grid"]["seeds"]) if suite == "grid" else [res[suite]["seed"]]
+
+
+def without_seen(metadata: dict, res: dict) -> tuple[dict, dict[str, str]]:
+    """`res` (stored results) without the suites run on a seed the bundle's selection saw, and why each was left
+    out: a stored figure on such a seed is no report either."""
+    kept, left_out = dict(res), {}
+    for suite in SUITES:
+        if suite in res:
+            try:
+                seed_sets.check_unseen(metadata, stored_seeds(res, suite), f"stored {suite}")
+            except seed_sets.SeedError as err:
+                del kept[suite]
+                left_out[suite] = f"left out: {err}"
+    return kept, left_out
+
+
+def _stored_others(done: set[str]) -> list[dict]:
+    """The stored results of the bundles in policies/ other than `done`, without their suites on seeds their
+    selection saw; SeedError when that leaves one without its table (EVAL.md would have no row for it)."""
+    out = []
+    for path in sorted(policy_bundle.POLICIES_DIR.glob("*/eval.json")):
+        other = json.loads(path.read_text())
+        if other.get("bundle") in done or "table" not in other:
+            continue
+        metadata = json.loads((path.parent / policy_bundle.METADATA_FILE).read_text())
+        other, left_out = without_seen(metadata, other)
+        if "table" not in other:
+            raise seed_sets.SeedError(f"EVAL.md compares every bundle in {policy_bundle.POLICIES_DIR}: "
+                                      f"{left_out['table']}; evaluate {path.parent.name} on its report seeds too")
+        print("\n".join(f"{path.parent.name}: {line}" for line in left_out.values())
+              or f"{path.parent.name}: stored results from {path}")
+        out.append(other)
+    return out
+
+
 def _seeds(bundle: policy_bundle.PolicyBundle, seed: int | None, grid: list[int] | None) -> tuple[int, tuple[int, ...]]:
     """The evaluation and grid seeds for `bundle`: as given, else its report seeds; SeedError if selection saw one."""
     report = seed_sets.report_seeds(bundle.metadata) or seed_sets.DEFAULT_REPORT
@@ -645,45 +706,51 @@ def main(argv: list[str] | None = None) -> int:
                                    if (p / policy_bundle.METADATA_FILE).is_file())
     if not names:
         parser.error(f"no bundles given and none in {policy_bundle.POLICIES_DIR}")
-    results = []
-    for name in tqdm(names, desc="bundles", unit="bundle", disable=args.no_progress or len(names) == 1):
-        try:
-            bundle = policy_bundle.PolicyBundle.load(name, backend="onnxruntime")
-        except policy_bundle.BundleError as err:
-            parser.error(str(err))
-        try:
+    # Every bundle loaded and every seed checked before anything runs: a refusal comes before an hour of episodes.
+    plan = []
+    try:
+        for name in names:
+            try:
+                bundle = policy_bundle.PolicyBundle.load(name, backend="onnxruntime")
+            except policy_bundle.BundleError as err:
+                parser.error(str(err))
             seed, grid_seeds = _seeds(bundle, args.seed, args.grid_seeds)
             report = seed_sets.report_seeds(bundle.metadata)
             if args.write_bundles and (report is None or (seed,) != report.evaluation
                                        or ("grid" in suites and grid_seeds != report.grid)):
                 raise seed_sets.SeedError(f"{bundle.name}: --write-bundles stores the bundle's record, which is on "
                                           f"its report_seeds only ({report.to_dict() if report else 'none recorded'})")
-        except seed_sets.SeedError as err:
-            print(f"error: {err}", file=sys.stderr)
-            return 2
+            plan.append((bundle, seed, grid_seeds))
+        out_dir = args.out or (policy_bundle.POLICIES_DIR if args.write_bundles else None)
+        # EVAL.md in policies/ compares every shipped bundle: those not evaluated now come in with their eval.json.
+        others = (_stored_others({b.name for b, _, _ in plan})
+                  if out_dir == policy_bundle.POLICIES_DIR and args.bundles else [])
+    except seed_sets.SeedError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    results = []
+    for bundle, seed, grid_seeds in tqdm(plan, desc="bundles", unit="bundle",
+                                         disable=args.no_progress or len(plan) == 1):
         eval_file = (args.out / bundle.name if args.out else bundle.path) / "eval.json"
-        previous = json.loads(eval_file.read_text()) if eval_file.is_file() else None
+        previous = None
+        if eval_file.is_file():
+            previous, left_out = without_seen(bundle.metadata, json.loads(eval_file.read_text()))
+            for suite, line in left_out.items():
+                if suite not in suites:
+                    print(f"{bundle.name}: {line}")
         res = evaluate_all(bundle, suites, args.episodes, seed, previous, progress=not args.no_progress,
                            grid_seeds=grid_seeds)
         if "table" not in res:
-            parser.error(f"{name}: no Table I results yet; run the 'table' suite (or 'all') first")
+            parser.error(f"{bundle.name}: no Table I results on unseen seeds yet; run the 'table' suite (or 'all')")
         results.append(res)
-        if args.write_bundles or args.out:
+        if out_dir is not None:
             eval_file.parent.mkdir(parents=True, exist_ok=True)
             eval_file.write_text(json.dumps(res, indent=1) + "\n")
         print(_summary(res, suites))
-    out_dir = args.out or (policy_bundle.POLICIES_DIR if args.write_bundles else None)
     if out_dir is None:
         print("wrote nothing (--write-bundles stores the record in policies/, --out DIR writes elsewhere)")
         return 0
-    # EVAL.md compares every shipped bundle: those not evaluated now come in with their eval.json.
-    if out_dir == policy_bundle.POLICIES_DIR and args.bundles:
-        done = {r["bundle"] for r in results}
-        for path in sorted(policy_bundle.POLICIES_DIR.glob("*/eval.json")):
-            other = json.loads(path.read_text())
-            if other.get("bundle") not in done and "table" in other:
-                results.append(other)
-        results.sort(key=lambda r: r["bundle"])
+    results = sorted(results + others, key=lambda r: r["bundle"])
     out_dir.mkdir(parents=True, exist_ok=True)
     plots = plot_traces([r["table"][HEADLINE_VARIANT] for r in results], out_dir)
     write_markdown(results, out_dir / "EVAL.md", plots)

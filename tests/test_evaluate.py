@@ -1,0 +1,87 @@
+"""The evaluation's report (impaired_loco/train/evaluate.py): Table I's figures and the estimator's, from
+hand-made traces, and the suites' plumbing on a tiny evaluation."""
+
+import numpy as np
+import pytest
+
+from impaired_loco.train import episodes as ep
+from impaired_loco.train import evaluate
+
+DT = 0.02
+DELAY = 10  # control steps from a change of status to the diagnosis of it, in the hand-made estimator
+
+
+def hand_made(table: ep.EpisodeSet, recovery: ep.EpisodeSet, fall_step: dict[int, int] | None = None) -> ep.Traces:
+    """Traces of an estimator that names the true status DELAY steps late, and a robot walking at the command
+    (standing still from a fall on)."""
+    spec = ep.EpisodeSet.concat([table, recovery])
+    steps = evaluate.control_steps(evaluate.EPISODE_S)
+    truth = ep.planned_status(spec, steps)
+    reported = np.zeros_like(truth)
+    reported[DELAY:] = truth[:-DELAY]
+    falls = np.full(len(spec), -1)
+    for i, t in (fall_step or {}).items():
+        falls[i] = t
+    velocity = np.zeros((steps, len(spec), 3))
+    velocity[..., 0] = evaluate.COMMAND[0]
+    for i, t in (fall_step or {}).items():
+        velocity[t + 1:, i] = 0.0
+    return ep.Traces(DT, velocity, falls, truth, reported, reported.copy(), True)
+
+
+def test_a_late_but_right_estimator_reads_as_its_delay_everywhere():
+    table, recovery = evaluate.table_episodes(2)
+    res = evaluate.table_figures(hand_made(table, recovery), table, recovery)
+    est = res["estimator"]
+    assert res["normal_rmse"] == 0.0 and res["fault_max_rmse"] == 0.0 and res["falls"] == 0
+    assert est["detection_latency_p50_s"] == est["detection_latency_p90_s"] == pytest.approx(DELAY * DT)
+    assert est["recovery_max_s"] == pytest.approx(DELAY * DT) and est["recovery_never"] == 0
+    assert est["undetected_episodes"] == 0 and est["false_alarm_steps"] == 0
+    # Accuracy counts from 0.5 s after the onset, when the 10-step delay is long over.
+    assert est["accuracy"] == 1.0 and est["accuracy_normal"] == 1.0
+
+
+def test_a_fault_never_diagnosed_is_reported_as_never_recovered_not_as_0_s():
+    table, recovery = evaluate.table_episodes(1)
+    tr = hand_made(table, recovery)
+    # The first recovery episode (FL_hip zero torque): the estimator keeps saying normal through its fault.
+    first = len(table)
+    tr.reported[:, first] = 0
+    est = evaluate.table_figures(tr, table, recovery)["estimator"]
+    assert est["recovery_never"] == 1 and est["recovery_max_s"] is None  # JSON null, EVAL.md "never"
+    assert est["recovery_by_condition_max_s"][recovery.label[0]] is None
+    other = recovery.label[evaluate.RECOVERY_EPISODES]  # the next condition's
+    assert est["recovery_by_condition_max_s"][other] == pytest.approx(DELAY * DT)
+    assert est["recovery_p50_s"] == pytest.approx(DELAY * DT)
+
+
+def test_a_fall_counts_against_the_estimator_and_the_tracking():
+    table, recovery = evaluate.table_episodes(1)
+    labels = list(table.label)
+    normal, fault = labels.index("normal"), labels.index("FR_thigh locked")
+    onset = evaluate.control_steps(evaluate.ONSET_S)
+    steps = evaluate.control_steps(evaluate.EPISODE_S)
+    fall = onset + 100
+    res = evaluate.table_figures(hand_made(table, recovery, {normal: fall, fault: fall}), table, recovery)
+    rows = {r["condition"]: r for r in res["rows"]}
+    assert res["falls"] == 2 and rows["normal"]["falls"] == rows["FR_thigh locked"]["falls"] == 1
+    # Standing still after the fall: RMSE over the window [onset, end) of a 1 m/s command.
+    assert rows["normal"]["rmse"] == pytest.approx(np.sqrt((steps - fall - 1) / (steps - onset)), abs=1e-4)
+    # Every step after the fall is a wrong diagnosis, in the accuracy and as a false alarm.
+    settle = evaluate.control_steps(ep.SETTLE_S)
+    assert rows["normal"]["estimator_accuracy"] == pytest.approx((fall + 1 - settle) / (steps - settle), abs=1e-4)
+    acc_from = onset + evaluate.control_steps(evaluate.ACCURACY_FROM_S)
+    assert rows["FR_thigh locked"]["estimator_accuracy"] == pytest.approx(
+        (fall + 1 - acc_from) / (steps - acc_from), abs=1e-4)
+    est = res["estimator"]
+    assert est["false_alarm_steps"] == steps - fall - 1
+    # The fault episode's steps after its fall are not normal walking: only the normal episodes' steps and every
+    # episode's steps before its onset are.
+    assert est["normal_steps"] == len(table) * (onset - settle) + (steps - onset)
+
+
+def test_each_rows_paper_figures_are_table_is():
+    table, recovery = evaluate.table_episodes(1)
+    rows = evaluate.table_figures(hand_made(table, recovery), table, recovery)["rows"]
+    assert {r["condition"]: r["paper"] for r in rows if r["paper"]} == {
+        name: row for name, row in evaluate.PAPER_TABLE_I.items() if name in {r["condition"] for r in rows}}
