@@ -133,11 +133,9 @@ def main(args: list[str] | None = None) -> int:
         if node is not None:
             node.state.press("x")
             node.publish()  # zero on every way out: the robot stops now, not after the policy node's timeout
-            def show_wait() -> None:
-                print(f"teleop_keyboard: zero command sent; waiting up to {STOP_ACK_TIMEOUT:g} s for the /cmd_vel "
-                      "subscribers to acknowledge it", flush=True)
-
-            if not node.wait_for_delivery(show_wait):
+            waiting = (f"teleop_keyboard: zero command sent; waiting up to {STOP_ACK_TIMEOUT:g} s for the /cmd_vel "
+                       "subscribers to acknowledge it")
+            if not node.wait_for_delivery(lambda: print(waiting, flush=True)):
                 print(f"teleop_keyboard: the zero command was not acknowledged within {STOP_ACK_TIMEOUT:g} s by every "
                       "/cmd_vel subscriber; a policy node that missed it stops on its /cmd_vel timeout",
                       file=sys.stderr)
