@@ -1,4 +1,5 @@
-"""The demo's summary and messages, without running it: one clock with the live log, true hints."""
+"""The demo's summary without running it: one clock with the live log (test_processes has its other unit
+tests)."""
 
 from __future__ import annotations
 
@@ -7,7 +8,6 @@ from types import SimpleNamespace
 import pytest
 
 from impaired_loco import robot_spec as spec
-from impaired_loco.policy_bundle import POLICIES_DIR
 from impaired_loco_bringup import demo
 
 
@@ -40,18 +40,6 @@ def test_without_a_command_the_summary_says_which_clock():
     text = demo.short_summary(_summary(first_command_s=None, faults=[], falls=0))
     assert "times in s from the start of the 18.6 s recording: no command in it" in text
     assert "up at 6.1 s" in text
-
-
-def test_a_missing_bundle_is_named_with_the_shipped_ones(capsys):
-    assert demo.main(["--policy", "/nonexistent"]) == 2
-    err = capsys.readouterr().err
-    assert "'/nonexistent'" in err
-    shipped = sorted(p.name for p in POLICIES_DIR.glob("*") if (p / "metadata.json").is_file())
-    assert all(name in err for name in shipped)
-    if "go1_fault_aware" in shipped:
-        # Before: "'go1_fault_aware' is made by training (make train)", about a bundle that ships.
-        assert "made by training" not in err and "make train" not in err
-        assert "leave --policy out for the shipped, trained go1_fault_aware" in err
 
 
 def test_the_live_log_times_the_fault_by_its_stamped_onset():

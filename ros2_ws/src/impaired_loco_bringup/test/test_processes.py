@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from impaired_loco.policy_bundle import POLICIES_DIR
 from impaired_loco_bringup import cli, demo
 from impaired_loco_bringup.processes import (
     LaunchError,
@@ -133,22 +134,30 @@ def test_demo_fault_argument():
 def test_demo_refuses_a_missing_bundle_clearly(capsys, tmp_path):
     assert demo.main(["--policy", str(tmp_path / "none"), "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
-    assert "no policy bundle at" in err and "python -m impaired_loco.train.export" in err
+    assert f"no policy bundle at '{tmp_path / 'none'}'" in err
+    shipped = sorted(p.name for p in POLICIES_DIR.glob("*") if (p / "metadata.json").is_file())
+    assert all(name in err for name in shipped), err
+    if "go1_fault_aware" in shipped:
+        # Before: "'go1_fault_aware' is made by training (make train)", about a bundle that ships.
+        assert "make train" not in err and "leave --policy out for the shipped, trained go1_fault_aware" in err
+    else:
+        assert "python -m impaired_loco.train.export" in err
     assert not list(tmp_path.iterdir()), "nothing may be started or written for a missing bundle"
 
 
 def test_demo_short_summary_names_the_diagnosis():
     summary = {
         "distance_m": 9.87, "duration_s": 21.0, "falls": 0, "first_fall_s": None, "rmse_vx": 0.2,
-        "started_down": True, "first_up_s": 6.5,
+        "started_down": True, "first_up_s": 6.5, "first_command_s": 6.0, "command_range_vx": None,
+        "command_ranges_from": "no bundle known",
         "faults": [{"joint": "FL_calf", "mode": "zero_torque", "onset_s": 11.0, "rmse_vx_before": 0.12,
                     "rmse_vx_after": 0.25, "diagnosis": "FL_calf", "diagnosis_fraction": 0.9,
-                    "diagnosis_correct": True}],
+                    "diagnosis_correct": True, "detection_latency_s": None}],
         "bag": "/x/bag", "plot": "/x/report.png",
     }
     text = demo.short_summary(summary)
     assert "9.87 m" in text and "fell              no" in text
-    assert "21.0 s recording" in text and "lying on the floor; up from 6.5 s" in text
+    assert "21.0 s recording" in text and "lying on the floor; up at 0.5 s" in text  # from the first command
     assert "RMSE before 0.120 m/s, after 0.250 m/s" in text and "FL_calf (90 %" in text and "correct" in text
     assert "/x/bag" in text and "/x/report.png" in text
 
@@ -156,7 +165,8 @@ def test_demo_short_summary_names_the_diagnosis():
 def test_demo_short_summary_counts_falls_and_a_robot_that_never_stood():
     summary = {
         "distance_m": 0.1, "duration_s": 8.0, "falls": 2, "first_fall_s": 3.25, "rmse_vx": None, "faults": [],
-        "started_down": True, "first_up_s": None, "bag": "/x/bag", "plot": "/x/report.png",
+        "started_down": True, "first_up_s": None, "first_command_s": None, "command_range_vx": None,
+        "command_ranges_from": "no bundle known", "bag": "/x/bag", "plot": "/x/report.png",
     }
     text = demo.short_summary(summary)
     assert "YES, 2 times, first at 3.2 s" in text and "never stood up" in text
