@@ -2,7 +2,8 @@
 
 One `JointTargets` is the content of one impaired_loco_interfaces/JointCommand: five (12,) float64 arrays in
 robot order (impaired_loco.robot_spec, the SDK motor order), in joint units (rad, rad/s, N m/rad, N m s/rad,
-N m). The Go1 motor board runs, per joint, at its own kHz rate (impaired_loco.model.pd_torque):
+N m). The Go1 motor board runs, per joint, at its own kHz rate (`motor_torque`, here once for the whole stack;
+impaired_loco.model.pd_torque clamps it for the simulator and the emulator):
 
     torque = kp (q - q_meas) + kd (dq - dq_meas) + tau, clamped to the motor's torque limit.
 """
@@ -57,6 +58,10 @@ class JointTargets:
         """No torque at all: kp = kd = tau = 0. `q_hold` (default zeros) as in `damping`."""
         return cls.hold(np.zeros(spec.NUM_JOINTS) if q_hold is None else q_hold, 0.0, 0.0)
 
+    def torque(self, q_meas: np.ndarray, dq_meas: np.ndarray) -> np.ndarray:
+        """What the motor board's law computes from the measured q, dq, before the motor's own saturation."""
+        return motor_torque(self.q, self.dq, self.kp, self.kd, self.tau, q_meas, dq_meas)
+
     def problem(self) -> str | None:
         """None when the command can be used, else why not: the first field (in FIELDS order) that has the
         wrong shape or a NaN/inf, then the first negative gain, naming the joint."""
@@ -74,3 +79,9 @@ class JointTargets:
                 bad = int(np.flatnonzero(value < 0.0)[0])
                 return f"{name}[{spec.JOINT_SHORT_NAMES[bad]}] is negative ({value[bad]}); gains must be >= 0"
         return None
+
+
+def motor_torque(q: np.ndarray, dq: np.ndarray, kp: np.ndarray, kd: np.ndarray, tau: np.ndarray,
+                 q_meas: np.ndarray, dq_meas: np.ndarray) -> np.ndarray:
+    """The motor board's law of the module docstring, before the motor's own saturation (arrays broadcast)."""
+    return kp * (q - q_meas) + kd * (dq - dq_meas) + tau

@@ -32,6 +32,7 @@ import mujoco
 import numpy as np
 
 from impaired_loco import robot_spec as spec
+from impaired_loco.command import motor_torque
 
 ASSET_DIR: Path = Path(__file__).resolve().parent / "assets"
 ROBOT_XML: Path = ASSET_DIR / "go1.xml"
@@ -150,9 +151,8 @@ def pd_torque(
     dq: np.ndarray,
     torque_limit: np.ndarray = spec.TORQUE_LIMIT,
 ) -> np.ndarray:
-    """The Go1 motor board's law, tau = kp (q* - q) + kd (dq* - dq) + tau_ff, clamped to the torque limit."""
-    tau = kp * (q_target - q) + kd * (dq_target - dq) + tau_ff
-    return np.clip(tau, -torque_limit, torque_limit)
+    """The Go1 motor board's law (impaired_loco.command.motor_torque), clamped to the torque limit."""
+    return np.clip(motor_torque(q_target, dq_target, kp, kd, tau_ff, q, dq), -torque_limit, torque_limit)
 
 
 def to_torque_motors(model: mujoco.MjModel) -> None:

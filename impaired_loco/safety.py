@@ -107,11 +107,6 @@ def gain_and_error_problems(config: object) -> list[str]:
     return out
 
 
-def motor_torque(t: JointTargets, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
-    """What a motor running the PD law computes from the measured q, dq (before its own saturation)."""
-    return t.kp * (t.q - q) + t.kd * (t.dq - dq) + t.tau
-
-
 def worst_torque(t: JointTargets, q_meas: np.ndarray, error_q: np.ndarray, speed: np.ndarray) -> np.ndarray:
     """max |kp (q* - q) + kd (dq* - dq) + tau| over |q - q_meas| <= error_q, |dq| <= speed (exact: the torque is
     affine in q and dq, its largest |value| lies on a corner of that box)."""

@@ -11,7 +11,6 @@ import pytest
 from impaired_loco import robot_spec as spec
 from impaired_loco.command import JointTargets
 from impaired_loco.plausibility import StateGate
-from impaired_loco.safety import motor_torque
 
 from go1_hw_bridge import go1_protocol as p
 from go1_hw_bridge.go1_emulator import Go1Board
@@ -72,7 +71,7 @@ def test_a_velocity_the_joints_do_not_have_is_never_turned_into_a_push(scale, co
         sent = pipe.cycle(still_state(0.002 * (k + 1), 25.0, 127.99), cmd)
         if damped_at is None and pipe.sup.mode is Mode.DAMPING and command == "policy":
             damped_at = k + 1
-        truth = np.abs(motor_torque(sent, spec.DEFAULT_JOINT_POS, np.zeros(N)))  # what the still joints get
+        truth = np.abs(sent.torque(spec.DEFAULT_JOINT_POS, np.zeros(N)))  # what the still joints get
         assert np.all(truth <= pipe.limit + 1e-9), (k, truth)
         assert np.all(np.abs(sent.kd * sent.dq) <= pipe.limit + 1e-9)
         worst = max(worst, float(np.max(truth / pipe.limit)))
@@ -104,7 +103,7 @@ class Board:
                                              kd=pad(sent.kd))
         for _ in range(round(spec.LOWLEVEL_DT / self.board.model.opt.timestep)):
             q, dq = self.board.joint_state()
-            asked = np.abs(motor_torque(sent, q, dq))  # before the board's own saturation
+            asked = np.abs(sent.torque(q, dq))  # before the board's own saturation
             self.worst = max(self.worst, float(np.max(asked / limit)))
             self.board.step()
         self.t += spec.LOWLEVEL_DT

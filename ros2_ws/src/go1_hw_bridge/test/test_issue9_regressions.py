@@ -10,7 +10,6 @@ import pytest
 from impaired_loco import robot_spec as spec
 from impaired_loco.command import JointTargets
 from impaired_loco.plausibility import StateGate
-from impaired_loco.safety import motor_torque
 
 from go1_hw_bridge.safety import SafetyConfig, SafetyLayer
 from go1_hw_bridge.signals import RobotState
@@ -87,7 +86,7 @@ def test_velocity_term_is_torque_limited(scale):
                            np.zeros(N))
         reported = state(0.002 * (k + 1))
         out = pipe.cycle(reported, cmd)
-        torque = np.abs(motor_torque(SdkUdpTransport.wire_image(None, out), reported.q, reported.dq))
+        torque = np.abs(SdkUdpTransport.wire_image(None, out).torque(reported.q, reported.dq))
         assert np.all(torque <= limit + 1e-9)
         worst = max(worst, float(np.max(torque / limit)))
     report(f"kd 10 / 0.5 with dq* +-20 rad/s at torque scale {scale}", f"max |torque| / limit = {worst:.4f} "

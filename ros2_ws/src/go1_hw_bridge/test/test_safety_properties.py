@@ -27,7 +27,7 @@ from hypothesis import strategies as st
 from impaired_loco import robot_spec as spec
 from impaired_loco.command import JointTargets
 from impaired_loco.plausibility import StateGate
-from impaired_loco.safety import Limits, limit_targets, motor_torque, worst_torque
+from impaired_loco.safety import Limits, limit_targets, worst_torque
 
 from go1_hw_bridge import go1_protocol as p
 from go1_hw_bridge.errors import TransientError
@@ -108,7 +108,7 @@ def check(path: str, sent: JointTargets, q: np.ndarray, dq: np.ndarray, plausibl
     PLAUSIBLE[path] = PLAUSIBLE.get(path, 0) + 1
     error_q, speed = limits.state_error(dq)
     q_true, dq_true = q + truth[0] * error_q, truth[1] * speed
-    torque = np.abs(motor_torque(sent, q_true, dq_true))
+    torque = np.abs(sent.torque(q_true, dq_true))
     assert np.all(torque <= limits.torque_limit + TOLERANCE), (torque, limits.torque_limit, q_true, dq_true)
     worst = worst_torque(sent, q, error_q, speed)
     assert np.all(worst <= limits.torque_limit + TOLERANCE), (worst, limits.torque_limit)
