@@ -411,6 +411,18 @@ def test_smoke_training_run_exports_a_working_bundle(tmp_path):
     assert resumed.returncode == 0 and "nothing to do" in resumed.stdout
 
 
+def test_a_smoke_run_in_the_same_second_as_another_gets_a_folder_of_its_own(tmp_path, monkeypatch):
+    import time
+
+    from impaired_loco.train import cli
+
+    monkeypatch.setattr(time, "strftime", lambda fmt, t: "smoke_20261222_070000")
+    assert cli.fresh_smoke_name(tmp_path) == "smoke_20261222_070000"
+    (tmp_path / "smoke_20261222_070000").mkdir()
+    (tmp_path / "smoke_20261222_070000_1").mkdir()
+    assert cli.fresh_smoke_name(tmp_path) == "smoke_20261222_070000_2"
+
+
 def test_evaluation_covers_all_conditions_and_writes_table(tmp_path, monkeypatch):
     from impaired_loco.train import evaluate
 

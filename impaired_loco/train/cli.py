@@ -19,9 +19,18 @@ from impaired_loco.train import distill, status_head, warm_start
 DEFAULT_NAME = "go1_fault_aware"
 
 
+def fresh_smoke_name(log_dir: Path) -> str:
+    """smoke_<UTC time>, with a count appended where a smoke run of the same second has that folder."""
+    stamp = time.strftime("smoke_%Y%m%d_%H%M%S", time.gmtime())
+    name, k = stamp, 1
+    while (log_dir / name).exists():
+        name, k = f"{stamp}_{k}", k + 1
+    return name
+
+
 def _train_config(args: argparse.Namespace) -> runner_mod.TrainConfig:
     # A smoke run without --name gets a fresh folder of its own: never runs/go1_fault_aware/, never an earlier smoke's.
-    name = args.name or (time.strftime("smoke_%Y%m%d_%H%M%S", time.gmtime()) if args.smoke else DEFAULT_NAME)
+    name = args.name or (fresh_smoke_name(Path(args.log_dir)) if args.smoke else DEFAULT_NAME)
     cfg = runner_mod.TrainConfig(name=name, variant=args.variant, iterations=args.iterations, seed=args.seed,
                                  checkpoint_interval=args.checkpoint_interval, log_dir=str(args.log_dir))
     cfg.env.num_envs = args.num_envs
