@@ -1,4 +1,4 @@
-"""impaired_loco.command.JointTargets: constructors and validation, against hand-written values."""
+"""impaired_loco.command.JointTargets: constructors, validation and the motor law, against hand-written values."""
 
 import dataclasses
 import re
@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from impaired_loco import robot_spec as spec
+from impaired_loco import model
 from impaired_loco.command import FIELDS, JointTargets
 
 N = 12
@@ -104,3 +105,12 @@ def test_first_problem_in_field_order():
 
 def test_negative_feed_forward_and_targets_are_fine():
     assert zeros(q=np.full(N, -1.0), dq=np.full(N, -2.0), tau=np.full(N, -3.0)).problem() is None
+
+
+def test_torque_is_the_board_law_and_pd_torque_clamps_it():
+    t = JointTargets(q=np.full(N, 0.5), dq=np.full(N, 1.0), kp=np.full(N, 20.0), kd=np.full(N, 2.0),
+                     tau=np.full(N, -1.0))
+    q, dq = np.full(N, 0.4), np.full(N, -0.5)
+    np.testing.assert_allclose(t.torque(q, dq), 20.0 * 0.1 + 2.0 * 1.5 - 1.0)  # 4 N m on every joint
+    limit = np.full(N, 3.0)
+    np.testing.assert_allclose(model.pd_torque(t.q, t.dq, t.kp, t.kd, t.tau, q, dq, limit), 3.0)
