@@ -41,6 +41,7 @@ from sensor_msgs.msg import Imu, JointState  # noqa: E402
 
 from impaired_loco import robot_spec as spec  # noqa: E402
 from impaired_loco.stop_ladder import LadderConfig  # noqa: E402
+from impaired_loco_recording.trial_report import SETTLE_S  # noqa: E402
 from impaired_loco_bringup.processes import REALTIME_PRIORITY, free_domain_id, realtime_available  # noqa: E402
 
 pytestmark = pytest.mark.integration
@@ -323,18 +324,21 @@ def test_recorder_writes_a_complete_bag_and_the_report_reads_it(stack, tmp_path)
         (tmp_path / "rec.log").read_text())
     stack.spin_for(0.5)  # let every subscription finish matching
 
-    # 2 s of a trial at nominal rates: state 250 Hz, commands and estimates 50 Hz, /cmd_vel 10 Hz, /faults 2 Hz,
-    # /diagnostics 1 Hz. Walking at 0.5 m/s as commanded; at 1 s FL_calf goes limp and the robot makes 0.3 m/s;
+    # A trial at nominal rates: state 250 Hz, commands and estimates 50 Hz, /cmd_vel 10 Hz, /faults 2 Hz,
+    # /diagnostics 1 Hz. Walking at 0.5 m/s as commanded; 1 s into the report's steady state (SETTLE_S after the
+    # first command) FL_calf goes limp and for 2 s the robot makes 0.3 m/s;
     # the estimator names FL_calf from then on.
     idx = spec.resolve_joint("FL_calf").index
     sent = {topic: 0 for topic in pubs}
     start = time.monotonic()
     onset = None
     x = 0.0
-    for k in range(500):
+    fault_at = SETTLE_S + 1.0  # s
+    steps = round((fault_at + 2.0) / spec.PHYSICS_DT)
+    for k in range(steps):
         t = k * spec.PHYSICS_DT
         time.sleep(max(0.0, start + t - time.monotonic()))
-        faulty = t >= 1.0
+        faulty = t >= fault_at
         if faulty and onset is None:
             onset = node.get_clock().now().to_msg()
         vx = 0.3 if faulty else 0.5
@@ -377,14 +381,21 @@ def test_recorder_writes_a_complete_bag_and_the_report_reads_it(stack, tmp_path)
 
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
-    assert {k: v for k, v in counts.items() if v} == sent, log  # topics this test did not publish: 0 messages
     with Reader(bag) as reader:
         states = [deserialize_message(raw, JointState) for c, _, raw in reader.messages() if c.topic == "/joint_states"]
-    assert [m.position[0] for m in states] == pytest.approx([k * spec.PHYSICS_DT for k in range(500)])
+        diagnostics = [deserialize_message(raw, DiagnosticArray) for c, _, raw in reader.messages()
+                       if c.topic == "/diagnostics"]
+    # The recorder's own bag state is on /diagnostics too (recorded with the trial's): every other message is
+    # this test's, each one once.
+    own = sum(1 for m in diagnostics if [s.name for s in m.status] == ["trial_recorder: bag"])
+    assert counts["/diagnostics"] - own == sent["/diagnostics"], [m.status for m in diagnostics]
+    counts["/diagnostics"] -= own
+    assert {k: v for k, v in counts.items() if v} == sent, log  # topics this test did not publish: 0 messages
+    assert [m.position[0] for m in states] == pytest.approx([k * spec.PHYSICS_DT for k in range(steps)])
     (mcap_file,) = bag.glob("*.mcap")
     with mcap_file.open("rb") as f:
         decoded = sum(1 for _ in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages())
-    assert decoded == sum(sent.values())
+    assert decoded == sum(sent.values()) + own
 
     out = tmp_path / "report.json"
     result = subprocess.run(
@@ -401,7 +412,7 @@ def test_recorder_writes_a_complete_bag_and_the_report_reads_it(stack, tmp_path)
     assert fault["rmse_vx_after"] == pytest.approx(0.2, abs=0.03)
     assert fault["diagnosis"] == "FL_calf" and fault["diagnosis_correct"]
     assert summary["falls"] == 0
-    assert summary["distance_m"] == pytest.approx(0.5 * 1.0 + 0.3 * 1.0, abs=0.01)
+    assert summary["distance_m"] == pytest.approx(0.5 * fault_at + 0.3 * 2.0, abs=0.01)
     assert Path(summary["plot"]).stat().st_size > 10_000
 
 
@@ -419,7 +430,14 @@ def test_recorder_closes_the_bag_on_sigterm(stack, tmp_path):
     recorder.send_signal(signal.SIGTERM)
     assert recorder.wait(10) == 0
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    assert meta["message_count"] == 10
+    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
+    with Reader(bag) as reader:
+        diagnostics = [deserialize_message(raw, DiagnosticArray) for c, _, raw in reader.messages()
+                       if c.topic == "/diagnostics"]
+    # Beside the 10 /cmd_vel only the recorder's own bag state on /diagnostics (none if it closed before its first).
+    assert all([s.name for s in m.status] == ["trial_recorder: bag"] for m in diagnostics), diagnostics
+    assert counts.pop("/cmd_vel") == 10 and counts.pop("/diagnostics") == len(diagnostics), counts
+    assert not any(counts.values()) and meta["message_count"] == 10 + len(diagnostics), counts
     assert "/cmd_vel 10" in (tmp_path / "rec.log").read_text()
 
 
