@@ -624,8 +624,8 @@ def stored_seeds(res: dict, suite: str) -> list[int]:
 
 
 def without_seen(metadata: dict, res: dict) -> tuple[dict, dict[str, str]]:
-    """`res` (stored results) without the suites run on a seed the bundle's selection saw, and why each was left
-    out: a stored figure on such a seed is no report either."""
+    """`res` (stored results) without the suites run on a seed the bundle's selection saw, and the reason for each
+    left out (a suite -> line): a stored figure on such a seed is no report either."""
     kept, left_out = dict(res), {}
     for suite in SUITES:
         if suite in res:
@@ -633,7 +633,7 @@ def without_seen(metadata: dict, res: dict) -> tuple[dict, dict[str, str]]:
                 seed_sets.check_unseen(metadata, stored_seeds(res, suite), f"stored {suite}")
             except seed_sets.SeedError as err:
                 del kept[suite]
-                left_out[suite] = f"left out: {err}"
+                left_out[suite] = str(err)
     return kept, left_out
 
 
@@ -650,7 +650,7 @@ def _stored_others(done: set[str]) -> list[dict]:
         if "table" not in other:
             raise seed_sets.SeedError(f"EVAL.md compares every bundle in {policy_bundle.POLICIES_DIR}: "
                                       f"{left_out['table']}; evaluate {path.parent.name} on its report seeds too")
-        print("\n".join(f"{path.parent.name}: {line}" for line in left_out.values())
+        print("\n".join(f"left out: {line}" for line in left_out.values())
               or f"{path.parent.name}: stored results from {path}")
         out.append(other)
     return out
@@ -737,7 +737,7 @@ def main(argv: list[str] | None = None) -> int:
             previous, left_out = without_seen(bundle.metadata, json.loads(eval_file.read_text()))
             for suite, line in left_out.items():
                 if suite not in suites:
-                    print(f"{bundle.name}: {line}")
+                    print(f"left out: {line}")
         res = evaluate_all(bundle, suites, args.episodes, seed, previous, progress=not args.no_progress,
                            grid_seeds=grid_seeds)
         if "table" not in res:
