@@ -113,11 +113,15 @@ class SimBridgeNode(Node):
 
         self._viewer = self._open_viewer() if self.config.viewer else None
         self._video = None
+        self._video_error_logged = False
         if self.config.video_path:
-            self._video = VideoRecorder(
-                self.sim.model, self.config.video_path, self.config.video_every_n_steps,
-                self.config.video_width, self.config.video_height,
-            )
+            try:
+                self._video = VideoRecorder(
+                    self.sim.model, self.config.video_path, self.config.video_every_n_steps,
+                    self.config.video_width, self.config.video_height,
+                )
+            except OSError as err:  # a read-only mount, a file in the folder's place
+                raise StartupError(f"video_path '{self.config.video_path}': cannot create its folder ({err})") from err
         self.loop = PhysicsLoop(
             self.sim, self._publish_state, lockstep=self.config.lockstep,
             realtime_factor=self.config.realtime_factor, on_event=self._on_event, on_error=self._on_physics_error,
@@ -320,6 +324,9 @@ class SimBridgeNode(Node):
             values["video_frames_dropped"] = str(self._video.frames_dropped)
             if self._video.error:
                 values["video_error"] = self._video.error
+                if not self._video_error_logged:  # once: the physics runs on, without a video
+                    self._video_error_logged = True
+                    self.get_logger().error(f"{self._video.error}; the simulation goes on without a video")
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
@@ -339,10 +346,13 @@ class SimBridgeNode(Node):
             self._viewer.close()
         if self._video is not None:
             self._video.close()
-            self.get_logger().info(
-                f"video: {self._video.frames_written} frames to {self._video.path} "
-                f"({self._video.frames_dropped} dropped while the renderer was busy)"
-            )
+            if self._video.error:
+                self.get_logger().error(f"video: {self._video.error} ({self._video.frames_written} frames rendered)")
+            else:
+                self.get_logger().info(
+                    f"video: {self._video.frames_written} frames to {self._video.path} "
+                    f"({self._video.frames_dropped} dropped while the renderer was busy)"
+                )
 
 
 def main(args: list[str] | None = None) -> int:

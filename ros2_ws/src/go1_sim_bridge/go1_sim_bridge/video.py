@@ -74,7 +74,10 @@ class VideoRecorder:
             period = self.every_n_steps * spec.PHYSICS_DT
             durations = [max(1, round(1000 * (b - a))) for a, b in zip(times, times[1:])] + [round(1000 * period)]
             first, *rest = (img for _, img in self._gif_frames)
-            first.save(self.path, save_all=True, append_images=rest, duration=durations, loop=0)
+            try:
+                first.save(self.path, save_all=True, append_images=rest, duration=durations, loop=0)
+            except OSError as err:  # disk full, the path taken: say so, as a frame that cannot be written does
+                self.error = f"video not written: {err}"
 
     def _run(self) -> None:
         # The GL context belongs to the thread that creates it: create the renderer here, not in __init__.
