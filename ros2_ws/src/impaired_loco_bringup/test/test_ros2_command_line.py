@@ -24,7 +24,7 @@ from impaired_loco_bringup.processes import isolated_env
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[4]  # the repository
 ROS2CLI = REPO.parent / "shared" / "ros2cli"
 BUILD = REPO / "ros2_ws" / "build" / "ros2cli"
 WALK_TIMEOUT = 90.0  # s from `ros2 launch` to walking on a loaded 2-core machine
