@@ -8,8 +8,10 @@ The ceiling is the training rollout's own physics: the time spent inside MuJoCo'
 during the very iterations timed end to end, with the training's models, randomization, terrain, contacts and
 resets; what is left is the loop around it (env glue: observation, rewards, resets; inference and storage; the
 PPO and student update). The machine is shared: the load average before and after each repeat is recorded, and
-the figures are the median repeat. Writes benchmarks/training.json and prints it. Target (issue 24): end to end
->= 80 % of the ceiling.
+the figures are the median repeat; beside the wall times, the process's CPU seconds per iteration (physics: MuJoCo's
+threads), which other processes stretch less. Then a few iterations of the distillation stage (a rollout the
+student drives and its update), and the recipe's training stages' wall time at these rates. Writes
+benchmarks/training.json and prints it. Target (issue 24): end to end >= 80 % of the ceiling.
 """
 
 from __future__ import annotations
@@ -23,23 +25,26 @@ from pathlib import Path
 
 import numpy as np
 import torch
+import yaml
 
 from impaired_loco import observation as obs_mod
 from impaired_loco import policy_bundle
 from impaired_loco.policy_bundle import BACKENDS, BundleError, PolicyBundle
+from impaired_loco.train.distill import _rollout as distill_rollout
 from impaired_loco.train.runner import Runner, TrainConfig
 
 OUT = Path(__file__).resolve().parent / "training.json"
+RECIPE = Path(__file__).resolve().parents[1] / "recipes" / "go1_fault_aware.yaml"
 
 
 def timed_repeat(run: Runner, iterations: int) -> dict:
     """`iterations` training iterations: wall time and its split, the rollout's physics among them."""
     run.timing = {k: 0.0 for k in run.timing}
-    run.env.physics_s = 0.0
+    run.env.physics_s = run.env.physics_cpu_s = 0.0
     load_before = os.getloadavg()[0]
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     run.train(iterations, progress=False)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     samples = iterations * run.env.num_envs * run.cfg.ppo.num_steps_per_env
     physics = run.env.physics_s
     return {
@@ -54,8 +59,28 @@ def timed_repeat(run: Runner, iterations: int) -> dict:
             "ppo_and_student_update": round(run.timing["update"] / iterations, 3),
             "other": round((wall - run.timing["rollout"] - run.timing["update"]) / iterations, 3),
         },
+        # CPU seconds of this process (all its threads): what the loop costs, which the other processes on a
+        # shared machine stretch less than its wall time; physics is MuJoCo's threads inside the rollout.
+        "cpu_s_per_iteration": {"total": round(cpu / iterations, 3),
+                                "physics": round(run.env.physics_cpu_s / iterations, 3),
+                                "rest": round((cpu - run.env.physics_cpu_s) / iterations, 3)},
         "load_average_1min": [round(load_before, 2), round(os.getloadavg()[0], 2)],
     }
+
+
+def timed_distillation(run: Runner, iterations: int) -> dict:
+    """`iterations` iterations of the distillation stage (distill.py): a rollout the student drives, then its
+    update on the rollout's histories, on the run's env (the stage builds one of its own, as large)."""
+    env, steps = run.env, run.cfg.ppo.num_steps_per_env
+    obs = env.get_observations()
+    env.physics_s = 0.0
+    t0 = time.perf_counter()
+    for _ in range(iterations):
+        batch, obs, _ = distill_rollout(run, env, obs, steps)
+        run.ppo.update_student(batch["obs"], batch["history"], batch["priv"], batch["status"].long())
+    wall = time.perf_counter() - t0
+    return {"s_per_iteration": round(wall / iterations, 3),
+            "physics_s_per_iteration": round(env.physics_s / iterations, 3)}
 
 
 def batch1_inference(bundle: str = "go1_fault_aware") -> dict:
@@ -83,6 +108,23 @@ def batch1_inference(bundle: str = "go1_fault_aware") -> dict:
     return result
 
 
+def recipe_estimate(recipe: Path, ppo_s: float, distill_s: float, env_build_s: float) -> dict:
+    """Hours of the recipe's training stages at the measured rates (num_envs as measured): PPO iterations and
+    the distillation's iterations and warm-up rollouts (counted as iterations), one env build each. The
+    selection, export and evaluation stages are evaluations, not timed here."""
+    stages = {s["name"]: s for s in yaml.safe_load(recipe.read_text())["stages"]}
+    ppo = next(s for s in stages.values() if s["kind"] == "train")
+    dist = next((s for s in stages.values() if s["kind"] == "distill"), None)
+    out = {"recipe": recipe.name, f"{ppo['name']} ({ppo['iterations']} PPO iterations)":
+           round((ppo["iterations"] * ppo_s + env_build_s) / 3600, 2)}
+    if dist is not None:
+        n = dist.get("warmup_iterations", 0) + dist["iterations"]
+        out[f"{dist['name']} ({dist['iterations']} iterations + {dist.get('warmup_iterations', 0)} warm-up)"] = \
+            round((n * distill_s + env_build_s) / 3600, 2)
+    out["training stages"] = round(sum(v for v in out.values() if isinstance(v, float)), 2)
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--num-envs", type=int, default=1024)
@@ -91,6 +133,7 @@ def main() -> None:
     parser.add_argument("--level", type=int, default=3, help="curriculum level (3: every fault, as most of a run)")
     parser.add_argument("--num-epochs", type=int, help="PPO epochs per update (default: PPOConfig's)")
     parser.add_argument("--no-inference", action="store_true", help="skip the batch-1 inference timing")
+    parser.add_argument("--recipe", type=Path, default=RECIPE, help="the recipe whose wall time is estimated")
     parser.add_argument("--out", type=Path, default=OUT)
     args = parser.parse_args()
     torch.set_num_threads(2)
@@ -98,11 +141,14 @@ def main() -> None:
     cfg.env.num_envs = args.num_envs
     if args.num_epochs:
         cfg.ppo.num_epochs = args.num_epochs
+    t0 = time.perf_counter()
     run = Runner(cfg)
+    env_build_s = time.perf_counter() - t0
     run.env.set_level(args.level)
     run.train(1, progress=False)  # warm-up
     repeats = [timed_repeat(run, args.iterations) for _ in range(args.repeats)]
     median = sorted(repeats, key=lambda r: r["end_to_end_env_steps_per_s"])[len(repeats) // 2]
+    distillation = timed_distillation(run, args.iterations)
     shipped = {}
     for meta in sorted(policy_bundle.POLICIES_DIR.glob("*/metadata.json")):
         training = json.loads(meta.read_text()).get("training", {})
@@ -119,11 +165,13 @@ def main() -> None:
                                                   "model_variant")},
         **{k: median[k] for k in ("end_to_end_env_steps_per_s", "physics_ceiling_env_steps_per_s",
                                   "fraction_of_ceiling", "split_s_per_iteration", "load_average_1min")},
+        "cpu_s_per_iteration": median["cpu_s_per_iteration"],
         "repeats": repeats,
-        "from_scratch_estimate_h": {
-            f"{n} PPO iterations ({n * steps_per_iteration / 1e6:.1f} M env steps)":
-                round(n * steps_per_iteration / median["end_to_end_env_steps_per_s"] / 3600, 2)
-            for n in (1000, cfg.iterations)},
+        "distillation": {**distillation, "load_average_1min": round(os.getloadavg()[0], 2)},
+        "env_build_s": round(env_build_s, 1),
+        "from_scratch_estimate_h": recipe_estimate(
+            args.recipe, steps_per_iteration / median["end_to_end_env_steps_per_s"], distillation["s_per_iteration"],
+            env_build_s),
         "shipped_training_runs": shipped,
         "targets": {"fraction_of_ceiling": 0.8},
     }

@@ -242,6 +242,7 @@ class Go1MaskingEnv:
         self.datas = [mujoco.MjData(self.base_model) for _ in range(cfg.nthread)]
         self.runner = rollout.Rollout(nthread=cfg.nthread)
         self.physics_s = 0.0  # wall time inside the rollout (MuJoCo's C), the training's own physics ceiling
+        self.physics_cpu_s = 0.0  # the process's CPU time inside it (MuJoCo's threads): less stretched by a loaded machine
         self.nstate = mujoco.mj_stateSize(self.base_model, mujoco.mjtState.mjSTATE_FULLPHYSICS)
         self._qpos = slice(1, 1 + self.base_model.nq)
         self._qvel = slice(1 + self.base_model.nq, 1 + self.base_model.nq + self.base_model.nv)
@@ -552,13 +553,14 @@ class Go1MaskingEnv:
         self._control[:] = np.where(late, self.buf.target[:, None, :], target[:, None, :])
         # Each thread's MjData is shared by many envs: without an explicit warm start, an env's first substep
         # would start the solver from whichever env that thread ran before, which made some envs explode.
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         self.runner.rollout(
             self.models, self.datas, self.buf.state, self._control,
             nstep=spec.CONTROL_DECIMATION, initial_warmstart=self._warmstart,
             state=self._state_out, sensordata=self._sens_out, skip_checks=True,
         )
         self.physics_s += time.perf_counter() - t0
+        self.physics_cpu_s += time.process_time() - c0
         self.buf.state[:] = self._state_out[:, -1]
         self.buf.sensordata = self._sens_out[:, -1]
         self.buf.target[:] = target

@@ -13,10 +13,16 @@ from impaired_loco import observation as obs_mod
 NUM_STATUS_CLASSES: int = 13  # 0 = normal, k = motor index k-1 impaired
 
 
+def elu() -> nn.ELU:
+    """ELU in place, on the output of the layer before it (which nothing else reads): its backward then reads
+    the result instead of recomputing exp of the input, a quarter of the activations' cost in a PPO update."""
+    return nn.ELU(inplace=True)
+
+
 def mlp(in_dim: int, hidden: tuple[int, ...], out_dim: int) -> nn.Sequential:
     layers: list[nn.Module] = []
     for h in hidden:
-        layers += [nn.Linear(in_dim, h), nn.ELU()]
+        layers += [nn.Linear(in_dim, h), elu()]
         in_dim = h
     layers.append(nn.Linear(in_dim, out_dim))
     return nn.Sequential(*layers)
@@ -66,24 +72,30 @@ class StudentEstimator(nn.Module):
 
     def __init__(self, obs_dim: int, history_length: int, latent_dim: int) -> None:
         super().__init__()
-        self.step_net = nn.Sequential(nn.Linear(obs_dim, 64), nn.ELU(), nn.Linear(64, 32), nn.ELU())
+        self.step_net = nn.Sequential(nn.Linear(obs_dim, 64), elu(), nn.Linear(64, 32), elu())
         self.conv = nn.Sequential(
-            nn.Conv1d(32, 32, kernel_size=8, stride=4), nn.ELU(), nn.Conv1d(32, 32, kernel_size=5, stride=1), nn.ELU()
+            nn.Conv1d(32, 32, kernel_size=8, stride=4), elu(), nn.Conv1d(32, 32, kernel_size=5, stride=1), elu()
         )
         with torch.no_grad():
             flat = self.conv(torch.zeros(1, 32, history_length)).numel()
-        self.trunk = nn.Sequential(nn.Flatten(), nn.Linear(flat, 128), nn.ELU())
+        self.trunk = nn.Sequential(nn.Flatten(), nn.Linear(flat, 128), elu())
         self.latent_head = nn.Linear(128, latent_dim)
         self.status_head = nn.Linear(128, NUM_STATUS_CLASSES)
 
     def features(self, history: torch.Tensor) -> torch.Tensor:
         """The 128-dim summary of the (normalized) history that both heads read."""
-        x = self.step_net(history).transpose(1, 2)  # (B, 32, H)
-        return self.trunk(self.conv(x))
+        return self.features_of_steps(self.step_net(history))
+
+    def features_of_steps(self, steps: torch.Tensor) -> torch.Tensor:
+        """`features` from the step net's outputs, (B, H, 32): training computes those once per observation
+        of a rollout and gathers the windows (consecutive histories share H - 1 of their observations)."""
+        return self.trunk(self.conv(steps.transpose(1, 2)))  # conv over time: (B, 32, H)
+
+    def heads(self, feat: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.latent_head(feat), self.status_head(feat)
 
     def forward(self, history: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        feat = self.features(history)
-        return self.latent_head(feat), self.status_head(feat)
+        return self.heads(self.features(history))
 
 
 class DeployedActor(nn.Module):

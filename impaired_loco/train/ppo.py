@@ -12,6 +12,7 @@ rsl-rl (clipped surrogate, clipped value loss, adaptive learning rate on the KL)
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import torch
@@ -87,7 +88,10 @@ class RolloutBatch:
     obs: torch.Tensor  # (T, N, D)
     priv: torch.Tensor
     critic: torch.Tensor
-    history: torch.Tensor  # (T, N, H, D)
+    # The histories, (T, N, H, D), as the observations they hold: consecutive histories of an env share H - 1 of
+    # them, so the rollout keeps each once, (N, H + T - 1, D) oldest first, and where each history entry is.
+    frames: torch.Tensor
+    windows: torch.Tensor  # (T, N, H) int64: the row of frames.reshape(-1, D) of each history entry
     status: torch.Tensor  # (T, N)
     actions: torch.Tensor
     log_prob: torch.Tensor  # (T, N)
@@ -95,6 +99,10 @@ class RolloutBatch:
     values: torch.Tensor
     rewards: torch.Tensor
     dones: torch.Tensor
+
+    def history(self) -> torch.Tensor:
+        """The histories the policy saw, (T, N, H, D)."""
+        return self.frames.reshape(-1, self.frames.shape[-1])[self.windows]
 
 
 def compute_gae(
@@ -173,7 +181,9 @@ class PPO:
         stats["policy/learning_rate"] = self.learning_rate
         stats["policy/action_std"] = ac.log_std.detach().exp().mean().item()
         if ac.student is not None:
-            stats.update(self.update_student(obs, flat(batch.history), priv, flat(batch.status)))
+            stats.update(self._train_student(obs, priv, flat(batch.status),
+                                             *_window_features(ac, batch.frames, flat(batch.windows))))
+            self.optimizer.zero_grad()  # as before the student stopped leaving any: no gradients outlive the update
         return stats
 
     def update_critic(self, batch: RolloutBatch, last_value: torch.Tensor) -> float:
@@ -207,30 +217,60 @@ class PPO:
     def update_student(self, obs: torch.Tensor, history: torch.Tensor, priv: torch.Tensor,
                        status: torch.Tensor) -> dict[str, float]:
         """L_KD = ||z_hat - z||^2 against the (just updated, frozen) teacher, the action match and the status
-        head's CE. Only the student's weights move: the policy is read, not trained, here."""
+        head's CE, on histories (B, H, D). Only the student's weights move: the policy is read, not trained, here."""
+        student, norm = self.ac.student, self.ac.obs_norm
+        return self._train_student(obs, priv, status, history.shape[0],
+                                   lambda idx: student.features(norm(history[idx])))
+
+    def _train_student(self, obs: torch.Tensor, priv: torch.Tensor, status: torch.Tensor, n: int,
+                       features: Callable[[torch.Tensor], torch.Tensor]) -> dict[str, float]:
+        """update_student's epoch over a share of n samples; `features(idx)` gives the student's features of them."""
         ac, cfg = self.ac, self.cfg
-        n = history.shape[0]
         idx_all = torch.randperm(n)[: int(n * cfg.student_fraction)]
         kd_total, act_total, ce_total, correct, seen = 0.0, 0.0, 0.0, 0, 0
-        for start in range(0, len(idx_all), cfg.student_batch):
-            idx = idx_all[start : start + cfg.student_batch]
-            with torch.no_grad():
-                target = ac.teacher(priv[idx])
-                target_action = ac.action_mean(obs[idx], target)
-            z_hat, logits = ac.student(ac.obs_norm(history[idx]))
-            kd = F.mse_loss(z_hat, target, reduction="none").sum(-1).mean()
-            act = F.mse_loss(ac.action_mean(obs[idx], z_hat), target_action, reduction="none").sum(-1).mean()
-            ce = F.cross_entropy(logits, status[idx])
-            loss = kd + cfg.action_match_coef * act + cfg.status_loss_coef * ce
-            self.student_optimizer.zero_grad()
-            loss.backward()
-            nn.utils.clip_grad_norm_(ac.student.parameters(), cfg.max_grad_norm)
-            self.student_optimizer.step()
-            kd_total += kd.item() * len(idx)
-            act_total += act.item() * len(idx)
-            ce_total += ce.item() * len(idx)
-            correct += int((logits.argmax(-1) == status[idx]).sum())
-            seen += len(idx)
-        self.optimizer.zero_grad()  # the action match left gradients on the policy, which PPO must not see
+        # The action match differentiates through the policy to z_hat only: its own weight gradients, which the
+        # student's optimizer would not use and PPO must not see, are not computed at all.
+        policy_params = [p for p in ac.policy.parameters() if p.requires_grad]
+        for p in policy_params:
+            p.requires_grad_(False)
+        try:
+            for start in range(0, len(idx_all), cfg.student_batch):
+                idx = idx_all[start : start + cfg.student_batch]
+                with torch.no_grad():
+                    target = ac.teacher(priv[idx])
+                    target_action = ac.action_mean(obs[idx], target)
+                z_hat, logits = ac.student.heads(features(idx))
+                kd = F.mse_loss(z_hat, target, reduction="none").sum(-1).mean()
+                act = F.mse_loss(ac.action_mean(obs[idx], z_hat), target_action, reduction="none").sum(-1).mean()
+                ce = F.cross_entropy(logits, status[idx])
+                loss = kd + cfg.action_match_coef * act + cfg.status_loss_coef * ce
+                self.student_optimizer.zero_grad()
+                loss.backward()
+                nn.utils.clip_grad_norm_(ac.student.parameters(), cfg.max_grad_norm)
+                self.student_optimizer.step()
+                kd_total += kd.item() * len(idx)
+                act_total += act.item() * len(idx)
+                ce_total += ce.item() * len(idx)
+                correct += int((logits.argmax(-1) == status[idx]).sum())
+                seen += len(idx)
+        finally:
+            for p in policy_params:
+                p.requires_grad_(True)
         return {"student/kd_loss": kd_total / seen, "student/action_match": act_total / seen,
                 "student/status_ce": ce_total / seen, "student/status_accuracy": correct / seen}
+
+
+def _window_features(ac: ActorCritic, frames: torch.Tensor,
+                     windows: torch.Tensor) -> tuple[int, Callable[[torch.Tensor], torch.Tensor]]:
+    """(n, features(idx)) of the student on histories given as rows of frames: the step net runs once on each
+    observation a minibatch's histories hold (about a third of the H per history a (B, H, D) batch costs, as
+    consecutive histories overlap), then the windows are gathered. The same function as on the histories: the
+    observation normalization is frozen during the update, and each history entry gets its row's output."""
+    rows = ac.obs_norm(frames.reshape(-1, frames.shape[-1]))
+    student = ac.student
+
+    def features(idx: torch.Tensor) -> torch.Tensor:
+        used, where = torch.unique(windows[idx], return_inverse=True)
+        return student.features_of_steps(student.step_net(rows[used])[where])
+
+    return windows.shape[0], features

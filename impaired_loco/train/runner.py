@@ -27,6 +27,13 @@ VARIANTS: dict[str, dict] = {
 }
 
 
+# Intra-op threads of the rollout's inference (the update keeps the caller's). Its operations are small (one row
+# per env through networks of 256 units): on an idle machine two threads save at most 5 ms of a step's 10 ms of
+# CPU, but on a shared one (this machine: 2 cores, load averages of 10-15) a team of two waits for whichever
+# thread is descheduled: 570-760 ms per step with two, 72-82 ms with one, and ten times the CPU spinning.
+ROLLOUT_THREADS: int = 1
+
+
 @dataclass
 class TrainConfig:
     name: str = "go1_fault_aware"
@@ -147,15 +154,27 @@ class Runner:
         )
 
     # ------------------------------------------------------------------ loop
-    @torch.no_grad()
     def rollout(self) -> tuple[RolloutBatch, torch.Tensor, dict]:
+        """One rollout of num_steps_per_env steps of every env, the policy acting with one intra-op thread."""
+        threads = torch.get_num_threads()
+        torch.set_num_threads(ROLLOUT_THREADS)
+        try:
+            return self._rollout()
+        finally:
+            torch.set_num_threads(threads)
+
+    @torch.no_grad()
+    def _rollout(self) -> tuple[RolloutBatch, torch.Tensor, dict]:
         env, ac, T = self.env, self.ac, self.cfg.ppo.num_steps_per_env
         obs = env.get_observations()
-        keys = ("obs", "priv", "critic", "history", "status")
+        keys = ("obs", "priv", "critic", "status")
         store = {k: [] for k in keys + ("actions", "log_prob", "action_mean", "values", "rewards", "dones")}
+        tape = _HistoryTape(obs["history"], T)
         logs: dict[str, list[float]] = {}
         physics = 0.0
-        for _ in range(T):
+        for t in range(T):
+            if t > 0:
+                tape.push(t, obs["obs"], obs["history"], store["dones"][-1].numpy())
             dist = ac.distribution(obs["obs"], obs["priv"])
             action = dist.sample()
             value = ac.value(obs["critic"])
@@ -176,7 +195,7 @@ class Runner:
                 logs.setdefault(k, []).append(v)
             self._track_episodes(reward.numpy(), done.numpy(), extras["fell"])
         last_value = ac.value(obs["critic"])
-        batch = RolloutBatch(**{k: torch.stack(v) for k, v in store.items()})
+        batch = RolloutBatch(frames=tape.frames, windows=tape.windows, **{k: torch.stack(v) for k, v in store.items()})
         self.timing["physics"] += physics
         return batch, last_value, {k: float(np.mean(v)) for k, v in logs.items()}
 
@@ -270,6 +289,40 @@ class Runner:
                 self.save(self.run_dir / f"model_{self.iteration}.pt")
                 self.export(self.run_dir / "bundle")
         return stats
+
+
+class _HistoryTape:
+    """A rollout's histories kept as the observations they hold (RolloutBatch.frames, .windows): step t's history
+    of an env is the H observations ending at its o_t, or, since a reset at step s, o_s repeated before o_s..o_t
+    (the observation pipeline starts a fresh history as copies of its first observation). Each step checks that
+    against the env's own history for the envs just reset and a few others, so that a change of how histories
+    are kept fails loudly instead of training the student on other histories than the robot sees."""
+
+    CHECKED_ENVS = 32
+
+    def __init__(self, history: torch.Tensor, num_steps: int) -> None:
+        n, h, d = history.shape
+        self.frames = torch.empty(n, h + num_steps - 1, d, dtype=history.dtype)
+        self.frames[:, :h] = history
+        self.windows = torch.empty(num_steps, n, h, dtype=torch.int64)
+        self._rows = torch.arange(n)[:, None] * self.frames.shape[1]  # each env's first row in frames
+        self._slots = torch.arange(h)[None, :]
+        self._fresh_from = torch.zeros(n, 1, dtype=torch.int64)  # the frame of the last reset's first observation
+        self.windows[0] = self._rows + self._slots
+
+    def push(self, t: int, obs: torch.Tensor, history: torch.Tensor, reset: np.ndarray) -> None:
+        """Step t's observation and history, `reset`: the envs reset at the end of step t - 1."""
+        h = history.shape[1]
+        self.frames[:, h - 1 + t] = obs
+        self._fresh_from[torch.from_numpy(reset)] = h - 1 + t
+        self.windows[t] = self._rows + torch.maximum(self._slots + t, self._fresh_from)
+        n = len(reset)  # the envs reset, and a few spread over the batch that move on each step
+        spread = (np.arange(self.CHECKED_ENVS) * max(1, n // self.CHECKED_ENVS) + t) % n
+        check = np.union1d(np.flatnonzero(reset), spread)
+        rows = self.frames.reshape(-1, self.frames.shape[-1])[self.windows[t, check]]
+        if not torch.equal(rows, history[check]):
+            raise RuntimeError("the observation pipeline's histories no longer follow the rollout's tape "
+                               "(runner._HistoryTape): the student would train on other histories than it sees")
 
 
 def config_dict(cfg: TrainConfig) -> dict:
