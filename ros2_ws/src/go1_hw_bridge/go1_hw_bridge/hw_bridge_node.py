@@ -31,7 +31,7 @@ from impaired_loco_interfaces.msg import FaultState, JointCommand
 from impaired_loco_ros.node_main import run_node
 from impaired_loco_ros.qos import FAULTS_QOS, RELIABLE_QOS
 from impaired_loco_ros.state_topics import StateTopics
-from impaired_loco_ros.sources import UNLISTED, GraphSource
+from impaired_loco_ros.sources import UNLISTED, NamedSource
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -142,7 +142,9 @@ class HwBridgeNode(Node):
         self._last_command_seq: int | None = None  # publication sequence number of the last /joint_commands
         self._command_publishers: list[tuple[bytes, str]] = []  # (GID, node) of each /joint_commands publisher
         self.supervisor.release_hint = self._release_hint()
-        self._faults_source = GraphSource(self, "/faults", inputs.faults_source)
+        # By node name: a fault manager restarted after SIGKILL publishes beside its dead endpoint, which stays on
+        # the graph ~20 s (measured 19.1 s here before: its clear refused as "several publishers" all that time).
+        self._faults_source = NamedSource(self, "/faults", inputs.faults_source)
         self._fault_refusals = RefusalLog("/faults")
         self._pending_faults: FaultState | None = None  # came before the graph listed its publisher
         self._remote_refusals = RefusalLog("the remote's frame (LowState.wirelessRemote)")

@@ -30,7 +30,7 @@ from impaired_loco_interfaces.msg import FaultState, JointCommand  # noqa: E402
 from impaired_loco_ros.node_main import StartupError, run_node  # noqa: E402
 from impaired_loco_ros.parameters import declare_read_only  # noqa: E402
 from impaired_loco_ros.qos import CLOCK_QOS, FAULTS_QOS, RELIABLE_QOS, SENSOR_QOS  # noqa: E402
-from impaired_loco_ros.sources import UNLISTED, GraphSource  # noqa: E402
+from impaired_loco_ros.sources import UNLISTED, NamedSource  # noqa: E402
 from impaired_loco_ros.state_topics import StateTopics  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.clock import Clock, ClockType  # noqa: E402
@@ -63,19 +63,6 @@ ODOM_FRAME, BASE_FRAME = "odom", "base_link"
 def _stamp(seconds: float) -> Time:
     sec = int(seconds // 1)
     return Time(sec=sec, nanosec=min(int(round((seconds - sec) * 1e9)), 999_999_999))
-
-
-class NamedSource(GraphSource):
-    """A GraphSource whose identity is the node's name: a node SIGKILLed and restarted is the same source.
-
-    A killed node's endpoint stays on the graph until its DDS lease runs out (~20 s measured, Fast DDS defaults),
-    so the restarted fault manager's clear would be refused for that long as a second publisher. Two live nodes
-    of one name still interleave their sequence numbers, which the gate refuses.
-    """
-
-    def refresh(self) -> None:
-        super().refresh()
-        self.publishers = list({name: (gid, name) for gid, name in self.publishers}.values())
 
 
 class SimBridgeNode(Node):

@@ -8,7 +8,8 @@ publishing alone (followed from then on, across its restarts). While several pub
 told apart and none is taken. A writer numbers its messages 1, 2, 3, ...: a number that does not increase is
 another writer's, which catches a newcomer at its first message, before the graph lists it.
 
-`SourceGate` is the decision (no ROS, tested alone); `GraphSource` feeds it a node's graph and message info.
+`SourceGate` is the decision (no ROS, tested alone); `GraphSource` feeds it a node's graph and message info;
+`NamedSource` is a GraphSource whose identity is the node's name (a node restarted after SIGKILL is the same source).
 Node names are not authentication (a rogue may take the name): on an untrusted network use SROS2.
 """
 
@@ -100,3 +101,17 @@ class GraphSource:
     def describe(self) -> str:
         """The publishers for /diagnostics: 'node (gid)' each, or 'none'."""
         return ", ".join(f"{name} ({gid.hex()[:16]})" for gid, name in self.publishers) or "none"
+
+
+class NamedSource(GraphSource):
+    """A GraphSource whose identity is the node's name: a node SIGKILLed and restarted is the same source.
+
+    A killed node's endpoint stays on the graph until its DDS lease runs out (~20 s measured, Fast DDS defaults:
+    19.8 s twice), so the restarted fault manager's /faults would be refused for that long as a second publisher.
+    Two live nodes of one name still interleave their sequence numbers, which the gate refuses (the restart's
+    first message too, its numbers starting again at 1: the next one is taken).
+    """
+
+    def refresh(self) -> None:
+        super().refresh()
+        self.publishers = list({name: (gid, name) for gid, name in self.publishers}.values())
