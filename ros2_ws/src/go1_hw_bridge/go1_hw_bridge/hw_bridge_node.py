@@ -29,7 +29,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from impaired_loco_interfaces.msg import FaultState, JointCommand
 from impaired_loco_ros.node_main import run_node
-from impaired_loco_ros.qos import FAULTS_QOS, RELIABLE_QOS
+from impaired_loco_ros.qos import FAULTS_QOS, RELIABLE_QOS, SERVICE_QOS
 from impaired_loco_ros.state_topics import StateTopics
 from impaired_loco_ros.sources import UNLISTED, NamedSource
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
@@ -161,14 +161,16 @@ class HwBridgeNode(Node):
         self._last_take = -math.inf  # when the executor last took a command
         self._command_counts: Counter[str] = Counter()
         self.create_subscription(FaultState, "/faults", self._on_faults, FAULTS_QOS)
-        self.create_service(Trigger, "/estop", self._service("estop"))
-        self.create_service(Trigger, "/estop_reset", self._service("estop_reset"))
+        # SERVICE_QOS's deep request queue: with rclpy's default 10, 40 of 50 simultaneous /estop calls (an operator's
+        # among them) were never answered.
+        self.create_service(Trigger, "/estop", self._service("estop"), qos_profile=SERVICE_QOS)
+        self.create_service(Trigger, "/estop_reset", self._service("estop_reset"), qos_profile=SERVICE_QOS)
         for name in REQUESTS:
             if not name.startswith("estop"):
-                self.create_service(Trigger, f"~/{name}", self._service(name))
+                self.create_service(Trigger, f"~/{name}", self._service(name), qos_profile=SERVICE_QOS)
         if isinstance(self.transport, MitCanTransport):
             for name in SPECIAL_REQUESTS:
-                self.create_service(Trigger, f"~/{name}", self._motor_service(name))
+                self.create_service(Trigger, f"~/{name}", self._motor_service(name), qos_profile=SERVICE_QOS)
             self._warn_bus_load(self.config.loop)
 
         self._last_counts: Counter[str] = Counter()
