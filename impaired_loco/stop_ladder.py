@@ -50,9 +50,14 @@ class Rung(enum.Enum):
 
 @dataclass(frozen=True)
 class LadderConfig:
-    # Sized from benchmarks/stall.json: a stall of the policy's process plus its 20 ms period must end within
-    # command_timeout + hold_timeout (0.15 s: stalls up to 130 ms), and every 50 ms held costs the stop at speed.
-    hold_timeout: float = 0.05  # s holding the last command's pose after command_timeout, before the stop
+    # s holding the last command's pose after command_timeout, before the stop; one value for both bridges: the
+    # sim bridge runs in real time beside the policy node (lock-step aside), so a stall of the policy's process is
+    # as late on sim time as on the robot's clock. Sized from benchmarks/stall.json (180 s each beside a loaded
+    # machine): a late policy's gap is its stall plus up to its 20 ms period, and stalls reached 111 ms at
+    # SCHED_FIFO, 134 ms at normal priority; with 0.05 s, command_timeout + hold_timeout (0.15 s) left 19 ms over
+    # the first and none over the second, 0.2 s covers stalls up to 180 ms. Each 50 ms held costs the stop at 1 m/s about
+    # 5 degrees of pitch (above), measured by test_dead_policy_at_speed.
+    hold_timeout: float = 0.1
     stop_duration: float = 0.1  # s from where the joints are to CROUCH_JOINT_POS
     settle_duration: float = 1.0  # s crouched still before lying down
     lie_down_duration: float = 2.0  # s to the lying pose

@@ -83,13 +83,7 @@ MAX_SOURCES: int = 8  # publishers remembered for enable_commands / handover (ol
 @dataclass(frozen=True)
 class SupervisorConfig:
     command_timeout: float = 0.1  # s without /joint_commands in COMMAND mode before holding the last one
-    # s holding it before stopping (a late policy resumes). Longer than the ladder's default (the sim bridge's, on
-    # sim time): a Python process on the robot's computer stalls in wall-clock time, and a late policy's gap is its
-    # stall plus up to a 20 ms period. Measured here (benchmarks/stall.json, 180 s each beside the session's load):
-    # stalls up to 111 ms at SCHED_FIFO (6 of 109-111 ms), 134 ms at normal priority; with 0.05 s the 150 ms budget
-    # left 19 ms over the SCHED_FIFO stalls and none over the other. 0.1 s covers stalls up to 180 ms; each 50 ms
-    # held at 1 m/s adds about 5 degrees of pitch to the stop (impaired_loco.stop_ladder).
-    hold_timeout: float = 0.1
+    hold_timeout: float = LadderConfig.hold_timeout  # s holding it before stopping (a late policy resumes)
     stop_duration: float = LadderConfig.stop_duration  # s from the joints' pose to the crouch
     settle_duration: float = LadderConfig.settle_duration  # s crouched still before lying down
     state_timeout: float = 0.05  # s without a valid robot state before damping
