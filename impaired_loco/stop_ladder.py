@@ -55,8 +55,8 @@ class LadderConfig:
     # as late on sim time as on the robot's clock. Sized from benchmarks/stall.json (180 s each beside a loaded
     # machine): a late policy's gap is its stall plus up to its 20 ms period, and stalls reached 111 ms at
     # SCHED_FIFO, 134 ms at normal priority; with 0.05 s, command_timeout + hold_timeout (0.15 s) left 19 ms over
-    # the first and none over the second, 0.2 s covers stalls up to 180 ms. Each 50 ms held costs the stop at 1 m/s about
-    # 5 degrees of pitch (above), measured by test_dead_policy_at_speed.
+    # the first and none over the second, 0.2 s covers stalls up to 180 ms. Each 50 ms held costs the stop at
+    # 1 m/s about 5 degrees of pitch (above): test_dead_policy_at_speed, 17-29 degrees with 0.05 s, 23-31 with 0.1.
     hold_timeout: float = 0.1
     stop_duration: float = 0.1  # s from where the joints are to CROUCH_JOINT_POS
     settle_duration: float = 1.0  # s crouched still before lying down
