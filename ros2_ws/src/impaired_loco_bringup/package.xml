@@ -29,7 +29,6 @@
   <exec_depend>ros2launch</exec_depend>
   <!-- pip-only: impaired-loco
        This repository's core package (pip install -e .). -->
-  <test_depend>go1_hw_bridge</test_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
   <test_depend>python3-numpy</test_depend>
