@@ -11,7 +11,7 @@ RECIPE ?=
 PYTEST_ARGS ?=
 ENV := source scripts/env.sh &&
 
-.PHONY: help setup test demo train eval bench lock clean distclean
+.PHONY: help setup test demo train eval eval-record bench lock clean distclean
 
 help: ## List the targets
 	@awk 'BEGIN {FS = ":.*## "} /^[a-z][a-z-]*:.*## / {printf "  make %-10s %s\n", $$1, $$2}' $(MAKEFILE_LIST)
@@ -28,8 +28,11 @@ demo: setup ## Run the demo: python -m impaired_loco_bringup.demo
 train: setup ## Train: RECIPE=go1_fault_aware runs recipes/<RECIPE>.yaml end to end (ARGS="--resume", "--smoke"); else cli train $(ARGS)
 	@$(ENV) $(if $(RECIPE),python -m impaired_loco.train.recipe run recipes/$(RECIPE).yaml,python -m impaired_loco.train.cli train) $(ARGS)
 
-eval: setup ## Evaluate every bundle on its report seeds, write eval.json and EVAL.md (ARGS=... evaluates, writes only if asked)
-	@$(ENV) python -m impaired_loco.train.evaluate $(if $(ARGS),$(ARGS),all --write-bundles)
+eval: setup ## Evaluate every bundle on its report seeds into runs/eval/ (ARGS=... instead: any evaluate command line)
+	@$(ENV) python -m impaired_loco.train.evaluate $(if $(ARGS),$(ARGS),all --out runs/eval)
+
+eval-record: setup ## Evaluate every bundle on its report seeds and rewrite the shipped record: policies/*/eval.json, EVAL.md
+	@$(ENV) python -m impaired_loco.train.evaluate all --write-bundles $(ARGS)
 
 bench: setup ## Benchmarks (not tests): training throughput, runtime timing, hardware-bridge timing -> benchmarks/*.json
 	@$(ENV) python benchmarks/train_bench.py
