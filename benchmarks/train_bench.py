@@ -157,7 +157,10 @@ def main() -> None:
     result = {
         "machine": {"cpus": os.cpu_count(), "processor": platform.processor() or platform.machine(),
                     "python": platform.python_version(), "torch": torch.__version__,
-                    "nice": os.nice(0), "note": "shared with other agents' work: see load_average_1min"},
+                    "nice": os.nice(0), "note": "shared with other agents' work: see load_average_1min",
+                    # libgomp's waiting threads spin unless this says PASSIVE: on this machine under load the
+                    # update's 2-thread team ran 10x slower spinning (see the commit of this line).
+                    "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY", "unset")},
         "num_envs": args.num_envs, "iterations_per_repeat": args.iterations, "curriculum_level": args.level,
         "ppo": {"num_epochs": cfg.ppo.num_epochs, "num_minibatches": cfg.ppo.num_minibatches,
                 "num_steps_per_env": cfg.ppo.num_steps_per_env, "student_fraction": cfg.ppo.student_fraction},
