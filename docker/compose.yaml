@@ -1,5 +1,5 @@
 # The stack as containers of one image (docker/Dockerfile.onboard, built once by the `policy` service), on the
-# host's network. Run from the repository root; docs/real_go1.md ("Running the stack in containers") has the
+# host's network. Run from the repository root; docs/onboard.md ("Run") has the
 # whole recipe (host setup, CAN, what each variable does).
 #   docker compose -f docker/compose.yaml build
 #   docker compose -f docker/compose.yaml --profile robot up      # hw_bridge + policy + fault_manager + recorder
