@@ -13,8 +13,8 @@ Two things keep the end point from being a random draw. Every env of a fresh env
 instant, so the first rollouts are all start-up states (in a chain of 100-iteration runs without a warm-up, L_KD
 over each run's first tenth was 13-2,000x where the run before had ended): `warmup_iterations` rollouts run before
 the first update. And the learning rate falls linearly to `final_lr_fraction` of its start, so the last updates
-are small and the student that is kept is not wherever a full-size step happened to leave it. docs/history/2026-training-log.md
-("The distillation, warmed up and annealed") has the measurements.
+are small and the student that is kept is not wherever a full-size step happened to leave it.
+docs/history/2026-training-log.md ("The distillation, warmed up and annealed") has the measurements.
 
 The rollouts draw their faults by the student's own difficulty (`scenarios.FaultSampler`, a fall counting as
 1 m/s of error), starting from where the PPO run's sampler ended rather than from uniform: the faults the student
