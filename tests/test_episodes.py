@@ -164,11 +164,10 @@ def test_a_fall_never_improves_a_metric(reported, fall):
 
 
 @pytest.mark.slow
-def test_run_episodes_records_the_plan_the_env_follows_and_keeps_it_after_a_fall(tmp_path):
+def test_run_episodes_records_the_plan_the_env_follows_and_keeps_it_after_a_fall(random_bundle):
     from impaired_loco import policy_bundle
-    from impaired_loco.train.export import export_random_bundle
 
-    bundle = policy_bundle.PolicyBundle.load(export_random_bundle(tmp_path / "rand"), backend="onnxruntime")
+    bundle = policy_bundle.PolicyBundle.load(random_bundle, backend="onnxruntime")
     # Joints at 5 % of their stiffness fold within a few steps: those episodes fall after their onset, and the
     # env's restart would show a fault-free start; the last episode stands and has its fault end.
     spec = ep.EpisodeSet.concat([ep.episodes("falls", 2, mask=5, onset=5, end=80, kp_scale=0.05),

@@ -1,9 +1,12 @@
-"""The evaluation's report (impaired_loco/train/evaluate.py): Table I's figures and the estimator's, from
-hand-made traces, and the suites' plumbing on a tiny evaluation."""
+"""The evaluation (impaired_loco/train/evaluate.py): Table I's figures and the estimator's from hand-made traces,
+the summary's stored marks, writing only when asked, and the suites' plumbing on a tiny evaluation."""
+
+import json
 
 import numpy as np
 import pytest
 
+from impaired_loco import policy_bundle
 from impaired_loco.train import episodes as ep
 from impaired_loco.train import evaluate
 
@@ -85,3 +88,68 @@ def test_each_rows_paper_figures_are_table_is():
     rows = evaluate.table_figures(hand_made(table, recovery), table, recovery)["rows"]
     assert {r["condition"]: r["paper"] for r in rows if r["paper"]} == {
         name: row for name, row in evaluate.PAPER_TABLE_I.items() if name in {r["condition"] for r in rows}}
+
+
+def test_the_summary_says_which_results_are_stored_not_run_now():
+    table = {"seed": 2000, "normal_rmse": 0.05, "fault_avg_rmse": 0.09, "fault_max_rmse": 0.2,
+             "worst_condition": "FR_thigh locked", "falls": 0, "episodes": 250, "estimator_accuracy": 0.999,
+             "estimator": None}
+    res = {"bundle": "b", "table": {"full": table}, "grid": {"passed": 68, "cells": 75, "seeds": [0, 1, 2]}}
+    line = evaluate._summary(res, ("table",))
+    assert "grid 68/75 (seeds 0, 1, 2, stored from an earlier run, not run now)" in line
+    assert "stored" not in evaluate._summary(res, ("table", "grid"))
+    assert "seed 2000, stored" in evaluate._summary(res, ("grid",))
+
+
+@pytest.mark.slow
+def test_the_evaluation_writes_into_the_bundle_only_when_asked(random_bundle, tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(evaluate, "EPISODE_S", 3.0)
+    monkeypatch.setattr(evaluate, "RECOVERY_END_S", 2.5)
+    monkeypatch.setattr(evaluate, "RECOVERY_EPISODES", 1)
+    bundle = random_bundle
+    before = sorted(p.name for p in bundle.iterdir())
+    assert evaluate.main(["table", str(bundle), "--episodes", "1", "--no-progress"]) == 0
+    assert sorted(p.name for p in bundle.iterdir()) == before
+    out = capsys.readouterr().out
+    assert "seed 2000" in out and "wrote nothing" in out
+    assert evaluate.main(["table", str(bundle), "--episodes", "1", "--no-progress", "--out", str(tmp_path / "o")]) == 0
+    assert sorted(p.name for p in bundle.iterdir()) == before
+    written = json.loads((tmp_path / "o" / bundle.name / "eval.json").read_text())
+    assert written["table"]["full"]["seed"] == 2000
+    # EVAL.md's paper column is evaluate.PAPER_TABLE_I's.
+    text = (tmp_path / "o" / "EVAL.md").read_text()
+    rows = [ln for ln in text.splitlines() if ln.startswith("| RR_thigh zero_torque |")]
+    assert len(rows) == 1 and rows[0].endswith("| 0.1959 | 1.0320 |")
+
+
+def test_evaluation_covers_all_conditions_and_writes_table(random_bundle, tmp_path, monkeypatch):
+    # Short episodes and a small grid: the suites' plumbing, not the policy's figures.
+    monkeypatch.setattr(evaluate, "EPISODE_S", 3.0)
+    monkeypatch.setattr(evaluate, "RECOVERY_END_S", 2.5)
+    monkeypatch.setattr(evaluate, "RECOVERY_EPISODES", 1)
+    monkeypatch.setattr(evaluate, "COMMANDS", {"lateral 0.3": (0.0, 0.3, 0.0)})
+    monkeypatch.setattr(evaluate, "GRID_AXES", {"joint_damping": [2.0], "latency_ms": [20.0]})
+    monkeypatch.setattr(evaluate, "GRID_CONDITIONS", ["normal", "FL_calf zero_torque"])
+    bundle = policy_bundle.PolicyBundle.load(random_bundle)
+    result = evaluate.evaluate_all(bundle, evaluate.SUITES, episodes=1, seed=0, progress=False, grid_seeds=(7, 8))
+    table = result["table"]["full"]
+    assert len(table["rows"]) == 25 and result["table"]["training"]["variant"] == "training"
+    assert {r["condition"] for r in table["rows"]} >= {"normal", "FL_calf zero_torque", "RR_hip locked"}
+    for key in ("normal_rmse", "fault_avg_rmse", "fault_max_rmse", "falls", "estimator_accuracy"):
+        assert key in table
+    # An untrained policy does not walk: its RMSE is about the whole 1 m/s command.
+    assert table["normal_rmse"] > 0.5
+    est = table["estimator"]
+    assert est["normal_steps"] > 0 and 0 <= est["false_alarm_steps"] <= est["normal_steps"]
+    assert len(est["accuracy_locked_hips"]) == 4 and len(est["recovery_by_condition_max_s"]) == 24
+    commands = result["commands"]
+    assert len(commands["rows"]) == 1 + 24 and commands["rows"][0]["command"] == [0.0, 0.3, 0.0]
+    assert all(r["condition"].endswith("@ 0.4") for r in commands["rows"][1:])
+    grid = result["grid"]
+    assert grid["cells"] == 4 and len(grid["rows"][0]["rmse"]) == 2 and grid["passed"] == 0
+    assert grid["seeds"] == [7, 8]  # the grid's own seeds, not seed + k
+    plots = evaluate.plot_traces([table], tmp_path)
+    evaluate.write_markdown([result], tmp_path / "EVAL.md", plots)
+    assert all(p.stat().st_size > 0 for p in plots)
+    text = (tmp_path / "EVAL.md").read_text()
+    assert "FL_calf zero_torque" in text and "Robustness grid" in text and "lateral 0.3" in text

@@ -6,13 +6,12 @@ import pytest
 
 from impaired_loco import policy_bundle
 from impaired_loco.train import evaluate, fall_screen
-from impaired_loco.train.export import export_random_bundle
 
 pytestmark = pytest.mark.slow
 
 
-def test_the_screen_runs_every_fault_at_both_speeds_and_names_each_fall(tmp_path):
-    bundle = export_random_bundle(tmp_path / "rand")
+def test_the_screen_runs_every_fault_at_both_speeds_and_names_each_fall(random_bundle, tmp_path):
+    bundle = random_bundle
     out = tmp_path / "screen.json"
     assert fall_screen.main([str(bundle), "--episodes", "1", "--seeds", "5", "--out", str(out), "--no-progress"]) == 0
     res = json.loads(out.read_text())

@@ -7,7 +7,6 @@ import pytest
 
 from impaired_loco import policy_bundle
 from impaired_loco.train import evaluate, fall_screen, seed_sets
-from impaired_loco.train.export import export_random_bundle
 
 SHIPPED = ("go1_fault_aware", "go1_baseline", "go1_normal_only")
 
@@ -91,38 +90,6 @@ def test_a_bundle_without_a_record_is_evaluated_on_the_default_report_seeds():
     assert seed_sets.report_seeds(meta) is None and seed_sets.DEFAULT_REPORT.evaluation == (2000,)
 
 
-def test_the_summary_says_which_results_are_stored_not_run_now():
-    table = {"seed": 2000, "normal_rmse": 0.05, "fault_avg_rmse": 0.09, "fault_max_rmse": 0.2,
-             "worst_condition": "FR_thigh locked", "falls": 0, "episodes": 250, "estimator_accuracy": 0.999,
-             "estimator": None}
-    res = {"bundle": "b", "table": {"full": table}, "grid": {"passed": 68, "cells": 75, "seeds": [0, 1, 2]}}
-    line = evaluate._summary(res, ("table",))
-    assert "grid 68/75 (seeds 0, 1, 2, stored from an earlier run, not run now)" in line
-    assert "stored" not in evaluate._summary(res, ("table", "grid"))
-    assert "seed 2000, stored" in evaluate._summary(res, ("grid",))
-
-
-@pytest.mark.slow
-def test_the_evaluation_writes_into_the_bundle_only_when_asked(tmp_path, monkeypatch, capsys):
-    monkeypatch.setattr(evaluate, "EPISODE_S", 3.0)
-    monkeypatch.setattr(evaluate, "RECOVERY_END_S", 2.5)
-    monkeypatch.setattr(evaluate, "RECOVERY_EPISODES", 1)
-    bundle = export_random_bundle(tmp_path / "rand")
-    before = sorted(p.name for p in bundle.iterdir())
-    assert evaluate.main(["table", str(bundle), "--episodes", "1", "--no-progress"]) == 0
-    assert sorted(p.name for p in bundle.iterdir()) == before
-    out = capsys.readouterr().out
-    assert "seed 2000" in out and "wrote nothing" in out
-    assert evaluate.main(["table", str(bundle), "--episodes", "1", "--no-progress", "--out", str(tmp_path / "o")]) == 0
-    assert sorted(p.name for p in bundle.iterdir()) == before
-    written = json.loads((tmp_path / "o" / bundle.name / "eval.json").read_text())
-    assert written["table"]["full"]["seed"] == 2000
-    # EVAL.md's paper column is evaluate.PAPER_TABLE_I's.
-    text = (tmp_path / "o" / "EVAL.md").read_text()
-    rows = [ln for ln in text.splitlines() if ln.startswith("| RR_thigh zero_torque |")]
-    assert len(rows) == 1 and rows[0].endswith("| 0.1959 | 1.0320 |")
-
-
 def stored(table_seed: int, grid_seeds: list[int]) -> dict:
     return {"bundle": "b", "table": {"full": {"seed": table_seed}, "training": {"seed": table_seed}},
             "commands": {"seed": table_seed}, "grid": {"seeds": grid_seeds}}
@@ -138,11 +105,11 @@ def test_stored_results_on_seeds_the_selection_saw_are_left_out():
     assert evaluate.without_seen({"name": "b"}, stored(0, [0])) == (stored(0, [0]), {})  # nothing recorded
 
 
-def test_eval_md_refuses_another_bundles_stored_table_on_seen_seeds_before_running_anything(tmp_path, monkeypatch,
-                                                                                            capsys):
-    monkeypatch.setattr(policy_bundle, "POLICIES_DIR", tmp_path)
+def test_eval_md_refuses_another_bundles_stored_table_on_seen_seeds_before_running_anything(
+        random_bundle, tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(policy_bundle, "POLICIES_DIR", tmp_path)  # random_bundle is tmp_path/rand
     report = seed_sets.DEFAULT_REPORT.to_dict()
-    bundle = export_random_bundle(tmp_path / "rand")
+    bundle = random_bundle
     meta_path = bundle / policy_bundle.METADATA_FILE
     meta_path.write_text(json.dumps({**json.loads(meta_path.read_text()), "report_seeds": report}))
     other = tmp_path / "other"
