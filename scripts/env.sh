@@ -22,3 +22,6 @@ if [ -z "${MUJOCO_GL:-}" ] && [ -z "${DISPLAY:-}" ] && [ -z "${WAYLAND_DISPLAY:-
 # float64[12] sends a 12th read from past the list. Every project process checks them (processes.py, launch files).
 export ROS_PYTHON_CHECK_FIELDS=1
 unset _il_root
+# torch's OpenMP threads spin while they wait; on a shared machine that made the PPO update ~10x slower
+# (impaired_loco/train/__init__.py sets the same for training run outside this environment).
+export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-PASSIVE}"
