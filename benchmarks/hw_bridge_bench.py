@@ -55,6 +55,7 @@ from rclpy.executors import SingleThreadedExecutor
 from std_srvs.srv import Trigger
 
 from go1_hw_bridge.loop import set_cpu_affinity
+from host import busiest_processes, cpu_seconds  # this script's own directory
 
 from impaired_loco import robot_spec as spec
 from impaired_loco.threads import for_each_thread
@@ -87,18 +88,6 @@ def free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
-
-
-def busiest_processes(n: int = 6) -> list[str]:
-    """What else runs: the top of `ps` by CPU, so that the numbers come with their context."""
-    out = subprocess.run(["ps", "-eo", "pcpu,args", "--sort=-pcpu"], capture_output=True, text=True).stdout
-    return [line.strip()[:120] for line in out.splitlines()[1 : n + 1]]
-
-
-def cpu_seconds(pid: int) -> float:
-    """utime + stime of a process and all its threads, s."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 class Harness:
