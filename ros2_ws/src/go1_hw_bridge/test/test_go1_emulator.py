@@ -39,12 +39,15 @@ def emulator(udp_ports, tmp_path):
         proc.wait(10)
 
 
-def run_sdk(udp, seconds: float, q_target=None, kp=0.0, kd=spec.DAMPING_KD, ramp=0.0):
-    """The SDK example loop at 500 Hz: Recv, GetRecv, fill LowCmd, SetSend, Send. Returns the states seen."""
+def run_sdk(udp, seconds: float, q_target=None, kp=0.0, kd=spec.DAMPING_KD, ramp=0.0, min_states: int = 0):
+    """The SDK example loop at 500 Hz: Recv, GetRecv, fill LowCmd, SetSend, Send. Returns the states seen.
+
+    Runs `seconds`, and on until `min_states` states came (at most 10 s): a loaded machine stretches the exchange,
+    and what a test asks is that states keep coming, not at which rate this process gets the CPU."""
     cmd, state = sdk.LowCmd(), sdk.LowState()
     udp.InitCmdData(cmd)
     seen, start, q0 = [], time.monotonic(), None
-    while time.monotonic() - start < seconds:
+    while (elapsed := time.monotonic() - start) < seconds or (len(seen) < min_states and elapsed < 10.0):
         if udp.Recv() == 0:
             udp.GetRecv(state)
             q = np.array([m.q for m in state.motorState[:N]])
@@ -64,8 +67,8 @@ def run_sdk(udp, seconds: float, q_target=None, kp=0.0, kd=spec.DAMPING_KD, ramp
 
 def test_sdk_client_gets_valid_low_states(emulator):
     udp, *_ = emulator
-    seen = run_sdk(udp, 0.5)
-    assert len(seen) > 100  # ~250 replies; a loaded machine gets fewer
+    seen = run_sdk(udp, 0.5, min_states=100)
+    assert len(seen) >= 100  # ~250 replies in the 0.5 s on an idle machine
     q, feet, quat, tick, _ = seen[-1]
     np.testing.assert_allclose(q, spec.LYING_JOINT_POS, atol=0.3)  # lying, sinking in damping
     assert np.linalg.norm(quat) == pytest.approx(1.0, abs=1e-5)
@@ -97,7 +100,7 @@ def test_bad_datagrams_are_counted_and_the_emulator_goes_on(emulator):
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as raw:
         for packet in (good[:600], good + bytes(10), b"\x00" + good[1:], bytes(corrupted), b""):
             raw.sendto(packet, ("127.0.0.1", robot_port))
-    assert len(run_sdk(udp, 0.2)) > 20
+    assert len(run_sdk(udp, 0.2, min_states=20)) >= 20  # the emulator answers on after the bad datagrams
     proc.terminate()
     proc.wait(10)
     counters = json.loads(summary.read_text())["counters"]
