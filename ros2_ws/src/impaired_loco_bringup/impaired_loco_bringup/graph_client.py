@@ -54,6 +54,20 @@ class Recording:
             self.messages.clear()
 
 
+def call_with_retries(client: Any, request: Any, timeout: float, attempts: int) -> Any | None:
+    """Send `request` on an rclpy service client (whose node an executor spins) and wait `timeout` s for the
+    answer, sending it again after each silence, at most `attempts` times; None when no answer came. Only for a
+    request that may be repeated (see GraphClient.call)."""
+    for _ in range(attempts):
+        future = client.call_async(request)
+        done = threading.Event()
+        future.add_done_callback(lambda _f: done.set())
+        if done.wait(timeout):
+            return future.result()
+        client.remove_pending_request(future)
+    return None
+
+
 class GraphClient:
     def __init__(self, name: str = "il_client", domain_id: int | None = None) -> None:
         self.context = Context()
@@ -167,13 +181,9 @@ class GraphClient:
         try:
             if not client.wait_for_service(timeout_sec=timeout):
                 raise GraphError(f"service {name} is not available (is the node running, in this ROS_DOMAIN_ID?)")
-            for _ in range(attempts):
-                future = client.call_async(request)
-                done = threading.Event()
-                future.add_done_callback(lambda _f: done.set())
-                if done.wait(timeout):
-                    return future.result()
-                client.remove_pending_request(future)
+            answer = call_with_retries(client, request, timeout, attempts)
+            if answer is not None:
+                return answer
             raise GraphError(f"service {name} did not answer within {timeout:.0f} s"
                              + (f" ({attempts} attempts)" if attempts > 1 else ""))
         finally:

@@ -20,7 +20,7 @@ from std_srvs.srv import Trigger
 from impaired_loco import robot_spec as spec
 from impaired_loco.faults import FaultMode
 from impaired_loco_controller.fault_manager_node import FaultManagerNode
-from impaired_loco_bringup.graph_client import GraphClient
+from impaired_loco_bringup.graph_client import GraphClient, call_with_retries
 from impaired_loco_controller.policy_node import PolicyNode
 from impaired_loco_ros.qos import SERVICE_QOS
 from node_host import hosted
@@ -31,13 +31,9 @@ ANSWER_TIMEOUT = 30.0  # s for the whole burst; a 2-core machine under other tes
 
 def call(client, request, timeout: float = 5.0, attempts: int = 5):
     """One call, sent again after `timeout` without an answer (for a request that may be repeated)."""
-    for _ in range(attempts):
-        future = client.call_async(request)
-        done = threading.Event()
-        future.add_done_callback(lambda _f: done.set())
-        if done.wait(timeout):
-            return future.result()
-        client.remove_pending_request(future)
+    answer = call_with_retries(client, request, timeout, attempts)
+    if answer is not None:
+        return answer
     raise AssertionError(f"no answer to {request} in {attempts} attempts")
 
 
