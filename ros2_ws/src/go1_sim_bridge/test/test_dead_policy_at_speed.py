@@ -14,7 +14,6 @@ import numpy as np
 import pytest
 
 from go1_sim_bridge.simulator import Go1Simulator
-from impaired_loco import policy_bundle
 from impaired_loco import robot_spec as spec
 from impaired_loco.attitude import tilt
 from impaired_loco.command import JointTargets
@@ -27,14 +26,6 @@ WALK_STEPS = 150  # policy steps (3 s) before the commands stop: the robot is at
 # With damping at the timeout this model pitched to 72 degrees; crouching to a stop, 24-42 over six gait phases.
 MAX_TILT = math.radians(45.0)
 STOPPED = 0.05  # m/s: the trunk's horizontal speed when the ladder starts lying it down
-
-
-@pytest.fixture(scope="module")
-def bundle():
-    try:
-        return policy_bundle.PolicyBundle.load("go1_fault_aware", backend="onnxruntime")
-    except policy_bundle.BundleError as exc:
-        pytest.skip(f"no trained bundle: {exc}")
 
 
 def walk(bundle, sim: Go1Simulator, steps: int) -> float:

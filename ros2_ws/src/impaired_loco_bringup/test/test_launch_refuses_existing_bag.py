@@ -10,7 +10,6 @@ ros2_ws/build/ros2cli once), and skip where that folder is absent.
 from __future__ import annotations
 
 import argparse
-import fcntl
 import os
 import re
 import signal
@@ -24,27 +23,6 @@ import pytest
 
 from impaired_loco_bringup import cli
 from impaired_loco_bringup.processes import NodeSpec, ProcessGroup, isolated_env
-
-REPO = Path(__file__).resolve().parents[4]
-ROS2CLI = REPO.parent / "shared" / "ros2cli"
-BUILD = REPO / "ros2_ws" / "build" / "ros2cli"
-
-
-@pytest.fixture(scope="module")
-def ros2_env() -> dict[str, str]:
-    """The environment of a shell that sourced scripts/env.sh and the ros2cli install (installed on first use)."""
-    if not (ROS2CLI / "install.sh").is_file():
-        pytest.skip(f"no ROS 2 command line sources at {ROS2CLI}")
-    BUILD.parent.mkdir(parents=True, exist_ok=True)
-    with open(BUILD.parent / ".ros2cli-install.lock", "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)  # another test process may be installing it now
-        done = subprocess.run(["bash", str(ROS2CLI / "install.sh"), str(REPO / ".venv"), str(BUILD)],
-                              capture_output=True, text=True, timeout=900)
-    assert done.returncode == 0, done.stdout + done.stderr
-    shell = f"source {REPO / 'scripts' / 'env.sh'} >/dev/null && source {BUILD / 'env.sh'} && env -0"
-    out = subprocess.run(["bash", "-c", shell], capture_output=True, cwd=REPO, check=True, timeout=120).stdout
-    env = dict(item.split("=", 1) for item in out.decode().split("\0") if "=" in item)
-    return isolated_env(base=env)
 
 
 @pytest.fixture

@@ -10,7 +10,6 @@ The nodes get the launcher's isolation (processes.isolated_env: a private domain
 
 from __future__ import annotations
 
-import fcntl
 import os
 import signal
 import subprocess
@@ -20,32 +19,11 @@ from pathlib import Path
 import pytest
 import yaml
 
-from impaired_loco_bringup.processes import isolated_env
-
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
 REPO = Path(__file__).resolve().parents[4]  # the repository
-ROS2CLI = REPO.parent / "shared" / "ros2cli"
-BUILD = REPO / "ros2_ws" / "build" / "ros2cli"
 WALK_TIMEOUT = 90.0  # s from `ros2 launch` to walking on a loaded 2-core machine
 POLICY_STATUS = "policy_node: control loop"  # the policy node's DiagnosticStatus name
-
-
-@pytest.fixture(scope="module")
-def ros2_env() -> dict[str, str]:
-    """The environment of a shell that sourced scripts/env.sh and the ros2cli install (installed on first use)."""
-    if not (ROS2CLI / "install.sh").is_file():
-        pytest.skip(f"no ROS 2 command line sources at {ROS2CLI}")
-    BUILD.parent.mkdir(parents=True, exist_ok=True)
-    with open(BUILD.parent / ".ros2cli-install.lock", "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)  # another test process may be installing it now
-        done = subprocess.run(["bash", str(ROS2CLI / "install.sh"), str(REPO / ".venv"), str(BUILD)],
-                              capture_output=True, text=True, timeout=900)
-    assert done.returncode == 0, done.stdout + done.stderr
-    shell = f"source {REPO / 'scripts' / 'env.sh'} >/dev/null && source {BUILD / 'env.sh'} && env -0"
-    out = subprocess.run(["bash", "-c", shell], capture_output=True, cwd=REPO, check=True, timeout=120).stdout
-    env = dict(item.split("=", 1) for item in out.decode().split("\0") if "=" in item)
-    return isolated_env(base=env)
 
 
 class Ros2Process:

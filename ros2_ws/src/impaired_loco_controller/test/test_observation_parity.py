@@ -17,21 +17,12 @@ from impaired_loco_ros.state_topics import fill_low_state
 from rclpy.serialization import deserialize_message, serialize_message
 
 from go1_sim_bridge.simulator import Go1Simulator
-from impaired_loco import policy_bundle
 from impaired_loco.observation import ObservationPipeline
 from impaired_loco.train.env import Go1MaskingEnv, nominal_env_config
 from impaired_loco_controller.controller import Sensors, low_state_sensors
 
 COMMAND = np.array([1.0, 0.0, 0.0])
 STEPS = 100  # 2 s of walking: strides, foot contacts, a full gait clock
-
-
-@pytest.fixture(scope="module")
-def bundle():
-    try:
-        return policy_bundle.PolicyBundle.load("go1_fault_aware", backend="onnxruntime")
-    except policy_bundle.BundleError as exc:
-        pytest.skip(f"no trained bundle: {exc}")
 
 
 def _through_ros(sim: Go1Simulator, env: Go1MaskingEnv) -> Sensors:
