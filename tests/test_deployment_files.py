@@ -24,6 +24,7 @@ import yaml
 from go1_hw_bridge import settings
 from impaired_loco_bringup import cli
 from impaired_loco_bringup.processes import LOCALHOST_UDP_PROFILE, config_path, isolated_env
+from impaired_loco_ros.parameters import dotted_names
 
 ROOT = Path(__file__).resolve().parent.parent
 COMPOSE = ROOT / "docker" / "compose.yaml"
@@ -53,16 +54,6 @@ def services(env: dict[str, str] | None = None) -> dict[str, dict]:
             "environment": {k: interpolate(str(v), env) for k, v in service["environment"].items()},
             "working_dir": service["working_dir"],
         }
-    return out
-
-
-def flatten(tree: dict, prefix: str = "") -> dict:
-    out = {}
-    for key, value in tree.items():
-        if isinstance(value, dict):
-            out.update(flatten(value, f"{prefix}{key}."))
-        else:
-            out[f"{prefix}{key}"] = value
     return out
 
 
@@ -102,7 +93,7 @@ def test_the_commissioning_values_reach_the_bridge_started_by_compose(monkeypatc
     monkeypatch.chdir(ROOT)  # compose's working_dir
     monkeypatch.setattr(settings.LoopConfig.__module__ + ".os.cpu_count", lambda: 4)
     values = resolved_bridge_parameters(services()["hw_bridge"]["command"])
-    overlay = flatten(yaml.safe_load(REAL_GO1.read_text())["hw_bridge"]["ros__parameters"])
+    overlay = dotted_names(yaml.safe_load(REAL_GO1.read_text())["hw_bridge"]["ros__parameters"])
     assert {k: values[k] for k in overlay} == overlay
     config = settings.from_parameters(values)
     assert config.safety.power_protect_factor == 1 and config.safety.torque_limit_scale == 0.3

@@ -19,6 +19,18 @@ USE_SIM_TIME = "use_sim_time"
 READ_ONLY_DESCRIPTION = "read at start-up only (--ros-args -p or the params file); a running node refuses changes"
 
 
+def dotted_names(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """A params file's nested groups (`ros__parameters: {a: {b: 1}}`) as the dotted names a node declares
+    (`a.b`) -> value."""
+    out: dict[str, Any] = {}
+    for key, value in tree.items():
+        if isinstance(value, dict):
+            out.update(dotted_names(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
 def declare_read_only(node: Node, defaults: Mapping[str, Any]) -> dict[str, Any]:
     """Declare each of `defaults` read-only and freeze `use_sim_time`; name -> value in force (the default, or
     what the command line or params file gave at start-up)."""
