@@ -10,7 +10,6 @@ import json
 import math
 import os
 import pty
-import select
 import signal
 import subprocess
 import sys
@@ -47,6 +46,7 @@ from impaired_loco_bringup.processes import (
     realtime_available,
 )
 from impaired_loco_ros.qos import RELIABLE_QOS
+from terminal import end_terminal, read_terminal
 
 pytestmark = pytest.mark.integration
 
@@ -394,18 +394,6 @@ def test_demo_runs_end_to_end(tmp_path, random_bundle):
     assert "Traceback" not in out
 
 
-def _read_pty(fd: int, seconds: float) -> bytes:
-    out, end = b"", time.monotonic() + seconds
-    while time.monotonic() < end:
-        ready, _, _ = select.select([fd], [], [], 0.05)
-        if ready:
-            try:
-                out += os.read(fd, 4096)
-            except OSError:  # the child closed the terminal
-                break
-    return out
-
-
 @pytest.mark.parametrize("stop", ["x", "SIGTERM"])
 def test_teleop_keyboard_in_a_terminal(stack, stop):
     cmd_vel = stack.client.record(Twist, "/cmd_vel", RELIABLE_QOS)
@@ -426,7 +414,7 @@ def test_teleop_keyboard_in_a_terminal(stack, stop):
         assert not mode & termios.ICANON and not mode & termios.ECHO, "terminal not in raw mode"
         for key in b"wwwaq":
             os.write(fd, bytes([key]))
-        screen = _read_pty(fd, 1.5).decode(errors="replace")
+        screen = read_terminal(fd, 1.5).decode(errors="replace")
         last = cmd_vel.latest()
         assert (last.linear.x, last.linear.y, last.angular.z) == (0.3, 0.1, 0.1)
         assert "vx +0.30 m/s  vy +0.10 m/s  yaw +0.10 rad/s" in screen
@@ -434,19 +422,14 @@ def test_teleop_keyboard_in_a_terminal(stack, stop):
             os.write(fd, b"x")
         else:
             os.kill(pid, signal.SIGTERM)
-        _read_pty(fd, 2.0)
+        read_terminal(fd, 2.0)
         _, status = os.waitpid(pid, 0)
         assert os.waitstatus_to_exitcode(status) == 0
         mode = termios.tcgetattr(fd)[3]
         assert mode & termios.ICANON and mode & termios.ECHO, "terminal not restored"
         assert wait_until(lambda: cmd_vel.latest().linear.x == 0.0, 5.0), "no zero command on the way out"
     finally:
-        try:
-            os.kill(pid, signal.SIGKILL)
-            os.waitpid(pid, 0)
-        except (ProcessLookupError, ChildProcessError):
-            pass
-        os.close(fd)
+        end_terminal(pid, fd)
 
 
 def test_teleop_keyboard_refuses_a_non_terminal():

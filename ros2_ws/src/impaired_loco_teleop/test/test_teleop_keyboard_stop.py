@@ -18,6 +18,7 @@ import time
 
 from impaired_loco_ros.discovery import udp_instead_of_localhost
 from impaired_loco_teleop.teleop_keyboard import STOP_ACK_TIMEOUT
+from terminal import end_terminal, read_terminal
 
 WARNING = "the zero command was not acknowledged"
 # /cmd_vel remapped to a topic of this test alone: other tests on this machine may share its random domain.
@@ -43,17 +44,6 @@ def private_env() -> dict[str, str]:
     env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(1, 100)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     env.update(udp_instead_of_localhost(env))
     return env
-
-
-def _read(fd: int, seconds: float) -> bytes:
-    out, end = b"", time.monotonic() + seconds
-    while time.monotonic() < end:
-        if select.select([fd], [], [], 0.05)[0]:
-            try:
-                out += os.read(fd, 4096)
-            except OSError:  # the child closed the terminal
-                break
-    return out
 
 
 class Listener:
@@ -95,26 +85,21 @@ def _quit_once(env: dict[str, str], listener: Listener, stop_listener: bool = Fa
         screen = b""
         end = time.monotonic() + 60.0
         while len(listener.take(0.1)) == before and time.monotonic() < end:  # matched: its 10 Hz arrive
-            screen += _read(fd, 0.05)
+            screen += read_terminal(fd, 0.05)
         assert len(listener.received) > before, "the listener got nothing from teleop_keyboard"
         os.write(fd, b"w")
-        screen += _read(fd, 0.5)
+        screen += read_terminal(fd, 0.5)
         if stop_listener:
             os.killpg(listener.proc.pid, signal.SIGSTOP)
         os.write(fd, b"x")
         quit_at = time.monotonic()
-        screen += _read(fd, STOP_ACK_TIMEOUT + 5.0)
+        screen += read_terminal(fd, STOP_ACK_TIMEOUT + 5.0)
         _, status = os.waitpid(pid, 0)
         took = time.monotonic() - quit_at
         assert os.waitstatus_to_exitcode(status) == 0, screen.decode(errors="replace")
         return screen.decode(errors="replace"), took
     finally:
-        try:
-            os.kill(pid, signal.SIGKILL)
-            os.waitpid(pid, 0)
-        except (ProcessLookupError, ChildProcessError):
-            pass
-        os.close(fd)
+        end_terminal(pid, fd)
 
 
 def test_three_quits_warn_never_when_the_zero_arrived():
