@@ -193,6 +193,45 @@ def command_ranges_problem(ranges: object) -> str | None:
     return None
 
 
+def checked_metadata(name_or_path: str | Path) -> tuple[Path, dict]:
+    """(folder, metadata) of a bundle that passes every check PolicyBundle.load makes before it loads a model:
+    the contract of this code, usable command ranges, the recorded model files.
+
+    Raises:
+        BundleError: when one of them fails.
+    """
+    path = resolve_bundle_path(name_or_path)
+    try:
+        metadata = json.loads((path / METADATA_FILE).read_text())
+    except (OSError, ValueError) as exc:
+        raise BundleError(f"cannot read bundle {path}: {exc}") from exc
+    if not isinstance(metadata, dict):
+        raise BundleError(f"bundle {path}: {METADATA_FILE} is not a JSON object")
+    expected = contract()
+    mismatched = [k for k, v in expected.items() if metadata.get(k) != v]
+    if mismatched:
+        raise BundleError(
+            f"bundle {path} was exported for a different robot spec or observation "
+            f"(mismatched: {', '.join(mismatched)}); re-export it with this code"
+        )
+    problem = command_ranges_problem(metadata.get("command_ranges"))
+    if problem is not None:
+        raise BundleError(f"bundle {path}: {problem}")
+    check_model_files(path, metadata)
+    return path, metadata
+
+
+def read_command_ranges(name_or_path: str | Path) -> tuple[np.ndarray, str]:
+    """((3, 2) [min, max] of vx, vy, yaw rate, bundle name) of a bundle the policy node would load, no model
+    loaded: the teleop scales to them, the CLI and trial_report tell what the node clamps to.
+
+    Raises:
+        BundleError: when the bundle fails PolicyBundle.load's checks.
+    """
+    path, metadata = checked_metadata(name_or_path)
+    return np.array(metadata["command_ranges"], dtype=np.float64), metadata.get("name", path.name)
+
+
 class PolicyBundle:
     """A loaded bundle, ready to act at batch size 1 (the robot) or B (evaluation)."""
 
@@ -221,24 +260,7 @@ class PolicyBundle:
         """
         if backend not in BACKENDS:
             raise BundleError(f"unknown inference backend '{backend}'; valid: {', '.join(BACKENDS)}")
-        path = resolve_bundle_path(name_or_path)
-        try:
-            metadata = json.loads((path / METADATA_FILE).read_text())
-        except (OSError, ValueError) as exc:
-            raise BundleError(f"cannot read bundle {path}: {exc}") from exc
-        if not isinstance(metadata, dict):
-            raise BundleError(f"bundle {path}: {METADATA_FILE} is not a JSON object")
-        expected = contract()
-        mismatched = [k for k, v in expected.items() if metadata.get(k) != v]
-        if mismatched:
-            raise BundleError(
-                f"bundle {path} was exported for a different robot spec or observation "
-                f"(mismatched: {', '.join(mismatched)}); re-export it with this code"
-            )
-        problem = command_ranges_problem(metadata.get("command_ranges"))
-        if problem is not None:
-            raise BundleError(f"bundle {path}: {problem}")
-        check_model_files(path, metadata)
+        path, metadata = checked_metadata(name_or_path)
         if backend == "onnxruntime":
             actor: TorchScriptActor | OnnxRuntimeActor = OnnxRuntimeActor(path / ONNX_FILE, threads)
         else:

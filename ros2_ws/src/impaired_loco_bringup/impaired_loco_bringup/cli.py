@@ -165,15 +165,14 @@ def clamp_note(command: tuple[float, float, float], ranges: Sequence[Sequence[fl
 
 def policy_command_ranges(client: GraphClient) -> tuple[Sequence[Sequence[float]], str] | None:
     """(command ranges, name) of the bundle the running policy node loaded, or None where it cannot be told."""
-    from impaired_loco.policy_bundle import BundleError, PolicyBundle
+    from impaired_loco.policy_bundle import BundleError, read_command_ranges
     from impaired_loco_bringup.graph_client import POLICY_NODE, GraphError
 
     try:
         policy = client.get_parameters(POLICY_NODE, ["policy"], timeout=2.0)["policy"]
-        bundle = PolicyBundle.load(policy, backend="onnxruntime")  # the checked load the node made
+        return read_command_ranges(policy)  # the checks of the load the node made
     except (GraphError, BundleError):
         return None
-    return bundle.command_ranges, bundle.name
 
 
 def cmd_cmd(args: argparse.Namespace) -> int:

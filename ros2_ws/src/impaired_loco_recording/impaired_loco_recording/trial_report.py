@@ -34,7 +34,7 @@ from rosbags.rosbag2 import Reader, ReaderError
 from impaired_loco import robot_spec as spec
 from impaired_loco.attitude import tilt
 from impaired_loco.faults import FaultMode
-from impaired_loco.policy_bundle import BundleError, PolicyBundle
+from impaired_loco.policy_bundle import BundleError, read_command_ranges
 from impaired_loco_recording.bag_reindex import is_indexed
 from impaired_loco_recording.recorder import describe_os_error, read_dropped
 
@@ -264,12 +264,12 @@ def vx_range(policy: str | None) -> tuple[tuple[float, float] | None, str]:
     if policy is None:
         return None, "no bundle known (no policy_node /diagnostics in the bag; give --policy)"
     try:
-        # The checked load, not a second reader of metadata.json: the node took its ranges the same way.
-        bundle = PolicyBundle.load(policy, backend="onnxruntime")
+        # The checks of the load the node made, not a reader of its own: the node took its ranges the same way.
+        ranges, name = read_command_ranges(policy)
     except BundleError as exc:
         return None, f"bundle {policy} not readable, give --policy: {exc}"
-    low, high = bundle.command_ranges[0]
-    return (float(low), float(high)), f"bundle {bundle.name}"
+    low, high = ranges[0]
+    return (float(low), float(high)), f"bundle {name}"
 
 
 def _fault_events(messages: list, t0_ns: int) -> list[FaultEvent]:

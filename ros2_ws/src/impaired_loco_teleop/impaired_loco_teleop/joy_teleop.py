@@ -290,20 +290,14 @@ class JoyTeleopConfig:
 
 
 def bundle_command_ranges(policy: str) -> np.ndarray:
-    """(3, 2) command ranges from a bundle's metadata.json (no model loaded).
+    """(3, 2) command ranges of a bundle the policy node would load (no model loaded).
 
     Raises:
         MappingError: when the bundle or its ranges cannot be read.
     """
-    import json
-
-    from impaired_loco.policy_bundle import METADATA_FILE, BundleError, resolve_bundle_path
+    from impaired_loco.policy_bundle import BundleError, read_command_ranges
 
     try:
-        metadata = json.loads((resolve_bundle_path(policy) / METADATA_FILE).read_text())
-        ranges = np.array(metadata["command_ranges"], dtype=np.float64)
-    except (BundleError, OSError, ValueError, KeyError) as exc:
+        return read_command_ranges(policy)[0]
+    except BundleError as exc:
         raise MappingError(f"command ranges of policy '{policy}': {exc}") from None
-    if ranges.shape != (3, 2) or not np.all(np.isfinite(ranges)) or np.any(ranges[:, 0] > ranges[:, 1]):
-        raise MappingError(f"policy '{policy}' has malformed command_ranges {ranges.tolist()}")
-    return ranges
