@@ -22,6 +22,8 @@ from typing import Any
 import pytest
 import yaml
 
+from impaired_loco_ros.parameters import dotted_names
+
 SRC = Path(__file__).resolve().parents[1] / "ros2_ws" / "src"
 PACKAGES = sorted(p for p in SRC.iterdir() if (p / "package.xml").is_file())
 
@@ -41,23 +43,11 @@ def parameter_files(package: Path) -> list[Path]:
     return files
 
 
-def flatten(params: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    """Nested parameter groups as the dotted names ROS gives them."""
-    flat: dict[str, Any] = {}
-    for key, value in params.items():
-        name = f"{prefix}{key}"
-        if isinstance(value, dict):
-            flat.update(flatten(value, name + "."))
-        else:
-            flat[name] = value
-    return flat
-
-
 def yaml_parameters(path: Path) -> dict[str, Any]:
     data = yaml.safe_load(path.read_text())
     flat: dict[str, Any] = {}
     for node in data.values():
-        flat.update(flatten(node["ros__parameters"]))
+        flat.update(dotted_names(node["ros__parameters"]))
     return flat
 
 
