@@ -27,3 +27,13 @@ def udp_ports() -> tuple[int, int]:
     while local == robot:
         local = free_udp_port()
     return robot, local
+
+
+@pytest.fixture
+def rig(udp_ports):
+    """A fake Go1, a probe node, `launch(*params)` for the bridge process and `publisher(*args)` for the command
+    publisher's (hw_bridge_rig.BridgeRig); all cleaned up, and none of the processes may print a traceback."""
+    from hw_bridge_rig import bridge_rig  # the node-level tests' rig: rclpy, which the unit tests do without
+
+    with bridge_rig(udp_ports) as r:
+        yield r.fake, r.probe, r.launch, r.publisher

@@ -14,7 +14,8 @@ import sys
 import threading
 import time
 from collections import Counter, defaultdict, deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -284,3 +285,47 @@ def stop(proc: subprocess.Popen, timeout: float = 10.0) -> str:
             proc.kill()
             proc.wait()
     return proc.stdout.read() if proc.stdout else ""
+
+
+class BridgeRig:
+    """A fake Go1 on `robot_port`, a probe node in a fresh domain, and the processes `launch` and `publisher` start
+    there; `close` stops them, the last started first."""
+
+    def __init__(self, robot_port: int, local_port: int) -> None:
+        self.robot_port, self.local_port = robot_port, local_port
+        self.domain = random_domain()
+        self.fake = FakeGo1(robot_port, RT)
+        self.fake.start()
+        self.probe = Probe(self.domain)
+        self.procs: list[subprocess.Popen] = []
+
+    def launch(self, *params: str) -> subprocess.Popen:
+        """The bridge process with `params`, once the fake Go1 gets its LowCmds."""
+        proc = start_bridge(self.robot_port, self.local_port, self.domain, *params)
+        self.procs.append(proc)
+        self.fake.wait_for_commands()
+        return proc
+
+    def publisher(self, *args: str) -> subprocess.Popen:
+        proc = start_publisher(self.domain, *args)
+        self.procs.append(proc)
+        return proc
+
+    def close(self) -> list[str]:
+        """Stop the processes, the probe and the fake; returns the processes' outputs."""
+        outputs = [stop(proc) for proc in reversed(self.procs)]
+        self.probe.close()
+        self.fake.close()
+        return outputs
+
+
+@contextmanager
+def bridge_rig(udp_ports: tuple[int, int]) -> Iterator[BridgeRig]:
+    """A `BridgeRig`, closed at the end; none of its processes may have printed a traceback."""
+    rig = BridgeRig(*udp_ports)
+    try:
+        yield rig
+    finally:
+        outputs = rig.close()
+    for out in outputs:
+        assert "Traceback" not in out, out

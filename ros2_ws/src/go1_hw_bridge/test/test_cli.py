@@ -13,7 +13,7 @@ import time
 
 import pytest
 
-from hw_bridge_rig import RT, FakeGo1, Probe, is_damping, random_domain, ros_env, start_bridge, start_publisher, stop
+from hw_bridge_rig import bridge_rig, is_damping, random_domain, ros_env
 from impaired_loco import robot_spec as spec
 
 from go1_hw_bridge import cli
@@ -33,15 +33,10 @@ def one_line(result: subprocess.CompletedProcess) -> str:
 
 
 def test_every_verb_against_the_bridge(udp_ports, tmp_path):
-    robot_port, local_port = udp_ports
-    domain = random_domain()
-    fake = FakeGo1(robot_port, RT)
-    fake.start()
-    probe = Probe(domain)
     socket_path = tmp_path / "console.sock"
-    procs = [start_bridge(robot_port, local_port, domain, f"inputs.console_socket:={socket_path}")]
-    try:
-        fake.wait_for_commands()
+    with bridge_rig(udp_ports) as rig:
+        fake, probe, domain = rig.fake, rig.probe, rig.domain
+        rig.launch(f"inputs.console_socket:={socket_path}")
         status = go1_hw(domain, "status")
         assert status.returncode == 0 and one_line(status).startswith("ok: status: damping"), status
 
@@ -54,7 +49,7 @@ def test_every_verb_against_the_bridge(udp_ports, tmp_path):
         # Nothing publishes /joint_commands: enable is refused with the bridge's reason, exit 1.
         refused = go1_hw(domain, "enable")
         assert refused.returncode == 1 and one_line(refused).startswith("refused: enable: "), refused
-        procs.append(start_publisher(domain, "--rate", "50"))
+        rig.publisher("--rate", "50")
         deadline = time.monotonic() + 30.0  # the publisher's discovery
         while (enabled := go1_hw(domain, "enable")).returncode != 0:
             assert enabled.returncode == 1 and time.monotonic() < deadline, enabled
@@ -82,12 +77,6 @@ def test_every_verb_against_the_bridge(udp_ports, tmp_path):
         assert damp.returncode == 0 and "ok: damp" in one_line(damp), damp
         fake.wait_until(time.monotonic())
         assert is_damping(fake.commands[-1][1])
-    finally:
-        outputs = [stop(proc) for proc in reversed(procs)]
-        probe.close()
-        fake.close()
-    assert all("Traceback" not in out for out in outputs), outputs
-
 
 def test_without_a_bridge_each_verb_is_one_line_and_exit_2(tmp_path):
     domain = random_domain()

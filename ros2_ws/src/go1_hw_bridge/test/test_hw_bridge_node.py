@@ -28,15 +28,12 @@ from sensor_msgs.msg import Imu, JointState
 from fake_go1 import FlipBit, Reseal, Resize
 from hw_bridge_rig import (
     RT,
-    FakeGo1,
     Probe,
     descends_the_stop_ladder,
     is_damping,
     random_domain,
     retry_after_rig_stall,
-    start_bridge,
     stand_up,
-    start_publisher,
     stop,
 )
 from impaired_loco import robot_spec as spec
@@ -51,35 +48,6 @@ from go1_hw_bridge.supervisor import SupervisorConfig
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 N = spec.NUM_JOINTS
 FL_CALF = spec.resolve_joint("FL_calf").index
-
-
-@pytest.fixture
-def rig(udp_ports):
-    """A fake Go1, a probe node, and `launch(*params)` for the bridge process; all cleaned up."""
-    robot_port, local_port = udp_ports
-    domain = random_domain()
-    fake = FakeGo1(robot_port, RT)
-    fake.start()
-    probe = Probe(domain)
-    procs = []
-
-    def launch(*params: str):
-        proc = start_bridge(robot_port, local_port, domain, *params)
-        procs.append(proc)
-        fake.wait_for_commands()
-        return proc
-
-    def publisher(*args: str):
-        proc = start_publisher(domain, *args)
-        procs.append(proc)
-        return proc
-
-    yield fake, probe, launch, publisher
-    outputs = [stop(proc) for proc in reversed(procs)]
-    probe.close()
-    fake.close()
-    for out in outputs:
-        assert "Traceback" not in out, out
 
 
 def enable(probe) -> None:

@@ -23,7 +23,7 @@ from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 from sensor_msgs.msg import Joy
 
-from hw_bridge_rig import RT, FakeGo1, Probe, random_domain, ros_env, start_bridge, stand_up, stop
+from hw_bridge_rig import Probe, random_domain, ros_env, start_bridge, stand_up, stop
 from impaired_loco import robot_spec as spec
 from impaired_loco.faults import FaultMode
 
@@ -32,29 +32,6 @@ from go1_hw_bridge import remote, settings
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 FR_HIP = spec.resolve_joint("FR_hip").index
 FL_CALF = spec.resolve_joint("FL_calf").index
-
-
-@pytest.fixture
-def rig(udp_ports):
-    robot_port, local_port = udp_ports
-    domain = random_domain()
-    fake = FakeGo1(robot_port, RT)
-    fake.start()
-    probe = Probe(domain)
-    procs = []
-
-    def launch(*params: str):
-        proc = start_bridge(robot_port, local_port, domain, *params)
-        procs.append(proc)
-        fake.wait_for_commands()
-        return proc
-
-    yield fake, probe, launch
-    outputs = [stop(proc) for proc in procs]
-    probe.close()
-    fake.close()
-    for out in outputs:
-        assert "Traceback" not in out, out
 
 
 def fault(joint: int, mode: int, lock: float, probe: Probe) -> FaultState:
@@ -66,7 +43,7 @@ def fault(joint: int, mode: int, lock: float, probe: Probe) -> FaultState:
 
 
 def test_faults_from_any_node_but_the_fault_manager_are_refused(rig):
-    fake, probe, launch = rig
+    fake, probe, launch, _ = rig
     bridge = launch()
     stand_up(probe)
     # The rogue: FR_hip held at 0.5 rad with kp 300, repeated at 10 Hz from the probe's own node.
@@ -110,7 +87,7 @@ def test_faults_from_any_node_but_the_fault_manager_are_refused(rig):
 
 
 def test_the_network_latches_an_estop_but_only_the_console_releases_it(rig, tmp_path):
-    fake, probe, launch = rig
+    fake, probe, launch, _ = rig
     socket_path = tmp_path / "console.sock"
     launch(f"inputs.console_socket:={socket_path}")  # the default authority: console
     stand_up(probe)
@@ -129,7 +106,7 @@ def test_the_network_latches_an_estop_but_only_the_console_releases_it(rig, tmp_
 
 
 def test_the_remote_releases_an_estop_only_with_its_chord_held_alone_and_corrupt_frames_read_released(rig):
-    fake, probe, launch = rig
+    fake, probe, launch, _ = rig
     launch("inputs.estop_reset_authority:=[remote]")
     probe.count(Joy, "/joy")
     assert probe.call("/estop").success
@@ -188,7 +165,7 @@ def changed(value):
 
 
 def test_every_parameter_set_from_a_foreign_node_is_refused(rig):
-    fake, probe, launch = rig
+    fake, probe, launch, _ = rig
     launch()
     client = AsyncParameterClient(probe.node, "/hw_bridge")
     assert client.wait_for_services(timeout_sec=30.0)

@@ -14,7 +14,7 @@ import sys
 
 import pytest
 
-from hw_bridge_rig import HERE, RT, FakeGo1, Probe, random_domain, ros_env, start_bridge, stand_up, stop
+from hw_bridge_rig import HERE, bridge_rig, ros_env, stand_up
 from impaired_loco import robot_spec as spec
 from impaired_loco.faults import FaultMode
 
@@ -35,36 +35,28 @@ def start_fault_manager(domain: int, mode: int) -> tuple[subprocess.Popen, float
 
 
 def test_a_fault_manager_restarted_after_sigkill_is_followed_at_once(udp_ports):
-    robot_port, local_port = udp_ports
-    domain = random_domain()
-    fake = FakeGo1(robot_port, RT)
-    fake.start()
-    probe = Probe(domain)
-    bridge = start_bridge(robot_port, local_port, domain)
     managers = []
-    try:
-        fake.wait_for_commands()
-        stand_up(probe, attempts=3)
-        first, t_matched = start_fault_manager(domain, FaultMode.ZERO_TORQUE)
-        managers.append(first)
-        t_limp = fake.first_since(t_matched, lambda c: c.kp[FL_CALF] == 0.0 and c.kp[0] == spec.STAND_KP)
-        print(f"first fault manager's zero_torque at the motor {t_limp - t_matched:.3f} s after its match")
-        first.send_signal(signal.SIGKILL)
-        first.wait()
-        restarted, t_matched = start_fault_manager(domain, 0)  # the restart clears the fault
-        managers.append(restarted)
-        t_clear = fake.first_since(t_matched, lambda c: c.kp[FL_CALF] == spec.STAND_KP, timeout=30.0)
-        _, message, values = probe.bridge_status()
-        print(f"restarted fault manager's clear at the motor {t_clear - t_matched:.3f} s after its match; "
-              f"publishers on the graph: {values['faults_publishers']}")
-        assert values["mode"] == "hold", message
-        assert t_clear - t_matched <= TAKEN_WITHIN, values
-    finally:
-        for proc in managers:
-            if proc.poll() is None:
-                proc.kill()
-                proc.wait()
-        out = stop(bridge)
-        probe.close()
-        fake.close()
-    assert "Traceback" not in out, out
+    with bridge_rig(udp_ports) as rig:
+        fake, probe, domain = rig.fake, rig.probe, rig.domain
+        try:
+            rig.launch()
+            stand_up(probe, attempts=3)
+            first, t_matched = start_fault_manager(domain, FaultMode.ZERO_TORQUE)
+            managers.append(first)
+            t_limp = fake.first_since(t_matched, lambda c: c.kp[FL_CALF] == 0.0 and c.kp[0] == spec.STAND_KP)
+            print(f"first fault manager's zero_torque at the motor {t_limp - t_matched:.3f} s after its match")
+            first.send_signal(signal.SIGKILL)
+            first.wait()
+            restarted, t_matched = start_fault_manager(domain, 0)  # the restart clears the fault
+            managers.append(restarted)
+            t_clear = fake.first_since(t_matched, lambda c: c.kp[FL_CALF] == spec.STAND_KP, timeout=30.0)
+            _, message, values = probe.bridge_status()
+            print(f"restarted fault manager's clear at the motor {t_clear - t_matched:.3f} s after its match; "
+                  f"publishers on the graph: {values['faults_publishers']}")
+            assert values["mode"] == "hold", message
+            assert t_clear - t_matched <= TAKEN_WITHIN, values
+        finally:  # the managers killed before the bridge stops
+            for proc in managers:
+                if proc.poll() is None:
+                    proc.kill()
+                    proc.wait()

@@ -15,7 +15,7 @@ import rclpy
 from impaired_loco_ros.qos import SERVICE_QOS
 from std_srvs.srv import Trigger
 
-from hw_bridge_rig import RT, FakeGo1, Probe, random_domain, start_bridge, stop
+from hw_bridge_rig import bridge_rig
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 CALLERS = 50
@@ -37,20 +37,9 @@ def call_once(client, timeout: float = 5.0, attempts: int = 5) -> Trigger.Respon
 
 @pytest.fixture
 def bridge_probe(udp_ports):
-    robot_port, local_port = udp_ports
-    domain = random_domain()
-    fake = FakeGo1(robot_port, RT)
-    fake.start()
-    probe = Probe(domain)
-    bridge = start_bridge(robot_port, local_port, domain)
-    try:
-        fake.wait_for_commands()
-        yield probe
-    finally:
-        out = stop(bridge)
-        probe.close()
-        fake.close()
-    assert "Traceback" not in out, out
+    with bridge_rig(udp_ports) as rig:
+        rig.launch()
+        yield rig.probe
 
 
 @pytest.mark.parametrize("service", ["/estop", "/hw_bridge/damp", "/hw_bridge/stand_up"])
