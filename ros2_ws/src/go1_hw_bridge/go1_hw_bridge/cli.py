@@ -163,7 +163,6 @@ def release(socket_path: Path, timeout: float) -> tuple[int, str]:
 
 
 def parser() -> argparse.ArgumentParser:
-    domain = os.environ.get("ROS_DOMAIN_ID", "0")
     out = argparse.ArgumentParser(
         prog="go1_hw",
         description="Operate the hardware bridge (hw_bridge_node) from a shell. Order on a new robot "
@@ -173,9 +172,7 @@ def parser() -> argparse.ArgumentParser:
         epilog="release is local only: it talks to the bridge's console socket on this computer, never over the "
                "network (the network may latch an e-stop, only the operator's own device releases it).",
     )
-    out.add_argument("--domain", type=int, default=int(domain) if domain.isdigit() else 0,
-                     help="ROS_DOMAIN_ID of the bridge (default: $ROS_DOMAIN_ID or 0)")
-    out.add_argument("--node", default="/hw_bridge", help="the bridge's fully qualified node name (/hw_bridge)")
+    console.add_bridge_arguments(out)
     out.add_argument("--timeout", type=float, default=10.0,
                      help="s to wait for the bridge (10; discovery alone takes a few s)")
     verbs = out.add_subparsers(dest="verb", required=True, metavar="COMMAND")

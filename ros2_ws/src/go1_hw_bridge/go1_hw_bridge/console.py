@@ -143,8 +143,16 @@ def request(path: Path, line: str = RELEASE, timeout: float = 5.0) -> tuple[bool
     return status == "ok", message
 
 
-def main(argv: list[str] | None = None) -> int:
+def add_bridge_arguments(parser: argparse.ArgumentParser) -> None:
+    """--domain and --node, which name the bridge (and its console socket's default path) for go1_hw and
+    go1_estop_release alike."""
     domain = os.environ.get("ROS_DOMAIN_ID", "0")
+    parser.add_argument("--domain", type=int, default=int(domain) if domain.isdigit() else 0,
+                        help="ROS_DOMAIN_ID of the bridge (default: $ROS_DOMAIN_ID or 0)")
+    parser.add_argument("--node", default="/hw_bridge", help="the bridge's fully qualified node name (/hw_bridge)")
+
+
+def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="go1_estop_release",
         description="Release the hardware bridge's latched e-stop from the robot's own computer (the bridge's "
@@ -153,9 +161,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--socket", type=Path, default=None,
                         help="the bridge's inputs.console_socket (default: the bridge's default for --domain/--node)")
-    parser.add_argument("--domain", type=int, default=int(domain) if domain.isdigit() else 0,
-                        help="ROS_DOMAIN_ID of the bridge (default: $ROS_DOMAIN_ID or 0)")
-    parser.add_argument("--node", default="/hw_bridge", help="the bridge's fully qualified node name (/hw_bridge)")
+    add_bridge_arguments(parser)
     parser.add_argument("--timeout", type=float, default=5.0, help="s to wait for the answer (5)")
     args = parser.parse_args(argv)
     path = args.socket or default_socket_path(args.domain, args.node)
