@@ -128,6 +128,16 @@ class LoopThreadWaits:
                 return  # the bridge has exited (or one of its threads: the window is over by then)
             self._samples.append((time.monotonic(), time.time(), waits[self._loop], sum(waits)))
 
+    def started(self, clock: int = 1) -> float:
+        """Time of the first sample on the system clock (`clock` 1) or the monotonic one (0); inf before it."""
+        return self._samples[0][clock] if self._samples else float("inf")
+
+    def wait_past(self, t: float, clock: int = 1, timeout: float = 2.0) -> None:
+        """Return once a sample is later than t (a starved sampler thread may lag behind)."""
+        deadline = time.monotonic() + timeout
+        while not (self._samples and self._samples[-1][clock] > t) and time.monotonic() < deadline:
+            time.sleep(self.PERIOD)
+
     def waited(self, t0: float, t1: float, clock: int = 1, threads: str = "loop") -> float:
         """s the loop thread (`threads` "loop") or all of them together ("all") waited for a CPU between times t0
         and t1 of the system clock (`clock` 1) or the monotonic one (0), interpolated between samples."""
@@ -173,7 +183,7 @@ def test_publishes_the_robot_state_and_starts_in_damping(rig):
     with probe_at_realtime_priority():
         mark, deadline = probe.diagnostics_seen(), time.monotonic() + 20.0
         while True:
-            statuses = probe.bridge_statuses(mark)
+            statuses = [st for st in probe.bridge_statuses(mark) if st[0] >= waits.started()]
             later = [st for st in statuses if st[0] >= statuses[0][0] + RATE_WINDOW] if statuses else []
             if later:
                 break
@@ -183,7 +193,7 @@ def test_publishes_the_robot_state_and_starts_in_damping(rig):
         for topic in ("/low_state", *STATE_TOPICS):  # messages stamped before t1 may still be on their way here
             probe.wait_for_stamp(topic, t1)
     window = t1 - t0
-    time.sleep(0.05)  # a sample past t1
+    waits.wait_past(t1 + waits.PERIOD)
     waited = waits.waited(t0, t1)
     waits.close()
 
@@ -290,7 +300,9 @@ def test_a_flood_of_commands_from_the_followed_publisher_costs_the_loop_nothing(
     # Two of the bridge's 1 Hz statuses 3 s or more apart: its own counts over that window.
     mark, m0, deadline = probe.diagnostics_seen(), time.monotonic(), time.monotonic() + 20.0
     while True:
-        statuses = probe.bridge_statuses(mark)
+        # Statuses stamped after the sampler's first sample: on a loaded machine one stamped before it can arrive
+        # after the mark, and its window would start where nothing was measured.
+        statuses = [st for st in probe.bridge_statuses(mark) if st[0] >= waits.started()]
         later = [st for st in statuses if st[0] >= statuses[0][0] + 3.0] if statuses else []
         if later:
             break
@@ -304,9 +316,11 @@ def test_a_flood_of_commands_from_the_followed_publisher_costs_the_loop_nothing(
         return round(float(values.get(key, 0)) - float(first.get(key, 0)))
 
     fake.wait_until(m1)  # the LowCmds (their arrival on this clock) over about the same window
-    time.sleep(0.02)  # a sample past m1 and t1
+    waits.wait_past(t1 + waits.PERIOD)
+    waits.wait_past(m1 + waits.PERIOD, clock=0)
     waited = waits.waited(t0, t1)
-    arrivals = np.array([t for t, _ in fake.since(m0) if t <= m1])
+    judged_from = max(m0, waits.started(clock=0) + waits.PERIOD)  # gaps are judged only where the sampler saw them
+    arrivals = np.array([t for t, _ in fake.since(m0) if judged_from <= t <= m1])
     gaps = np.diff(arrivals)
     # A LowCmd gap over the target is the bridge's unless its threads were kept waiting for a CPU for the excess
     # (measured from a sample before the gap to one after it; the loop waits for the GIL's or its lock's holder).
@@ -466,10 +480,11 @@ def test_the_state_watchdog_damps_at_the_robots_50_ms(rig):
     stand_up(probe, attempts=3)  # a stall of this machine past 50 ms damps the stand-up, by design: again
     waits = LoopThreadWaits(bridge.pid)
     time.sleep(0.05)
+    waits.wait_past(time.monotonic(), clock=0)  # sampling before the robot goes quiet
     t_quiet = time.monotonic()
     fake.replying = False
     t_damp = fake.first_since(t_quiet, is_damping, timeout=10.0)
-    time.sleep(0.05)  # a sample past t_damp
+    waits.wait_past(t_damp + waits.PERIOD, clock=0)
     delay, waited = t_damp - t_quiet, waits.waited(t_quiet, t_damp, clock=0)
     waits.close()
     print(f"robot quiet: damping reached it after {delay * 1e3:.1f} ms (the loop thread waited {waited * 1e3:.1f} ms)")
