@@ -153,3 +153,13 @@ def test_evaluation_covers_all_conditions_and_writes_table(random_bundle, tmp_pa
     assert all(p.stat().st_size > 0 for p in plots)
     text = (tmp_path / "EVAL.md").read_text()
     assert "FL_calf zero_torque" in text and "Robustness grid" in text and "lateral 0.3" in text
+
+
+def test_a_suite_without_a_table_on_unseen_seeds_is_refused_before_any_episode(tmp_path, monkeypatch, capsys):
+    """The summary and EVAL.md stand on a Table I: without one where the results go, a suite is refused up front
+    (it ran the whole suite, then refused)."""
+    monkeypatch.setattr(evaluate, "evaluate_all", lambda *a, **k: pytest.fail("episodes ran before the refusal"))
+    with pytest.raises(SystemExit) as refused:
+        evaluate.main(["commands", "go1_fault_aware", "--seed", "2000", "--out", str(tmp_path), "--no-progress"])
+    assert refused.value.code == 2
+    assert "no Table I results on unseen seeds" in capsys.readouterr().err

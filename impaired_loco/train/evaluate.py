@@ -720,6 +720,12 @@ def main(argv: list[str] | None = None) -> int:
                                        or ("grid" in suites and grid_seeds != report.grid)):
                 raise seed_sets.SeedError(f"{bundle.name}: --write-bundles stores the bundle's record, which is on "
                                           f"its report_seeds only ({report.to_dict() if report else 'none recorded'})")
+            if "table" not in suites:  # the summary and EVAL.md stand on a Table I: one on unseen seeds must exist
+                eval_file = (args.out / bundle.name if args.out else bundle.path) / "eval.json"
+                stored = json.loads(eval_file.read_text()) if eval_file.is_file() else {}
+                if "table" not in without_seen(bundle.metadata, stored)[0]:
+                    parser.error(f"{bundle.name}: no Table I results on unseen seeds in {eval_file.parent} yet; "
+                                 f"run the 'table' suite there first (or 'all')")
             plan.append((bundle, seed, grid_seeds))
         out_dir = args.out or (policy_bundle.POLICIES_DIR if args.write_bundles else None)
         # EVAL.md in policies/ compares every shipped bundle: those not evaluated now come in with their eval.json.
@@ -740,8 +746,6 @@ def main(argv: list[str] | None = None) -> int:
                     print(f"left out: {line}")
         res = evaluate_all(bundle, suites, args.episodes, seed, previous, progress=not args.no_progress,
                            grid_seeds=grid_seeds)
-        if "table" not in res:
-            parser.error(f"{bundle.name}: no Table I results on unseen seeds yet; run the 'table' suite (or 'all')")
         results.append(res)
         if out_dir is not None:
             eval_file.parent.mkdir(parents=True, exist_ok=True)
