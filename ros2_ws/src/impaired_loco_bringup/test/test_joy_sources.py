@@ -112,3 +112,55 @@ def test_a_rogue_joy_beside_the_remote_never_drives(monkeypatch):
     refusals = [line for line in out.splitlines() if "refused /joy" in line and "[" in line]
     assert 1 <= len(refusals) <= 8, out  # ~200 refused messages in 4 s: a line a second at most per cause
     assert "refused /joy messages:" in out and "Traceback" not in out, out
+
+
+JOY_PUBLISHER = """
+import rclpy
+from rclpy.node import Node
+from sensor_msgs.msg import Joy
+rclpy.init()
+node = Node("hw_bridge")
+pub = node.create_publisher(Joy, "/joy", 10)
+msg = Joy(axes=[float(a) for a in {axes}], buttons={buttons})
+node.create_timer(0.02, lambda: pub.publish(msg))
+rclpy.spin(node)
+"""
+
+
+@pytest.mark.integration
+@pytest.mark.skipif(not (POLICIES_DIR / "go1_fault_aware").is_dir(), reason="needs the bundle's metadata")
+def test_a_restarted_joy_publisher_is_followed_again_at_once(monkeypatch):
+    """The source is a node name: a SIGKILLed remote's endpoint stays on the graph ~20 s, and an endpoint-keyed
+    source refused the restarted one (zero command) for that long as a second publisher."""
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    client = GraphClient.on_free_domain("test_joy_restart")
+    env = {**isolated_env(client.domain_id), "PYTHONUNBUFFERED": "1"}
+    teleop = subprocess.Popen(
+        [sys.executable, "-m", "impaired_loco_teleop.joy_teleop_node", "--ros-args", "-p", "mapping:=go1_remote"],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    axes, buttons = remote_joy("L1", ly=1.0)
+    script = JOY_PUBLISHER.format(axes=axes, buttons=buttons)
+    publishers = []
+    try:
+        cmd = client.record(Twist, "/cmd_vel", RELIABLE_QOS)
+
+        def driven_since(t0: float) -> bool:
+            return any(m.linear.x > 0.0 for t, m in cmd.snapshot() if t > t0)
+
+        publishers.append(subprocess.Popen([sys.executable, "-c", script], env=env))
+        assert wait_until(lambda: driven_since(0.0), 60.0), "the remote's stick never drove /cmd_vel"
+        publishers[0].kill()
+        publishers[0].wait(10)
+        assert wait_until(lambda: not driven_since(time.perf_counter() - 0.3), 5.0), "no stop after the kill"
+        restarted = time.perf_counter()
+        publishers.append(subprocess.Popen([sys.executable, "-c", script], env=env))
+        assert wait_until(lambda: driven_since(restarted), 15.0), "the restarted remote was not followed in 15 s"
+        print(f"restarted /joy publisher followed after {time.perf_counter() - restarted:.2f} s")
+    finally:
+        for proc in publishers:
+            proc.kill()
+            proc.wait(10)
+        client.close()
+        teleop.send_signal(2)
+        out = teleop.communicate(timeout=30)[0]
+    assert "Traceback" not in out, out

@@ -5,7 +5,7 @@ ROS). /joy comes from hw_bridge_node (the Go1 remote), gamepad_node (evdev, pip 
 package's game_controller_node (full install). /cmd_vel is published at `rate`: the stick command while the
 deadman is held, zero otherwise and once /joy goes quiet. A chord calls its services (joy_teleop.ACTION_SERVICES)
 without blocking the node; a service that is not on the graph is skipped and said once.
-/joy is taken from one node only (`joy_source`, or the first seen publishing alone: impaired_loco_ros.sources);
+/joy is taken from one node only, by name (`joy_source`, or the first seen publishing alone: impaired_loco_ros.sources);
 while another publishes too, or a message is implausible, the command is zero and no chord fires, counted and
 logged at most once a second per cause.
 """
@@ -19,7 +19,7 @@ from geometry_msgs.msg import Twist
 from impaired_loco_ros.node_main import StartupError, run_node
 from impaired_loco_ros.parameters import declare_read_only
 from impaired_loco_ros.qos import RELIABLE_QOS, SENSOR_QOS
-from impaired_loco_ros.sources import GraphSource
+from impaired_loco_ros.sources import NamedSource
 from rclpy.node import Node
 from sensor_msgs.msg import Joy
 from std_srvs.srv import Trigger
@@ -50,7 +50,7 @@ class JoyTeleopNode(Node):
         except MappingError as exc:
             raise StartupError(str(exc)) from None
         self.teleop = JoyTeleop(mapping, ranges, self.config.joy_timeout, self.config.chord_frames)
-        self.source = GraphSource(self, "/joy", self.config.joy_source)
+        self.source = NamedSource(self, "/joy", self.config.joy_source)
         self.refusals = RefusalLog("/joy")
         self._pub = self.create_publisher(Twist, "/cmd_vel", RELIABLE_QOS)
         # Best effort receives from reliable publishers too (the `joy` package's, the bridge's, gamepad_node's).
