@@ -6,7 +6,7 @@ config/sim_bridge.yaml carries the same defaults with a comment each; a test kee
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 
 from impaired_loco import model as go1
@@ -57,8 +57,3 @@ class SimBridgeConfig:
         if self.video_path and Path(self.video_path).suffix not in ("", ".gif"):
             out.append(f"video_path must be a directory (PNG frames) or a .gif file, got '{self.video_path}'")
         return out
-
-    @classmethod
-    def defaults(cls) -> dict[str, object]:
-        """Name -> default of every parameter (the node declares exactly these)."""
-        return {f.name: f.default for f in fields(cls)}

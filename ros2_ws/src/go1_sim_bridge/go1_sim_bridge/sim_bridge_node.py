@@ -28,7 +28,7 @@ from builtin_interfaces.msg import Time  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402
 from impaired_loco_interfaces.msg import FaultState, JointCommand  # noqa: E402
 from impaired_loco_ros.node_main import StartupError, run_node  # noqa: E402
-from impaired_loco_ros.parameters import declare_read_only  # noqa: E402
+from impaired_loco_ros.parameters import declare_settings  # noqa: E402
 from impaired_loco_ros.qos import CLOCK_QOS, FAULTS_QOS, RELIABLE_QOS, SENSOR_QOS  # noqa: E402
 from impaired_loco_ros.sources import UNLISTED, NamedSource  # noqa: E402
 from impaired_loco_ros.state_topics import StateTopics  # noqa: E402
@@ -72,7 +72,7 @@ class SimBridgeNode(Node):
         # The one place parameters are declared: names, types and defaults come from SimBridgeConfig. All are
         # read-only, use_sim_time included: a command_timeout another node raises would keep a dead policy's
         # last command on the motors.
-        self.config = SimBridgeConfig(**declare_read_only(self, SimBridgeConfig.defaults()))
+        self.config = declare_settings(self, SimBridgeConfig)
         problems = self.config.problems()
         if problems:
             raise StartupError("invalid parameters: " + "; ".join(problems))

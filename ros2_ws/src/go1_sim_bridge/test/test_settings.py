@@ -13,7 +13,7 @@ YAML = Path(__file__).resolve().parents[1] / "config" / "sim_bridge.yaml"
 
 def test_yaml_carries_exactly_the_code_defaults():
     params = yaml.safe_load(YAML.read_text())["sim_bridge"]["ros__parameters"]
-    assert params == SimBridgeConfig.defaults()
+    assert params == dataclasses.asdict(SimBridgeConfig())
 
 
 def test_defaults_are_valid():

@@ -9,12 +9,12 @@ robot_state_publisher with the same URDF and this node with publish_joint_frames
 from __future__ import annotations
 
 import sys
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 
 from geometry_msgs.msg import TransformStamped
 from impaired_loco_ros.node_main import StartupError, run_node
-from impaired_loco_ros.parameters import declare_read_only
+from impaired_loco_ros.parameters import declare_settings
 from impaired_loco_ros.qos import LATCHED_QOS, SENSOR_QOS, TF_QOS
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
@@ -37,10 +37,6 @@ class TfPublisherConfig:
     publish_joint_frames: bool = True  # false where robot_state_publisher runs
     publish_odom: bool = True  # odom -> base_link from /odom
 
-    @classmethod
-    def defaults(cls) -> dict[str, object]:
-        return {f.name: f.default for f in fields(cls)}
-
 
 def _transform(stamp, parent: str, child: str, xyz, quat_wxyz) -> TransformStamped:
     t = TransformStamped()
@@ -55,7 +51,7 @@ class TfPublisherNode(Node):
     def __init__(self, **node_kwargs) -> None:
         """`node_kwargs` go to rclpy's Node (context, parameter_overrides: tests run the node in-process)."""
         super().__init__("tf_publisher", **node_kwargs)
-        self.config = TfPublisherConfig(**declare_read_only(self, TfPublisherConfig.defaults()))
+        self.config = declare_settings(self, TfPublisherConfig)
         if not self.config.rate > 0.0:
             raise StartupError(f"invalid parameters: rate must be > 0, got {self.config.rate}")
         path = Path(self.config.robot_description or URDF_PATH)

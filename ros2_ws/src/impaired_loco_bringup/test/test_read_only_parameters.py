@@ -72,7 +72,7 @@ def test_policy_node(graph):
     overrides = {"policy": "go1_fault_aware"}
     with hosted(PolicyNode, graph.domain_id, overrides) as node:
         config = dataclasses.replace(node.config)
-        assert_read_only(graph, node, ControllerConfig.defaults())
+        assert_read_only(graph, node, dataclasses.asdict(ControllerConfig()))
         assert node.config == config == ControllerConfig()
         # The behaviour the issue broke: a 0.6 m/s command is zero 3 s after it arrived (the 0.5 s timeout).
         commands = node.controller.commands
@@ -87,14 +87,14 @@ def test_sim_bridge(graph):
     from go1_sim_bridge.sim_bridge_node import SimBridgeNode
 
     with hosted(SimBridgeNode, graph.domain_id, {}) as node:
-        assert_read_only(graph, node, SimBridgeConfig.defaults())
+        assert_read_only(graph, node, dataclasses.asdict(SimBridgeConfig()))
         assert node.config == SimBridgeConfig()
         assert node.sim.command_timeout == SimBridgeConfig.command_timeout
 
 
 def test_fault_manager(graph):
     with hosted(FaultManagerNode, graph.domain_id, {}) as node:
-        assert_read_only(graph, node, FaultManagerConfig.defaults())
+        assert_read_only(graph, node, dataclasses.asdict(FaultManagerConfig()))
         assert node.config == FaultManagerConfig()
 
 
@@ -107,7 +107,7 @@ def test_trial_recorder(graph, tmp_path):
 
 def test_tf_publisher(graph):
     with hosted(TfPublisherNode, graph.domain_id, {}) as node:
-        assert_read_only(graph, node, TfPublisherConfig.defaults())
+        assert_read_only(graph, node, dataclasses.asdict(TfPublisherConfig()))
         assert node.config == TfPublisherConfig()
 
 
@@ -116,7 +116,7 @@ def test_gamepad_node(graph, tmp_path):
     write_recording(recording, "Xbox pad", "xbox", {e.ABS_X: AxisRange(-32768, 32767)}, [])
     with hosted(GamepadNode, graph.domain_id, {"replay": str(recording)}) as node:
         config = dataclasses.replace(node.config)
-        assert_read_only(graph, node, GamepadConfig.defaults())
+        assert_read_only(graph, node, dataclasses.asdict(GamepadConfig()))
         assert node.config == config == GamepadConfig(replay=str(recording))
 
 
@@ -128,5 +128,5 @@ def test_teleop_keyboard(graph):
 
 def test_joy_teleop(graph):
     with hosted(JoyTeleopNode, graph.domain_id, {}) as node:
-        assert_read_only(graph, node, JoyTeleopConfig.defaults())
+        assert_read_only(graph, node, dataclasses.asdict(JoyTeleopConfig()))
         assert node.config == JoyTeleopConfig()

@@ -3,6 +3,8 @@ to every link, and the feet composed from the published transforms where MuJoCo 
 
 from __future__ import annotations
 
+from dataclasses import asdict
+
 import mujoco
 import numpy as np
 import pytest
@@ -28,7 +30,7 @@ PACKAGE = Path(__file__).resolve().parent.parent
 
 def test_yaml_defaults():
     data = yaml.safe_load((PACKAGE / "config" / "tf_publisher.yaml").read_text())
-    assert data["tf_publisher"]["ros__parameters"] == TfPublisherConfig.defaults()
+    assert data["tf_publisher"]["ros__parameters"] == asdict(TfPublisherConfig())
 
 
 def matrix(t) -> np.ndarray:

@@ -27,7 +27,7 @@ import dataclasses
 import enum
 import math
 import time
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
@@ -109,11 +109,6 @@ class ControllerConfig:
         if not 0 <= self.realtime_priority <= 99:
             out.append(f"realtime_priority must be 0 (off) .. 99, got {self.realtime_priority}")
         return out
-
-    @classmethod
-    def defaults(cls) -> dict[str, object]:
-        """Name -> default of every parameter (the node declares exactly these)."""
-        return {f.name: f.default for f in fields(cls)}
 
 
 class Actor(Protocol):

@@ -22,7 +22,7 @@ from builtin_interfaces.msg import Time
 from impaired_loco_interfaces.msg import FaultState
 from impaired_loco_interfaces.srv import InjectFault
 from impaired_loco_ros.node_main import StartupError, run_node
-from impaired_loco_ros.parameters import declare_read_only
+from impaired_loco_ros.parameters import declare_settings
 from impaired_loco_ros.qos import FAULTS_QOS, SENSOR_QOS, SERVICE_QOS
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -48,11 +48,6 @@ class FaultManagerConfig:
             if not (math.isfinite(getattr(self, f.name)) and getattr(self, f.name) > 0.0)
         ]
 
-    @classmethod
-    def defaults(cls) -> dict[str, object]:
-        """Name -> default of every parameter (the node declares exactly these)."""
-        return {f.name: f.default for f in fields(cls)}
-
 
 
 def _time_msg(seconds: float) -> Time:
@@ -77,7 +72,7 @@ class FaultManagerNode(Node):
         super().__init__("fault_manager", **node_kwargs)
         # The one place parameters are declared: names, types and defaults come from FaultManagerConfig; all
         # read-only, use_sim_time included (fault onsets are on this node's clock).
-        self.config = FaultManagerConfig(**declare_read_only(self, FaultManagerConfig.defaults()))
+        self.config = declare_settings(self, FaultManagerConfig)
         problems = self.config.problems()
         if problems:
             raise StartupError("invalid parameters: " + "; ".join(problems))

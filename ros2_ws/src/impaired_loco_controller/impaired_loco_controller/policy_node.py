@@ -47,7 +47,7 @@ from impaired_loco_controller.controller import (
 )
 from impaired_loco_controller.loop_timing import DeadlineLoop, PhaseAligner, RateMeter
 from impaired_loco_ros.node_main import StartupError, run_node
-from impaired_loco_ros.parameters import declare_read_only
+from impaired_loco_ros.parameters import declare_settings
 from impaired_loco_ros.polled_topic import PolledTopic
 from impaired_loco_ros.qos import RELIABLE_QOS, SENSOR_QOS, SERVICE_QOS
 
@@ -71,7 +71,7 @@ class PolicyNode(Node):
         # The one place parameters are declared: names, defaults and types come from ControllerConfig. All are
         # read-only, use_sim_time included: a timeout or a clock another node could change at run time would
         # undo the safety ladder (a cmd_vel_timeout of 1e6 s keeps a dead teleop's command in force).
-        self.config = ControllerConfig(**declare_read_only(self, ControllerConfig.defaults()))
+        self.config = declare_settings(self, ControllerConfig)
         problems = self.config.problems()
         if problems:
             raise StartupError("invalid parameters: " + "; ".join(problems))

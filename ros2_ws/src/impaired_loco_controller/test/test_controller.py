@@ -92,7 +92,7 @@ def walking(ctl: Controller) -> float:
 # --- parameters -------------------------------------------------------------------------------------------
 def test_yaml_defaults_equal_the_declared_defaults():
     data = yaml.safe_load((PACKAGE / "config" / "policy_node.yaml").read_text())
-    assert data["policy_node"]["ros__parameters"] == ControllerConfig.defaults()
+    assert data["policy_node"]["ros__parameters"] == dataclasses.asdict(ControllerConfig())
 
 
 def test_config_problems_name_the_bad_value():

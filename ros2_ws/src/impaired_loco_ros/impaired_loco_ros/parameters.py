@@ -8,14 +8,16 @@ command line or the params file, and a later change is refused with a reason.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, TypeVar
 
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 USE_SIM_TIME = "use_sim_time"
+Settings = TypeVar("Settings")
 READ_ONLY_DESCRIPTION = "read at start-up only (--ros-args -p or the params file); a running node refuses changes"
 
 
@@ -39,6 +41,13 @@ def declare_read_only(node: Node, defaults: Mapping[str, Any]) -> dict[str, Any]
         node.declare_parameter(name, default, ParameterDescriptor(read_only=True, description=READ_ONLY_DESCRIPTION))
     freeze_use_sim_time(node)
     return {name: node.get_parameter(name).value for name in defaults}
+
+
+def declare_settings(node: Node, settings_type: type[Settings]) -> Settings:
+    """Declare each field of the flat dataclass `settings_type` as a read-only parameter (the field's default is
+    the parameter's) and build the settings from the values in force: a node's parameters are its settings'
+    fields, in one place."""
+    return settings_type(**declare_read_only(node, dataclasses.asdict(settings_type())))
 
 
 def freeze_use_sim_time(node: Node) -> None:

@@ -11,13 +11,13 @@ from __future__ import annotations
 import sys
 import threading
 import time
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 
 import evdev
 from evdev import ecodes
 from impaired_loco_ros.node_main import StartupError, run_node
-from impaired_loco_ros.parameters import declare_read_only
+from impaired_loco_ros.parameters import declare_settings
 from impaired_loco_ros.qos import RELIABLE_QOS
 from rclpy.node import Node
 from sensor_msgs.msg import Joy
@@ -55,10 +55,6 @@ class GamepadConfig:
             out.append("replay and record exclude each other")
         return out
 
-    @classmethod
-    def defaults(cls) -> dict[str, object]:
-        return {f.name: f.default for f in fields(cls)}
-
 
 def find_gamepad(path: str):
     """The evdev InputDevice at `path`, or the first gamepad. Raises StartupError with what to do when none."""
@@ -90,7 +86,7 @@ class GamepadNode(Node):
     def __init__(self, **node_kwargs) -> None:
         """`node_kwargs` go to rclpy's Node (context, parameter_overrides: tests run the node in-process)."""
         super().__init__("gamepad_node", **node_kwargs)
-        self.config = GamepadConfig(**declare_read_only(self, GamepadConfig.defaults()))
+        self.config = declare_settings(self, GamepadConfig)
         problems = self.config.problems()
         if problems:
             raise StartupError("invalid parameters: " + "; ".join(problems))

@@ -23,7 +23,7 @@ on the robot the bridge reads the release chord from the Go1 remote itself (go1_
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -283,10 +283,6 @@ class JoyTeleopConfig:
         if not 1 <= self.chord_frames <= 50:
             out.append(f"chord_frames must be 1 to 50, got {self.chord_frames}")
         return out
-
-    @classmethod
-    def defaults(cls) -> dict[str, object]:
-        return {f.name: f.default for f in fields(cls)}
 
 
 def bundle_command_ranges(policy: str) -> np.ndarray:

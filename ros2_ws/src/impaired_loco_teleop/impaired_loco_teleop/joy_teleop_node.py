@@ -17,7 +17,7 @@ import time
 
 from geometry_msgs.msg import Twist
 from impaired_loco_ros.node_main import StartupError, run_node
-from impaired_loco_ros.parameters import declare_read_only
+from impaired_loco_ros.parameters import declare_settings
 from impaired_loco_ros.qos import RELIABLE_QOS, SENSOR_QOS
 from impaired_loco_ros.sources import NamedSource
 from rclpy.node import Node
@@ -40,7 +40,7 @@ class JoyTeleopNode(Node):
     def __init__(self, **node_kwargs) -> None:
         """`node_kwargs` go to rclpy's Node (context, parameter_overrides: tests run the node in-process)."""
         super().__init__("joy_teleop", **node_kwargs)
-        self.config = JoyTeleopConfig(**declare_read_only(self, JoyTeleopConfig.defaults()))
+        self.config = declare_settings(self, JoyTeleopConfig)
         problems = self.config.problems()
         if problems:
             raise StartupError("invalid parameters: " + "; ".join(problems))

@@ -6,7 +6,6 @@ restored on every way out: x, Ctrl-C, Ctrl-D, SIGTERM, or an error; each of them
 
 from __future__ import annotations
 
-import dataclasses
 import os
 import select
 import sys
@@ -22,7 +21,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from impaired_loco_ros.interrupts import interrupt_on_signals
 from impaired_loco_teleop.teleop import TeleopConfig, TeleopState
-from impaired_loco_ros.parameters import declare_read_only
+from impaired_loco_ros.parameters import declare_settings
 from impaired_loco_ros.qos import RELIABLE_QOS
 
 # s the zero command on the way out may take to be acknowledged by every /cmd_vel subscriber. Fast DDS acknowledges
@@ -64,7 +63,7 @@ class TeleopNode(Node):
     def __init__(self, **node_kwargs) -> None:
         """`node_kwargs` go to rclpy's Node (context, parameter_overrides: tests run the node in-process)."""
         super().__init__("teleop_keyboard", **node_kwargs)
-        self.config = TeleopConfig(**declare_read_only(self, dataclasses.asdict(TeleopConfig())))
+        self.config = declare_settings(self, TeleopConfig)
         problems = self.config.problems()
         if problems:
             raise ValueError("invalid parameters: " + "; ".join(problems))

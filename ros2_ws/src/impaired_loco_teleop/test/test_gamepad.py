@@ -3,6 +3,7 @@ the clear message when no gamepad is there."""
 
 from __future__ import annotations
 
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -120,4 +121,4 @@ def test_is_gamepad_wants_buttons_and_sticks():
 
 def test_yaml_defaults():
     data = yaml.safe_load((PACKAGE / "config" / "gamepad_node.yaml").read_text())
-    assert data["gamepad_node"]["ros__parameters"] == GamepadConfig.defaults()
+    assert data["gamepad_node"]["ros__parameters"] == asdict(GamepadConfig())

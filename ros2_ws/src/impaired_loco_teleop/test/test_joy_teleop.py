@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -136,7 +137,7 @@ def test_bundle_ranges_and_yaml_defaults():
     with pytest.raises(MappingError, match="no policy bundle"):
         bundle_command_ranges("/nonexistent/bundle")
     data = yaml.safe_load((PACKAGE / "config" / "joy_teleop.yaml").read_text())
-    assert data["joy_teleop"]["ros__parameters"] == JoyTeleopConfig.defaults()
+    assert data["joy_teleop"]["ros__parameters"] == asdict(JoyTeleopConfig())
 
 
 @given(st.sampled_from(CONTROLLERS), st.lists(st.floats(-1, 1), min_size=8, max_size=8),
