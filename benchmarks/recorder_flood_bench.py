@@ -31,7 +31,8 @@ START_TIMEOUT_S = 60.0  # s for the recorder to open its bag and the sender to s
 
 
 def sender(topic: str, rate: float, seconds: float) -> None:
-    """Publish rate * seconds numbered Twists once the recorder subscribes; print what was sent as JSON."""
+    """Publish rate * seconds numbered Twists once the recorder subscribes; print what was sent as JSON (also the
+    sender of test_recorder_flood.py)."""
     import rclpy
     from geometry_msgs.msg import Twist
     from impaired_loco_ros.qos import TOPIC_QOS
@@ -43,6 +44,7 @@ def sender(topic: str, rate: float, seconds: float) -> None:
     while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
         time.sleep(0.05)
     time.sleep(1.0)  # discovery completes in both directions before the first sample
+    print("flooding", flush=True)  # test_recorder_flood stalls the recorder a while after this line
     msg = Twist()
     total = int(rate * seconds)
     start = next_t = time.monotonic()

@@ -118,31 +118,8 @@ def test_a_bag_that_missed_nothing_says_so(tmp_path, typestore):
     assert recorder.dropped == {} and read_dropped(bag) == {}
 
 
-SENDER = """
-import json, sys, time, rclpy
-from geometry_msgs.msg import Twist
-from impaired_loco_ros.qos import TOPIC_QOS
-rate, seconds = float(sys.argv[1]), float(sys.argv[2])
-rclpy.init()
-node = rclpy.create_node("flood_sender")
-pub = node.create_publisher(Twist, "/cmd_vel", TOPIC_QOS["/cmd_vel"])
-while pub.get_subscription_count() == 0:
-    time.sleep(0.05)
-time.sleep(1.0)
-print("flooding", flush=True)
-msg = Twist()
-total = int(rate * seconds)
-next_t = time.monotonic()
-for i in range(total):
-    msg.linear.x = float(i)
-    pub.publish(msg)
-    next_t += 1.0 / rate
-    delay = next_t - time.monotonic()
-    if delay > 0:
-        time.sleep(delay)
-time.sleep(1.0)
-print(json.dumps({"sent": total}), flush=True)
-"""
+# The benchmark's sender: numbered Twists at a steady rate once the recorder subscribes, "flooding" when it starts.
+FLOOD_SENDER = Path(__file__).resolve().parents[4] / "benchmarks" / "recorder_flood_bench.py"
 
 
 def _wait_for(path: Path, text: str, proc: subprocess.Popen, timeout: float) -> None:
@@ -163,7 +140,8 @@ def test_a_5khz_flood_with_a_stalled_recorder_is_counted_and_reported(tmp_path):
         recorder = group.start(NodeSpec("impaired_loco_recording", "trial_recorder", "trial_recorder.yaml",
                                         {"output_dir": str(bag)}))
         _wait_for(recorder.log_path, "recording", recorder.process, 60)
-        sender = group.start([sys.executable, "-c", SENDER, str(FLOOD_HZ), str(FLOOD_S)], "sender")
+        sender = group.start([sys.executable, str(FLOOD_SENDER), "--role", "sender", "--topic", "/cmd_vel",
+                              "--rate", str(FLOOD_HZ), "--seconds", str(FLOOD_S)], "sender")
         _wait_for(sender.log_path, "flooding", sender.process, 60)
         time.sleep(FLOOD_S / 3)
         os.kill(recorder.process.pid, signal.SIGSTOP)
