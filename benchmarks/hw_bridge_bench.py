@@ -48,6 +48,7 @@ from pathlib import Path
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
+from impaired_loco_bringup.graph_client import call_with_retries
 from impaired_loco_bringup.processes import REALTIME_PRIORITY, localhost_discovery, realtime_available
 from impaired_loco_interfaces.msg import JointCommand, LowState
 from impaired_loco_ros.qos import RELIABLE_QOS, SENSOR_QOS
@@ -156,13 +157,10 @@ class Harness:
         if not client.wait_for_service(timeout_sec=timeout):
             raise RuntimeError(f"{service} not available")
         time.sleep(0.5)  # let the response path match (FastDDS)
-        future = client.call_async(Trigger.Request())
-        start = time.monotonic()
-        while not future.done():
-            if time.monotonic() - start > timeout:
-                raise RuntimeError(f"{service} did not answer")
-            time.sleep(0.01)
-        return future.result()
+        answer = call_with_retries(client, Trigger.Request(), timeout, attempts=1)
+        if answer is None:
+            raise RuntimeError(f"{service} did not answer")
+        return answer
 
     def latest_diag(self, after: int = 0, timeout: float = 5.0) -> dict[str, str]:
         start = time.monotonic()

@@ -22,6 +22,7 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from fake_go1 import FakeGo1
+from impaired_loco_bringup.graph_client import call_with_retries
 from impaired_loco_bringup.processes import REALTIME_PRIORITY, isolated_env, realtime_available
 from impaired_loco_bringup.processes import free_domain_id as random_domain  # the tests' name for it
 from impaired_loco_ros.qos import RELIABLE_QOS
@@ -120,13 +121,10 @@ class Probe:
             # The server sees the request before its response writer has matched a brand-new client's reader
             # (FastDDS): the first response would be lost. Give discovery a moment.
             time.sleep(0.5)
-        future = client.call_async(Trigger.Request())
-        start = time.monotonic()
-        while not future.done():
-            if time.monotonic() - start > timeout:
-                raise TimeoutError(f"service {service} did not answer")
-            time.sleep(0.01)
-        return future.result()
+        answer = call_with_retries(client, Trigger.Request(), timeout, attempts=1)
+        if answer is None:
+            raise TimeoutError(f"service {service} did not answer")
+        return answer
 
     def diagnostics_seen(self) -> int:
         """A mark for `wait_bridge_status(after=...)`: the diagnostics received so far."""
