@@ -6,6 +6,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from impaired_loco_ros.parameters import dotted_names
 
 from go1_hw_bridge import settings
 from go1_hw_bridge.errors import ConfigError
@@ -14,18 +15,8 @@ YAML = Path(__file__).resolve().parents[1] / "config" / "hw_bridge.yaml"
 REAL_GO1_YAML = YAML.with_name("hw_bridge_real_go1.yaml")
 
 
-def flatten(tree: dict, prefix: str = "") -> dict:
-    out = {}
-    for key, value in tree.items():
-        if isinstance(value, dict):
-            out.update(flatten(value, f"{prefix}{key}."))
-        else:
-            out[f"{prefix}{key}"] = value
-    return out
-
-
 def test_yaml_defaults_equal_the_declared_ones():
-    params = flatten(yaml.safe_load(YAML.read_text())["hw_bridge"]["ros__parameters"])
+    params = dotted_names(yaml.safe_load(YAML.read_text())["hw_bridge"]["ros__parameters"])
     declared = settings.defaults()
     assert params.keys() == declared.keys()
     for name, value in declared.items():
@@ -33,7 +24,7 @@ def test_yaml_defaults_equal_the_declared_ones():
 
 
 def test_the_real_go1_overlay_names_known_parameters_with_valid_values(monkeypatch):
-    overlay = flatten(yaml.safe_load(REAL_GO1_YAML.read_text())["hw_bridge"]["ros__parameters"])
+    overlay = dotted_names(yaml.safe_load(REAL_GO1_YAML.read_text())["hw_bridge"]["ros__parameters"])
     monkeypatch.setattr(settings.LoopConfig.__module__ + ".os.cpu_count", lambda: 4)  # a Go1 computer's cores
     config = settings.from_parameters(overlay)  # unknown names and invalid values raise
     assert config.loop.cpu == 3 and config.loop.realtime_priority == 80 and config.safety.torque_limit_scale == 0.3
