@@ -109,18 +109,20 @@ def batch1_inference(bundle: str = "go1_fault_aware") -> dict:
 
 
 def recipe_estimate(recipe: Path, ppo_s: float, distill_s: float, env_build_s: float) -> dict:
-    """Hours of the recipe's training stages at the measured rates (num_envs as measured): PPO iterations and
-    the distillation's iterations and warm-up rollouts (counted as iterations), one env build each. The
+    """Hours of the recipe's training stages at the measured rates (num_envs as measured): PPO iterations, and
+    for each PPO candidate the distillation's iterations and warm-up rollouts (counted as iterations), one env
+    build each. The
     selection, export and evaluation stages are evaluations, not timed here."""
     stages = {s["name"]: s for s in yaml.safe_load(recipe.read_text())["stages"]}
     ppo = next(s for s in stages.values() if s["kind"] == "train")
     dist = next((s for s in stages.values() if s["kind"] == "distill"), None)
     out = {"recipe": recipe.name, f"{ppo['name']} ({ppo['iterations']} PPO iterations)":
            round((ppo["iterations"] * ppo_s + env_build_s) / 3600, 2)}
-    if dist is not None:
+    if dist is not None:  # one distillation per PPO candidate
         n = dist.get("warmup_iterations", 0) + dist["iterations"]
-        out[f"{dist['name']} ({dist['iterations']} iterations + {dist.get('warmup_iterations', 0)} warm-up)"] = \
-            round((n * distill_s + env_build_s) / 3600, 2)
+        runs = len(ppo.get("candidates", [ppo["iterations"]]))
+        out[f"{dist['name']} ({runs} candidates x ({dist['iterations']} iterations + "
+            f"{dist.get('warmup_iterations', 0)} warm-up))"] = round(runs * (n * distill_s + env_build_s) / 3600, 2)
     out["training stages"] = round(sum(v for v in out.values() if isinstance(v, float)), 2)
     return out
 
