@@ -17,6 +17,7 @@ benchmarks/training.json and prints it. Target (issue 24): end to end >= 80 % of
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import platform
@@ -66,6 +67,18 @@ def timed_repeat(run: Runner, iterations: int) -> dict:
                                 "rest": round((cpu - run.env.physics_cpu_s) / iterations, 3)},
         "load_average_1min": [round(load_before, 2), round(os.getloadavg()[0], 2)],
     }
+
+
+def cpu_identity() -> dict:
+    """The host's CPU model and clock: sessions land on different hosts of one machine kind, and the same code
+    ran 25 % slower per iteration on one than on another at the same load, so runs compare only on one host."""
+    info = {}
+    with contextlib.suppress(OSError):
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            key, _, value = line.partition(":")
+            if key.strip() in ("model name", "cpu MHz") and key.strip() not in info:
+                info[key.strip()] = value.strip()
+    return {"cpu_model": info.get("model name", "unknown"), "cpu_mhz": float(info.get("cpu MHz", "nan"))}
 
 
 def timed_distillation(run: Runner, iterations: int) -> dict:
@@ -158,7 +171,7 @@ def main() -> None:
     steps_per_iteration = args.num_envs * cfg.ppo.num_steps_per_env
     result = {
         "machine": {"cpus": os.cpu_count(), "processor": platform.processor() or platform.machine(),
-                    "python": platform.python_version(), "torch": torch.__version__,
+                    **cpu_identity(), "python": platform.python_version(), "torch": torch.__version__,
                     "nice": os.nice(0), "note": "shared with other agents' work: see load_average_1min",
                     # libgomp's waiting threads spin unless this says PASSIVE: on this machine under load the
                     # update's 2-thread team ran 10x slower spinning (see the commit of this line).
