@@ -50,6 +50,11 @@ def main() -> None:
             time.sleep(max(0.0, deadline - time.monotonic()))
     except KeyboardInterrupt:
         pass
+    except Exception:  # noqa: BLE001
+        # SIGINT shuts the context down at once, and the KeyboardInterrupt comes a few bytecodes later: a publish
+        # in between fails with "publisher's context is invalid" (a traceback in a clean stop, seen under load).
+        if rclpy.ok():
+            raise
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
