@@ -1,10 +1,10 @@
 """The 500 Hz low-level loop: absolute deadlines on its own thread, timing statistics. No ROS.
 
-Deadlines are `t0 + k * period` (impaired_loco.deadlines), never "sleep a period after the work" (which drifts).
-The thread sleeps until `spin_s` before the deadline and busy-waits the rest: Linux wakes a sleeping thread some
-50-100 us late (more on a loaded machine), the spin takes that out at a measured CPU cost (`cpu_fraction`). A
-cycle that ends past the next deadline is an overrun; when the loop falls a period behind it skips the missed
-deadlines (it never bursts to catch up), counting them.
+Deadlines are `t0 + k * period`, never "sleep a period after the work" (which drifts). The thread sleeps until
+`spin_s` before the deadline and busy-waits the rest: Linux wakes a sleeping thread some 50-100 us late (more on
+a loaded machine), the spin takes that out at a measured CPU cost (`cpu_fraction`). A cycle that ends past the
+next deadline is an overrun; when the loop falls more than a period behind it skips the missed deadlines (it
+never bursts to catch up), counting them.
 
 Between deadlines a new /joint_commands message is sent at once ("express" cycle, `express()`), on the thread
 that received it, under the lock that serializes cycles: the policy's command then reaches the robot when its
@@ -42,7 +42,6 @@ import numpy as np
 
 from impaired_loco import robot_spec as spec
 from impaired_loco.command import JointTargets
-from impaired_loco.deadlines import DeadlineClock
 from impaired_loco.plausibility import StateGate
 from impaired_loco.rolling_stats import RollingStats
 from impaired_loco.threads import for_each_thread
@@ -122,6 +121,38 @@ def set_cpu_affinity(cpu: int) -> str | None:
     return for_each_thread(lambda tid: os.sched_setaffinity(tid, {cpu}))
 
 
+class DeadlineClock:
+    """Absolute-deadline pacing: sleeps until `spin_s` before each deadline, then busy-waits the rest."""
+
+    def __init__(self, period: float, spin_s: float, clock: Callable[[], float] = time.monotonic) -> None:
+        self.period, self.spin_s, self._clock = period, spin_s, clock
+        self.next_deadline = clock() + period
+        self.overruns = 0
+        self.skipped = 0
+
+    def wait(self, stop: threading.Event) -> tuple[float, float] | None:
+        """Block until the next deadline: (deadline, time woken), or None as soon as `stop` is set."""
+        deadline = self.next_deadline
+        remaining = deadline - self._clock() - self.spin_s
+        if (remaining > 0.0 and stop.wait(remaining)) or stop.is_set():
+            return None
+        now = self._clock()
+        while now < deadline:  # final spin: at most spin_s plus the wake-up latency of the wait above
+            now = self._clock()
+        self.next_deadline = deadline + self.period
+        return deadline, now
+
+    def end_cycle(self) -> None:
+        """Account for the work done since the deadline: overrun, and skipping if a period or more behind."""
+        late = self._clock() - self.next_deadline
+        if late > 0.0:
+            self.overruns += 1
+            missed = math.floor(late / self.period) + 1 if late >= self.period else 0
+            if missed:
+                self.skipped += missed
+                self.next_deadline += missed * self.period
+
+
 class LowLevelLoop:
     """Runs `transport` + `supervisor` at `config.rate_hz` on a thread; `publish(state)` for each state read."""
 
@@ -140,8 +171,7 @@ class LowLevelLoop:
             raise ValueError("; ".join(problems))
         self.transport, self.supervisor, self._publish, self.config = transport, supervisor, publish, config
         self._on_error, self._clock = on_error, clock
-        self.clock = DeadlineClock(1.0 / config.rate_hz, config.spin_s, clock=clock)
-        self.overruns = 0  # cycles whose work ran past the next deadline
+        self.clock = DeadlineClock(1.0 / config.rate_hz, config.spin_s, clock)
         self.counters: Counter[str] = Counter()
         self.periods = RollingStats(config.stats_window)
         self.lateness = RollingStats(config.stats_window)
@@ -195,12 +225,12 @@ class LowLevelLoop:
 
     def _run(self) -> None:
         self._cpu0, self._wall0 = time.thread_time(), self._clock()
-        self.clock.start(self._clock() + self.clock.period)
+        self.clock.next_deadline = self._clock() + self.clock.period
         while not self._stop.is_set():
-            tick = self.clock.wait(self._stop)
-            if tick is None:
+            woken = self.clock.wait(self._stop)
+            if woken is None:
                 break
-            deadline, woke = tick.deadline, tick.woke
+            deadline, woke = woken
             if self._last_wake is not None:
                 self.periods.add(woke - self._last_wake)
             self._last_wake = woke
@@ -208,10 +238,8 @@ class LowLevelLoop:
             with self._cycle_lock:
                 self.counters["cycles"] += 1
                 self._cycle(woke, on_deadline=True)
-            done = self._clock()
-            self.cycle_time.add(done - woke)
-            if done > deadline + self.clock.period:  # the work ran past the next deadline
-                self.overruns += 1
+            self.cycle_time.add(self._clock() - woke)
+            self.clock.end_cycle()
             self._cpu = time.thread_time() - self._cpu0
         # Leave the robot in damping, not holding the last command: the Go1 board keeps applying what it got.
         for _ in range(SHUTDOWN_DAMPING_CYCLES):
@@ -299,8 +327,8 @@ class LowLevelLoop:
             "state_latency_p99": self.state_latency.percentile(99),
             "command_latency_p50": self.command_latency.percentile(50),
             "command_latency_p99": self.command_latency.percentile(99),
-            "overruns": float(self.overruns),
-            "skipped_cycles": float(self.clock.skipped_total),
+            "overruns": float(self.clock.overruns),
+            "skipped_cycles": float(self.clock.skipped),
             "send_gap_p99": self.send_gaps.percentile(99),
             "send_gap_max": float(self.send_gaps.values().max()) if self.send_gaps.values().size else math.nan,
             "cpu_fraction": self._cpu / wall if wall > 0.0 else math.nan,

@@ -15,7 +15,7 @@ import pytest
 from impaired_loco import robot_spec as spec
 
 from go1_hw_bridge.errors import BadCrcError
-from go1_hw_bridge.loop import SHUTDOWN_DAMPING_CYCLES, LoopConfig, LowLevelLoop
+from go1_hw_bridge.loop import SHUTDOWN_DAMPING_CYCLES, DeadlineClock, LoopConfig, LowLevelLoop
 from go1_hw_bridge.safety import SafetyConfig, SafetyLayer
 from go1_hw_bridge.signals import JointTargets, RobotState
 from go1_hw_bridge.supervisor import Mode, Supervisor, SupervisorConfig
@@ -52,6 +52,39 @@ def make_loop(transport, **config) -> tuple[LowLevelLoop, Supervisor, list]:
     return loop, sup, published
 
 
+def test_deadlines_are_absolute():
+    t = [0.0]
+    clock = DeadlineClock(0.002, 0.0, clock=lambda: t[0])
+    stop = threading.Event()
+    for k in range(1, 6):
+        t[0] = 0.002 * k + 0.0005  # every cycle woken late and working: the schedule does not drift
+        deadline, _ = clock.wait(stop)
+        assert deadline == pytest.approx(0.002 * k)
+        clock.end_cycle()
+    assert clock.next_deadline == pytest.approx(0.012) and clock.overruns == 0
+
+
+def test_a_long_cycle_is_an_overrun_and_skips_missed_deadlines():
+    t = [0.0]
+    clock = DeadlineClock(0.002, 0.0, clock=lambda: t[0])
+    stop = threading.Event()
+    t[0] = 0.002
+    clock.wait(stop)
+    t[0] = 0.0095  # the cycle took 7.5 ms: deadlines at 4, 6, 8 ms are gone
+    clock.end_cycle()
+    assert clock.overruns == 1 and clock.skipped == 3
+    assert clock.next_deadline == pytest.approx(0.010)
+
+
+def test_a_stop_ends_the_wait_at_once():
+    clock = DeadlineClock(10.0, 0.0)  # the next deadline is 10 s away
+    stop = threading.Event()
+    threading.Timer(0.05, stop.set).start()
+    started = time.monotonic()
+    assert clock.wait(stop) is None
+    assert time.monotonic() - started < 5.0
+
+
 def test_loop_runs_near_rate_and_sends_damping_on_stop():
     transport = ScriptedTransport()
     loop, sup, published = make_loop(transport)
@@ -64,7 +97,7 @@ def test_loop_runs_near_rate_and_sends_damping_on_stop():
     # The schedule, whatever the load: every deadline is run or counted as skipped, none twice. How many run is
     # the machine's: a normal-priority thread beside a load average of 17 ran 116 of 150 (skipped 33: 387 Hz by its
     # periods), at 20 once 57 of 146; a loop at the wrong rate or one that bursts to catch up fails the first line.
-    ran, skipped = loop.counters["cycles"], loop.clock.skipped_total
+    ran, skipped = loop.counters["cycles"], loop.clock.skipped
     assert deadlines - 5 <= ran + skipped <= deadlines + 1, (ran, skipped, deadlines)
     assert ran >= deadlines / 4, (ran, deadlines)
     assert stats["rate_hz"] < 600.0

@@ -298,7 +298,7 @@ class SimBridgeNode(Node):
             "active_faults": faults,
             "model_variant": self.config.model_variant,
             "lockstep": str(self.config.lockstep).lower(),
-            "deadline_resyncs": str(self.loop.clock.skips),
+            "deadline_resyncs": str(self.loop.clock.resyncs),
             "divergences": str(sim.divergences),
             "capped_commands": str(sim.capped_commands),
             **{f"refused_{k}": str(v) for k, v in self._refusals.totals.items()},

@@ -23,6 +23,7 @@ from __future__ import annotations
 import collections
 import math
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -32,7 +33,6 @@ import numpy as np
 from impaired_loco import model as go1
 from impaired_loco import robot_spec as spec
 from impaired_loco.command import JointTargets
-from impaired_loco.deadlines import DeadlineClock
 from impaired_loco.faults import FaultMode, apply_faults, describe_faults, faults_in_force, validate_fault_arrays
 from impaired_loco.safety import Limits, caps_changed, static_caps
 from impaired_loco.stop_ladder import LadderConfig, Rung, StopLadder
@@ -319,6 +319,45 @@ class RtfMeter:
         return (sim_time - last[0]) / (wall_time - last[1])
 
 
+class DeadlineClock:
+    """Sleeps until absolute deadlines t0 + k * period, so that sleep jitter does not accumulate into drift.
+
+    When the loop falls more than `max_lag` behind (a stall, a loaded machine), it drops the missed deadlines and
+    restarts from now instead of running a burst of steps to catch up; `resyncs` counts those.
+    """
+
+    def __init__(
+        self,
+        period: float,
+        max_lag: float,
+        clock: Callable[[], float] = time.perf_counter,
+        sleep: Callable[[float], None] = time.sleep,
+    ) -> None:
+        self.period = period
+        self.max_lag = max_lag
+        self._clock = clock
+        self._sleep = sleep
+        self._t0 = 0.0
+        self._k = 0
+        self.resyncs = 0
+
+    def start(self) -> None:
+        """Count deadlines from now."""
+        self._t0, self._k = self._clock(), 0
+
+    def wait_next(self) -> None:
+        """Block until the next deadline."""
+        self._k += 1
+        deadline = self._t0 + self._k * self.period
+        now = self._clock()
+        if now - deadline > self.max_lag:
+            self._t0, self._k = now, 0
+            self.resyncs += 1
+            return
+        if deadline > now:
+            self._sleep(deadline - now)
+
+
 StepCallback = Callable[[SimState], None]
 
 
@@ -355,8 +394,7 @@ class PhysicsLoop:
         self._wake = threading.Condition()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="physics", daemon=True)
-        # Up to 25 periods (0.1 s at 1x) late: catch up (simulated time keeps up with the wall clock); beyond,
-        # the missed steps are skipped.
+        # Up to 25 periods (0.1 s at 1x) late: catch up; beyond: resync (DeadlineClock).
         self.clock = DeadlineClock(self._period, max_lag=25 * self._period)
 
     def start(self) -> None:
@@ -394,8 +432,8 @@ class PhysicsLoop:
                 return
             self.clock.start()
             while not self._stop.is_set():
-                self.clock.wait()
                 self._step_once()
+                self.clock.wait_next()
         except Exception as err:  # a callback failed: stop stepping (consumers see the state go stale) and say why
             self.error = f"{type(err).__name__}: {err}"
             self._on_error(err)

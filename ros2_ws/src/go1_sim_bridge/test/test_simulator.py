@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from go1_sim_bridge.simulator import (
+    DeadlineClock,
     Go1Simulator,
     JointTargets,
     PhysicsLoop,
@@ -253,6 +254,29 @@ def test_rtf_meter():
     assert meter.sample(1.0, 12.0) == pytest.approx(0.5)
     assert meter.sample(2.0, 12.0) is None  # no wall time passed
     assert meter.sample(4.0, 13.0) == pytest.approx(2.0)
+
+
+def test_deadline_clock_sleeps_to_absolute_deadlines_and_resyncs():
+    now = [100.0]
+    sleeps = []
+
+    def sleep(dt):
+        sleeps.append(dt)
+        now[0] += dt + 0.0003  # every sleep overshoots by 0.3 ms
+
+    clock = DeadlineClock(0.004, max_lag=0.1, clock=lambda: now[0], sleep=sleep)
+    clock.start()
+    for _ in range(3):
+        now[0] += 0.001  # 1 ms of work per step
+        clock.wait_next()
+    # Deadlines 100.004, 100.008, 100.012: the overshoot is not carried into the next period.
+    assert sleeps == pytest.approx([0.003, 0.0027, 0.0027])
+    assert now[0] == pytest.approx(100.0123)
+    now[0] += 0.5  # a stall
+    clock.wait_next()
+    assert clock.resyncs == 1 and len(sleeps) == 3
+    clock.wait_next()
+    assert sleeps[-1] == pytest.approx(0.004)  # counting from the resync
 
 
 def test_lockstep_advances_exactly_one_policy_period_per_command(sim):

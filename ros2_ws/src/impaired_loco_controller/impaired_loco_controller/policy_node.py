@@ -5,7 +5,7 @@ Thin ROS wiring around controller.Controller. The robot's state comes in one mes
 happen once per control step, on the control thread. /cmd_vel is not on the executor at all: a node of its
 own, with a keep-last-1 subscription, is spun for one message by the control thread after each step, so a
 flood costs this process the DDS reception (C, no GIL) and one take per step, whatever its rate. The control
-loop runs on its own thread on absolute deadlines (impaired_loco.deadlines), not on an rclpy timer, whose
+loop runs on its own thread on absolute deadlines (loop_timing.DeadlineLoop), not on an rclpy timer, whose
 period drifts with the executor's load.
 It never subscribes to /faults: the joint status comes from the estimator.
 """
@@ -30,7 +30,6 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from std_srvs.srv import Trigger
 
 from impaired_loco import robot_spec as spec
-from impaired_loco.deadlines import DeadlineClock
 from impaired_loco.diagnosis import DiagnosisConfig, DiagnosisFilter
 from impaired_loco.policy_bundle import BundleError, PolicyBundle
 from impaired_loco.rolling_stats import RollingStats
@@ -46,7 +45,7 @@ from impaired_loco_controller.controller import (
     low_state_sensors,
     warm_up,
 )
-from impaired_loco_controller.loop_timing import PhaseAligner, RateMeter
+from impaired_loco_controller.loop_timing import DeadlineLoop, PhaseAligner, RateMeter
 from impaired_loco_ros.node_main import StartupError, run_node
 from impaired_loco_ros.parameters import declare_settings
 from impaired_loco_ros.polled_topic import PolledTopic
@@ -54,9 +53,6 @@ from impaired_loco_ros.qos import RELIABLE_QOS, SENSOR_QOS, SERVICE_QOS
 
 STATS_WINDOW = 500  # control steps (10 s) behind each percentile in /diagnostics
 WARN_THROTTLE_S = 1.0
-# s busy-waited before each step: time.sleep wakes up to ~0.1 ms late on a loaded machine; at 50 Hz the spin
-# costs 1 % of a core.
-CONTROL_SPIN_S = 2e-4
 TIMING_COLUMNS = ("woke", "mode", "period", "lateness", "missed", "state_age", "inference", "latency", "held")
 # A thread holding the GIL keeps it up to the switch interval (5 ms by default) while the control thread, due
 # now, waits: with the executor busy on incoming messages that was most of the step's latency and jitter.
@@ -112,7 +108,7 @@ class PolicyNode(Node):
         self._latency = RollingStats(STATS_WINDOW)
         self._jitter = RollingStats(STATS_WINDOW)
         self._rate = RateMeter(time.perf_counter())
-        self._loop = DeadlineClock(spec.CONTROL_DT, spin_s=CONTROL_SPIN_S)
+        self._loop = DeadlineLoop(spec.CONTROL_DT)
         self._timing_rows: list[tuple] = []
 
         self._cmd_pub = self.create_publisher(JointCommand, "/joint_commands", SENSOR_QOS)
